@@ -1,0 +1,97 @@
+"""The knitshell command line, run as a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from tests.core.check import imbalance
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "examples" / "prism.json"
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=300)
+
+
+def test_help_lists_commands() -> None:
+    out = run("--help")
+    assert out.returncode == 0
+    assert "formfind" in out.stdout
+
+
+def test_formfind_json_result(tmp_path: Path) -> None:
+    target = tmp_path / "result.json"
+    out = run("formfind", str(EXAMPLE), "--json", "--out", str(target))
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert result == json.loads(target.read_text())
+    for key in ("status", "message", "iterations", "residual_abs", "residual_rel", "solve_ms",
+                "stable", "min_stiffness_eigenvalue", "nodes", "members"):
+        assert key in result
+    assert result["status"] == "converged"
+    spec = json.loads(EXAMPLE.read_text())["network"]
+    members = spec["members"]
+    fixed = np.zeros((6, 3), bool)
+    for s in spec["supports"]:
+        fixed[s["node"]] = s["fix"]
+    loads = np.zeros((6, 3))
+    for ld in spec["loads"]:
+        loads[ld["node"]] = ld["force"]
+    worst, tmax = imbalance(np.array(result["nodes"]), [(m["i"], m["j"]) for m in members],
+                            [m["kind"] == "cable" for m in members],
+                            [m["rest_length"] for m in members], [m["ea"] for m in members],
+                            fixed, loads)
+    assert worst <= 1e-9 * tmax + 1e-6
+    assert len(result["members"]) == len(members)
+
+
+def test_formfind_summary_is_readable() -> None:
+    out = run("formfind", str(EXAMPLE))
+    assert out.returncode == 0
+    assert "converged" in out.stdout and "residual_rel" in out.stdout
+
+
+def _write(tmp_path: Path, mutate) -> Path:
+    data = json.loads(EXAMPLE.read_text())
+    mutate(data)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_bad_inputs_exit_nonzero_naming_the_field(tmp_path: Path) -> None:
+    cases = {
+        "network.members[2].j": lambda d: d["network"]["members"][2].update(j=99),
+        "network.members.0.rest_length": lambda d: d["network"]["members"][0].update(rest_length=-1),
+        "network.members[1]": lambda d: d["network"]["members"][1].update(j=1, i=1),
+        "network.nodes[3]": lambda d: d["network"]["nodes"].__setitem__(3, [float("nan"), 0, 0]),
+        "network.colour": lambda d: d["network"].update(colour="red"),
+        "solver.tolerance": lambda d: d["solver"].update(tolerance=2.0),
+    }
+    for field, mutate in cases.items():
+        out = run("formfind", str(_write(tmp_path, mutate)))
+        assert out.returncode == 2, (field, out.stdout)
+        assert field in out.stderr, (field, out.stderr)
+
+
+def test_unreadable_file_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "broken.json"
+    path.write_text("{not json")
+    out = run("formfind", str(path))
+    assert out.returncode == 2 and "not valid JSON" in out.stderr
+    out = run("formfind", str(tmp_path / "missing.json"))
+    assert out.returncode == 2 and "cannot read" in out.stderr
+
+
+def test_mechanism_is_a_result_not_a_crash(tmp_path: Path) -> None:
+    path = _write(tmp_path, lambda d: d["network"].update(supports=[]))
+    out = run("formfind", str(path), "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["status"] == "mechanism"
