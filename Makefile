@@ -27,7 +27,7 @@ test: lint
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.bench
-	$(PY) -m benchmarks.formfind
+	$(PY) -m benchmarks.formfind --sizes 1,10
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

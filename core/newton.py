@@ -219,16 +219,20 @@ def newton_polish(
     max_iter: int = 15,
     rigid_free: bool = False,
     mu: float = 0.0,
+    max_damped_steps: int | None = None,
 ) -> NewtonOutcome:
     """Damped Newton iterations from ``x`` until the relative residual is at most ``tol_rel``.
 
     ``rigid_free``: the supports leave rigid-body motions free; steps are kept orthogonal
     to those the tangent does not resist. ``mu``: initial damping (0 is plain Newton).
+    ``max_damped_steps``: give up once this many steps needed damping (the start is outside
+    Newton's region of fast convergence; relaxation is cheaper there).
     """
     x = x.copy()
     cap = STEP_CAP * float(np.median(net.rest_length))
     res, rel, r, _ = residual_norms(net, x)
     energy = _energy(net, x)
+    damped = 0
     for it in range(max_iter + 1):
         if rel <= tol_rel:
             return NewtonOutcome(x, True, it, res, rel, "converged")
@@ -267,6 +271,9 @@ def newton_polish(
                     x, res, rel, r, energy = trial, t_res, t_rel, t_r, t_energy
                     mu = 0.0 if mu < 1e-9 else mu * 0.1
                     break
+            if max_damped_steps is not None and damped >= max_damped_steps:
+                return NewtonOutcome(x, False, it, res, rel, "Newton steps needed damping: too far out")
+            damped += 1
             mu = max(mu * 10.0, 1e-6)
             if mu > MU_MAX:
                 return NewtonOutcome(x, False, it, res, rel, "no step lowers the energy or the residual")

@@ -272,6 +272,7 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
                 tol_rel=options.tolerance,
                 max_iter=options.max_newton_iterations,
                 rigid_free=rigid_free,
+                max_damped_steps=None if target <= options.tolerance * 10 else 2,
             )
             newton_steps += out.iterations
             if out.converged and float(np.max(np.abs(out.x - x))) > limit:
