@@ -35,7 +35,7 @@ TOLERANCES = [1e-3, 1e-6, 1e-9, 1e-12]
 PLAN = {
     "knitshell": ([1, 10, 100], 300.0),
     "knitshell-dr-only": ([1, 10], 60.0),
-    "scipy-lbfgs": ([1, 10], 60.0),
+    "scipy-lbfgs": ([1, 10], 30.0),
     "compas_dr": ([1], 20.0),
     "musclepy": ([1], 30.0),
 }
@@ -65,7 +65,7 @@ def main() -> None:
         net, lift = petal_shell(scale)
         net = dataclasses.replace(net, ground=False)
         t0 = time.perf_counter()
-        ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=600,
+        ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=60,
                                                max_iterations=10**9, compute_stability=False))
         ref_s = time.perf_counter() - t0
         print(f"\n== {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "

@@ -136,11 +136,18 @@ def musclepy(net: Network, lift: np.ndarray, tol: float, budget: float) -> tuple
     config = PyConfigDR(dt=0.01, max_time_step=10**7, max_ke_reset=10**7,
                         zero_residual_rtol=0.0, zero_residual_atol=tol * scale)
     t0 = time.perf_counter()
-    # one call runs to its own convergence test; guard the wall clock with a step cap
-    config.max_time_step = 20000
+    # one call runs to its own convergence test; a 20-step probe sets the step cap that fits
+    # the wall-clock budget
+    probe = PyConfigDR(dt=0.01, max_time_step=20, max_ke_reset=10**7, zero_residual_rtol=0.0,
+                       zero_residual_atol=tol * scale)
+    main_dynamic_relaxation(truss, config=probe)
+    per_step = (time.perf_counter() - t0) / 20
+    config.max_time_step = max(20, int(budget / per_step))
+    t0 = time.perf_counter()
     out = main_dynamic_relaxation(truss, config=config)
     x = np.asarray(out.nodes.coordinates, float)
-    status = "converged" if out.is_in_equilibrium(rtol=0.0, atol=tol * scale) else "max_iterations"
+    status = "converged" if out.is_in_equilibrium(rtol=0.0, atol=tol * scale) else (
+        f"max_iterations ({config.max_time_step} steps)")
     if time.perf_counter() - t0 > budget:
         status += " (over budget)"
     return x, status
