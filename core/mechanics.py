@@ -1,7 +1,8 @@
 """Member forces, nodal residuals and the tangent stiffness, vectorized.
 
-Shared by the Newton polish, the stability check and the tests' independent
-checks are *not* built on this module (they recompute from scratch).
+Used by the solver front, the Newton polish and the stability check (the
+tangent stiffness itself is assembled by the compiled kernel in core.newton).
+The tests' independent checks are *not* built on this module.
 Sign convention: member force ``T`` is positive in tension; the residual is the
 out-of-balance force on each node, ``R = loads + sum of member pulls``.
 """
@@ -9,12 +10,11 @@ out-of-balance force on each node, ``R = loads + sum of member pulls``.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 from core.network import Network
 from core.types import FloatArray, FloatM, FloatNx3
 
-__all__ = ["member_state", "residual", "tangent_stiffness", "rigid_body_modes"]
+__all__ = ["member_state", "residual", "rigid_body_modes"]
 
 
 def member_state(net: Network, x: FloatNx3) -> tuple[FloatArray, FloatM, FloatM]:
@@ -40,40 +40,6 @@ def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
         r[:, axis] += np.bincount(net.edges[:, 0], weights=pull[:, axis], minlength=n)
         r[:, axis] -= np.bincount(net.edges[:, 1], weights=pull[:, axis], minlength=n)
     return r, length, force
-
-
-def tangent_stiffness(net: Network, x: FloatNx3, dof_index: np.ndarray) -> sp.csc_matrix:
-    """Tangent stiffness ``K = -dR/dx`` over the active degrees of freedom.
-
-    ``dof_index`` maps each of the ``3N`` coordinates to its row in the reduced
-    system, or -1 where it is held (support or ground contact). Each member adds
-    ``(EA/L0) b b^T + (T/L)(I - b b^T)``; a slack cable adds nothing.
-    """
-    d, length, force = member_state(net, x)
-    safe = np.where(length > 0.0, length, 1.0)
-    b = d / safe[:, None]
-    k_axial = np.where(net.is_cable & (length < net.rest_length), 0.0, net.ea / net.rest_length)
-    k_geo = force / safe
-    block = (k_axial - k_geo)[:, None, None] * (b[:, :, None] * b[:, None, :])
-    block += k_geo[:, None, None] * np.eye(3)[None, :, :]
-    i3 = 3 * net.edges[:, 0][:, None] + np.arange(3)[None, :]
-    j3 = 3 * net.edges[:, 1][:, None] + np.arange(3)[None, :]
-    ri = dof_index[i3]
-    rj = dof_index[j3]
-    rows = []
-    cols = []
-    vals = []
-    for ra, rb, sign in ((ri, ri, 1.0), (rj, rj, 1.0), (ri, rj, -1.0), (rj, ri, -1.0)):
-        rr = np.broadcast_to(ra[:, :, None], block.shape)
-        cc = np.broadcast_to(rb[:, None, :], block.shape)
-        keep = (rr >= 0) & (cc >= 0)
-        rows.append(rr[keep])
-        cols.append(cc[keep])
-        vals.append(sign * block[keep])
-    size = int(dof_index.max(initial=-1)) + 1
-    return sp.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(size, size)
-    )
 
 
 def rigid_body_modes(x: FloatNx3) -> FloatArray:

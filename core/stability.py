@@ -17,9 +17,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from core.mechanics import residual, rigid_body_modes, tangent_stiffness
+from core.mechanics import residual, rigid_body_modes
 from core.network import Network
-from core.newton import active_mask, zero_energy_modes
+from core.newton import active_mask, assemble, zero_energy_modes
 from core.types import FloatArray, FloatNx3
 
 __all__ = ["Stability", "stability", "unconstrained_modes", "load_work_on_modes"]
@@ -99,7 +99,7 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False) -> Stability:
     act = active_mask(net, x, r).reshape(-1)
     index = np.full(act.size, -1, dtype=np.int64)
     index[act] = np.arange(int(act.sum()))
-    k = tangent_stiffness(net, x, index)
+    _, _, k = assemble(net, x, index)
     n = k.shape[0]
     if n == 0:
         return Stability(np.inf, 0.0, True)
