@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from core.mechanics import residual
+from core.mechanics import residual, unconstrained_modes
 from core.network import Network
 from core.types import BoolNx3, FloatArray, FloatNx3
 
@@ -245,8 +245,6 @@ def newton_polish(
         rhs = r.reshape(-1)[act]
         border = None
         if rigid_free:
-            from core.stability import unconstrained_modes
-
             border = zero_energy_modes(k, unconstrained_modes(net, x)[act])
         diag = np.abs(k.diagonal())
         diag = np.where(diag > 0.0, diag, max(float(diag.max(initial=0.0)), 1.0))

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from core.mechanics import member_state
+from core.mechanics import member_state, unconstrained_modes
 from core.network import Network
 from core.newton import newton_polish, residual_norms
 from core.relax import RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax
-from core.stability import load_work_on_modes, stability, unconstrained_modes
+from core.stability import load_work_on_modes, stability
 from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]

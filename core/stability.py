@@ -17,12 +17,12 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from core.mechanics import residual, rigid_body_modes
+from core.mechanics import residual, unconstrained_modes
 from core.network import Network
 from core.newton import active_mask, assemble, zero_energy_modes
 from core.types import FloatArray, FloatNx3
 
-__all__ = ["Stability", "stability", "unconstrained_modes", "load_work_on_modes"]
+__all__ = ["Stability", "stability", "load_work_on_modes"]
 
 DENSE_LIMIT = 2500
 """Largest reduced system (degrees of freedom) solved with a dense eigensolver."""
@@ -41,40 +41,6 @@ class Stability:
     @property
     def singular(self) -> bool:
         return abs(self.min_eigenvalue) <= ROUNDOFF * self.scale
-
-
-def unconstrained_modes(net: Network, x: FloatNx3 | None = None) -> FloatArray:
-    """Rigid-body motions (3N, k) of the nodes at ``x`` that the supports leave free, orthonormal.
-
-    With the ground on, only the horizontal motions (x, y translation and
-    rotation about z) count: the ground itself resists the others.
-    """
-    x = net.nodes if x is None else x
-    modes = rigid_body_modes(x)
-    if net.ground:
-        c = x - x.mean(axis=0)
-        n = net.n_nodes
-        horiz = np.zeros((n, 3, 3))
-        horiz[:, 0, 0] = 1.0
-        horiz[:, 1, 1] = 1.0
-        horiz[:, 0, 2] = -c[:, 1]
-        horiz[:, 1, 2] = c[:, 0]
-        u, s, _ = np.linalg.svd(horiz.reshape(3 * n, 3), full_matrices=False)
-        modes = u[:, s > 1e-10 * max(s[0], 1e-300)]
-    fixed = net.fixed.reshape(-1)
-    if not fixed.any():
-        return modes
-    held = modes[fixed]
-    _, s, vt = np.linalg.svd(held, full_matrices=True)
-    rank = int(np.sum(s > 1e-9 * max(float(s[0]) if s.size else 0.0, 1e-300)))
-    null = vt[rank:].T
-    free_modes = modes @ null
-    free_modes[fixed] = 0.0
-    if free_modes.shape[1]:
-        q, r = np.linalg.qr(free_modes)
-        keep = np.abs(np.diag(r)) > 1e-9
-        free_modes = q[:, keep]
-    return free_modes
 
 
 def load_work_on_modes(net: Network, modes: FloatArray) -> float:
