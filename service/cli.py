@@ -44,16 +44,67 @@ def _load_json(path: Path) -> object:
     raise AssertionError  # unreachable
 
 
+def _design_from(data: object) -> object:
+    """A design from ``{"design": {...}}``, ``{"preset": NAME, "overrides": {...}}`` or a bare design."""
+    from pydantic import ValidationError
+
+    from core.design import Design
+    from core.presets import PRESETS
+
+    if isinstance(data, dict) and "preset" in data:
+        name = data["preset"]
+        if name not in PRESETS:
+            _fail(f"preset: unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))}")
+        data = {**PRESETS[name], **data.get("overrides", {})}
+    elif isinstance(data, dict) and "design" in data:
+        data = data["design"]
+    try:
+        return Design.model_validate(data)
+    except ValidationError as exc:
+        lines = [f"{'.'.join(str(p) for p in e['loc']) or 'design'}: {e['msg']}" for e in exc.errors()]
+        _fail("invalid design\n  " + "\n  ".join(lines))
+    raise AssertionError  # unreachable
+
+
 @app.command()
 def formfind(
-    file: Annotated[Path, typer.Argument(help="problem JSON: {\"network\": {...}, \"solver\": {...}}")],
+    file: Annotated[Path | None, typer.Argument(
+        help="problem JSON: {\"network\": ..., \"solver\": ...}, or a design / {\"design\": ...}")] = None,
+    preset_name: Annotated[str | None, typer.Option("--preset", help="a named design")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the result JSON on stdout")] = False,
-    out_file: Annotated[Path | None, typer.Option("--out", help="write the result JSON here")] = None,
+    out_file: Annotated[Path | None, typer.Option("--out", help="write the result (or the form) JSON here")] = None,
 ) -> None:
-    """Form-find a network of struts and cables to static equilibrium."""
+    """Form-find a network of struts and cables, or a shell design, to static equilibrium."""
+    if (file is None) == (preset_name is None):
+        _fail("give a FILE or --preset NAME (one of them)")
+    data = {"preset": preset_name} if preset_name else _load_json(file)  # type: ignore[arg-type]
+    if isinstance(data, dict) and "network" in data:
+        _formfind_network(data, as_json, out_file)
+        return
+    from core.evaluate import evaluate
+
+    ev = evaluate(_design_from(data))  # type: ignore[arg-type]
+    payload = {"feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
+    if out_file is not None:
+        out_file.write_text(json.dumps(ev.form_json()))
+    if as_json:
+        sys.stdout.write(json.dumps(payload) + "\n")
+    else:
+        table = Table(title="shell metrics (SI units)", show_header=False)
+        for key, value in ev.metrics.items():
+            if isinstance(value, float):
+                value = f"{value:.4g}"
+            elif isinstance(value, list):
+                value = ", ".join(f"{v:.3f}" for v in value)
+            table.add_row(key, str(value))
+        out.print(table)
+        verdict = "[green]feasible[/]" if ev.feasible else "[red]not feasible[/]: " + "; ".join(ev.reasons)
+        out.print(verdict)
+
+
+def _formfind_network(data: dict, as_json: bool, out_file: Path | None) -> None:
     from core.problem import InputError, parse_problem, solve_problem
 
-    data = _load_json(file)
     try:
         result = solve_problem(parse_problem(data))
     except InputError as exc:
@@ -67,6 +118,56 @@ def formfind(
         _print_summary(payload)
     if result.status.value == "invalid_input":
         raise typer.Exit(2)
+
+
+@app.command()
+def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON schema")] = False) -> None:
+    """The design parameters: names, units, bounds (``--schema`` for the JSON schema)."""
+    from core.design import Design
+
+    if schema:
+        sys.stdout.write(json.dumps(Design.model_json_schema(), indent=1) + "\n")
+        return
+    table = Table(title="design parameters")
+    for col in ("name", "default", "bounds", "description"):
+        table.add_column(col)
+    for name, f in Design.model_fields.items():
+        bounds = " ".join(f"{type(m).__name__.lower()} {next(iter(vars(m).values()))}" for m in f.metadata)
+        table.add_row(name, str(f.get_default(call_default_factory=True)), bounds, f.description or "")
+    out.print(table)
+
+
+@app.command()
+def preset(name: Annotated[str, typer.Argument(help="preset name")]) -> None:
+    """Print a complete named design as JSON."""
+    from core.presets import PRESETS
+    from core.presets import preset as get
+
+    if name not in PRESETS:
+        _fail(f"unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))}")
+    sys.stdout.write(get(name).model_dump_json(indent=1) + "\n")
+
+
+@app.command()
+def preview(
+    file: Annotated[Path | None, typer.Argument(help="design JSON")] = None,
+    preset_name: Annotated[str | None, typer.Option("--preset", help="a named design")] = None,
+    out_file: Annotated[Path, typer.Option("--out", help="PNG to write")] = Path("shell.png"),
+) -> None:
+    """Picture of the form-found shell (perspective, plan) and its flat pattern."""
+    if (file is None) == (preset_name is None):
+        _fail("give a FILE or --preset NAME (one of them)")
+    from core.evaluate import evaluate
+    from core.preview import preview_png
+
+    data = {"preset": preset_name} if preset_name else _load_json(file)  # type: ignore[arg-type]
+    ev = evaluate(_design_from(data))  # type: ignore[arg-type]
+    assert ev.cable_net is not None and ev.result is not None
+    m = ev.metrics
+    title = (f"{preset_name or file}: apex {m['apex_height']:.2f} m, footprint {m['footprint_diameter']:.2f} m, "
+             f"openings >= {m['min_opening_height']:.2f} m, {'feasible' if ev.feasible else 'not feasible'}")
+    out_file.write_bytes(preview_png(ev.pattern, ev.cable_net, ev.result, title))
+    out.print(f"wrote {out_file}")
 
 
 def _print_summary(payload: dict) -> None:

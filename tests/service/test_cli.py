@@ -95,3 +95,37 @@ def test_mechanism_is_a_result_not_a_crash(tmp_path: Path) -> None:
     out = run("formfind", str(path), "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["status"] == "mechanism"
+
+
+def test_preset_and_schema() -> None:
+    out = run("preset", "pavilion-2019")
+    assert out.returncode == 0
+    design = json.loads(out.stdout)
+    assert design["n_petals"] == 3 and design["wale_strut_lengths"] == [1.51, 1.71]
+    out = run("params", "--schema")
+    schema = json.loads(out.stdout)
+    assert "wale_stretch" in schema["properties"] and schema["properties"]["n_petals"]["maximum"] == 8
+    out = run("preset", "nope")
+    assert out.returncode == 2 and "pavilion-2019" in out.stderr
+
+
+def test_formfind_a_design(tmp_path: Path) -> None:
+    form = tmp_path / "form.json"
+    out = run("formfind", "--preset", "study-1-10", "--json", "--out", str(form))
+    assert out.returncode == 0, out.stderr
+    payload = json.loads(out.stdout)
+    assert payload["feasible"] is True and payload["metrics"]["n_struts"] == 90
+    shape = json.loads(form.read_text())
+    assert len(shape["nodes"]) == 180 and len(shape["struts"]) == 90 and len(shape["feet"]) == 9
+    # a design file with overrides: a bad value names the field and exits 2
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"preset": "pavilion-2019", "overrides": {"wale_stretch": 0.5}}))
+    out = run("formfind", str(bad))
+    assert out.returncode == 2 and "wale_stretch" in out.stderr
+
+
+def test_preview_writes_a_png(tmp_path: Path) -> None:
+    target = tmp_path / "shell.png"
+    out = run("preview", "--preset", "study-1-10", "--out", str(target))
+    assert out.returncode == 0, out.stderr
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -1,0 +1,110 @@
+"""Stage 4 (flat, no form-finding): can the petals be knitted? (paper Sec. 2.2, Fig. 6)
+
+Each strut end is a pocket, a rectangle ``pocket_length`` along its strut by ``pocket_width``
+across. In a petal's knitting frame courses run across the petal and wales along it, so a
+pocket occupies the courses of its extent along the petal axis. Metrics:
+
+- ``petal_width``: the widest petal, outline or pockets, m;
+- ``max_pockets_per_course``: the most pockets any one course of a petal crosses (the yarn
+  carrier limit);
+- ``pocket_intersections``: the paper's criterion: the course-wise lines along the upper and
+  lower edge of each pocket, counting every other pocket of the same petal that a line passes
+  through;
+- ``n_knit_sections``: sections needed so each fits the bed width and the data input limit;
+- ``fabricable``: width within the bed and pockets per course within the carrier limit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.design import Design
+from core.pattern import StrutPattern, to_local
+from core.types import FloatArray
+
+__all__ = ["Fabrication", "fabrication", "pocket_extents", "pockets_per_course", "count_intersections"]
+
+
+@dataclass(frozen=True)
+class Fabrication:
+    petal_width: float
+    petal_length: float
+    max_pockets_per_course: int
+    pocket_intersections: int
+    n_knit_sections: int
+    fabricable: bool
+    reasons: list[str] = field(default_factory=list)
+
+    def metrics(self) -> dict[str, object]:
+        return {
+            "petal_width": self.petal_width,
+            "max_pockets_per_course": self.max_pockets_per_course,
+            "pocket_intersections": self.pocket_intersections,
+            "n_knit_sections": self.n_knit_sections,
+            "fabricable": self.fabricable,
+        }
+
+
+def pocket_extents(pattern: StrutPattern, design: Design) -> tuple[FloatArray, FloatArray]:
+    """(2S, 2) along-petal ranges [s_lo, s_hi] and (2S, 2) across ranges [t_lo, t_hi] of every pocket."""
+    m = design.machine
+    s_rng = np.zeros((len(pattern.ends), 2))
+    t_rng = np.zeros((len(pattern.ends), 2))
+    for p in range(len(pattern.axes)):
+        ends = np.flatnonzero(pattern.end_petal == p)
+        local = to_local(pattern.ends[ends], pattern.axes[p], design.hub_radius)
+        a, b = local[0::2], local[1::2]
+        direction = b - a
+        direction /= np.linalg.norm(direction, axis=1)[:, None]
+        c, s = np.abs(direction[:, 0]), np.abs(direction[:, 1])
+        half_s = np.repeat(0.5 * (c * m.pocket_length + s * m.pocket_width), 2)
+        half_t = np.repeat(0.5 * (s * m.pocket_length + c * m.pocket_width), 2)
+        s_rng[ends] = np.c_[local[:, 0] - half_s, local[:, 0] + half_s]
+        t_rng[ends] = np.c_[local[:, 1] - half_t, local[:, 1] + half_t]
+    return s_rng, t_rng
+
+
+def pockets_per_course(s_ranges: FloatArray) -> int:
+    """Largest number of open intervals (s_lo, s_hi) any one course line passes through."""
+    if len(s_ranges) == 0:
+        return 0
+    events = np.r_[np.c_[s_ranges[:, 0], np.ones(len(s_ranges))], np.c_[s_ranges[:, 1], -np.ones(len(s_ranges))]]
+    # at equal positions close before opening: touching pockets share no course
+    order = np.lexsort((events[:, 1], events[:, 0]))
+    return int(np.max(np.cumsum(events[order, 1])))
+
+
+def count_intersections(s_ranges: FloatArray) -> int:
+    """Pocket-edge lines (at s_lo and s_hi of each pocket) passing through another pocket."""
+    lines = s_ranges.reshape(-1)
+    owner = np.repeat(np.arange(len(s_ranges)), 2)
+    inside = (s_ranges[None, :, 0] < lines[:, None]) & (lines[:, None] < s_ranges[None, :, 1])
+    inside[np.arange(len(lines)), owner] = False
+    return int(inside.sum())
+
+
+def fabrication(pattern: StrutPattern, design: Design) -> Fabrication:
+    m = design.machine
+    s_rng, t_rng = pocket_extents(pattern, design)
+    width = length = 0.0
+    most = crossings = sections = 0
+    for p in range(len(pattern.axes)):
+        ends = np.flatnonzero(pattern.end_petal == p)
+        w = max(max(design.petal_base_width, design.petal_tip_width),
+                float(t_rng[ends, 1].max() - t_rng[ends, 0].min()))
+        lo = min(0.0, float(s_rng[ends, 0].min()))
+        hi = max(design.petal_length, float(s_rng[ends, 1].max()))
+        width, length = max(width, w), max(length, hi - lo)
+        most = max(most, pockets_per_course(s_rng[ends]))
+        crossings += count_intersections(s_rng[ends])
+        section_length = m.courses_per_section * m.course_height
+        sections += math.ceil(w / m.bed_width - 1e-12) * math.ceil((hi - lo) / section_length - 1e-12)
+    reasons = []
+    if width > m.bed_width:
+        reasons.append(f"petal_width {width:.3f} m exceeds the usable bed width {m.bed_width:.3f} m")
+    if most > m.pockets_per_course:
+        reasons.append(f"max_pockets_per_course {most} exceeds the carrier limit {m.pockets_per_course}")
+    return Fabrication(width, length, most, crossings, sections, not reasons, reasons)
