@@ -84,7 +84,7 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
     metrics.update(form_metrics(pattern, net, result, model.n_struts, design.hub_radius))
     metrics.update({
         "converged": result.converged, "status": result.status.value, "residual_rel": result.residual_rel,
-        "solve_ms": result.solve_ms, "stable": bool(result.stable),
+        "solve_ms": result.solve_ms, "stable": result.stable,
         "min_stiffness_eigenvalue": result.min_stiffness_eigenvalue,
     })
     reasons = []
@@ -95,7 +95,9 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
                        f"{design.min_apex_height:.3f} m")
     if not metrics["above_ground"]:
         reasons.append("below ground: a free node is under z = 0")
-    if result.converged and not result.stable:
+    if result.converged and result.stable is None:
+        reasons.append("stability not checked: the solver options turned it off")
+    elif result.converged and not result.stable:
         reasons.append(f"unstable: smallest tangent stiffness eigenvalue "
                        f"{result.min_stiffness_eigenvalue:.3g} N/m is not positive")
     reasons += fab.reasons

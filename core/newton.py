@@ -16,9 +16,11 @@ modes that no support removes are closed with Lagrange multipliers.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -81,10 +83,22 @@ def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cove
     for a in range(n):
         for c in range(3):
             energy -= loads[a, c] * x[a, c]
-    rows = np.empty(36 * m, np.int64)
-    cols = np.empty(36 * m, np.int64)
-    vals = np.empty(36 * m)
+    ndof = 0
+    for q in range(dof.shape[0]):
+        if dof[q] >= 0:
+            ndof += 1
+    rows = np.empty(36 * m + ndof, np.int64)
+    cols = np.empty(36 * m + ndof, np.int64)
+    vals = np.empty(36 * m + ndof)
     nnz = 0
+    # explicit diagonal: the sparsity pattern depends on the active dofs only, so one symbolic
+    # factorization serves every Newton step with the same contact set
+    for q in range(dof.shape[0]):
+        if dof[q] >= 0:
+            rows[nnz] = dof[q]
+            cols[nnz] = dof[q]
+            vals[nnz] = 0.0
+            nnz += 1
     blk = np.empty((3, 3))
     b = np.empty(3)
     for k in range(m):
@@ -97,11 +111,12 @@ def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cove
         kax = ea[k] / rest[k]
         ext = length - rest[k]
         if cable[k] and ext < 0.0:
-            continue
+            kax = 0.0  # slack: zero force and stiffness, entries kept as explicit zeros
         t = kax * ext
         energy += 0.5 * kax * ext * ext
         if length <= 0.0:
-            continue
+            length = 1.0
+            d0 = d1 = d2 = 0.0
         b[0] = d0 / length
         b[1] = d1 / length
         b[2] = d2 / length
@@ -143,8 +158,11 @@ def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cove
 
 
 @nb.njit(cache=True, nogil=True)
-def _energy_kernel(x, ei, ej, rest, ea, cable, loads):  # pragma: no cover - compiled
+def _state_kernel(x, ei, ej, rest, ea, cable, loads):  # pragma: no cover - compiled
+    """Residual, potential energy and largest |member force| at ``x``."""
+    r = loads.copy()
     energy = 0.0
+    tmax = 0.0
     for a in range(x.shape[0]):
         for c in range(3):
             energy -= loads[a, c] * x[a, c]
@@ -154,27 +172,79 @@ def _energy_kernel(x, ei, ej, rest, ea, cable, loads):  # pragma: no cover - com
         d0 = x[j, 0] - x[i, 0]
         d1 = x[j, 1] - x[i, 1]
         d2 = x[j, 2] - x[i, 2]
-        ext = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - rest[k]
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        ext = length - rest[k]
         if cable[k] and ext < 0.0:
             continue
-        energy += 0.5 * ea[k] / rest[k] * ext * ext
-    return energy
+        kax = ea[k] / rest[k]
+        t = kax * ext
+        energy += 0.5 * kax * ext * ext
+        if abs(t) > tmax:
+            tmax = abs(t)
+        if length > 0.0:
+            q = t / length
+            r[i, 0] += q * d0
+            r[i, 1] += q * d1
+            r[i, 2] += q * d2
+            r[j, 0] -= q * d0
+            r[j, 1] -= q * d1
+            r[j, 2] -= q * d2
+    return r, energy, tmax
+
+
+class Assembler:
+    """Tangent stiffness over one set of active dofs: the sparsity structure is worked out once,
+    each call only fills the numbers (upper triangle, CSC, for the LDL^T solver)."""
+
+    def __init__(self, net: Network, dof: np.ndarray) -> None:
+        self.net = net
+        self.dof = dof
+        self.key = dof.tobytes()
+        n = int(dof.max(initial=-1)) + 1
+        self.n = n
+        _, _, rows, cols, _ = self._kernel(net.nodes)
+        self._upper = rows <= cols
+        keys = cols[self._upper] * max(n, 1) + rows[self._upper]
+        uniq, self._pos = np.unique(keys, return_inverse=True)
+        self._indices = (uniq % max(n, 1)).astype(np.int32)
+        self._indptr = np.searchsorted(uniq // max(n, 1), np.arange(n + 1)).astype(np.int32)
+        self._nnz = len(uniq)
+        self.diag_pos = self._indptr[1:] - 1  # the diagonal closes each column of an upper CSC
+
+    def _kernel(self, x: FloatNx3):  # type: ignore[no-untyped-def]
+        net = self.net
+        return _assemble_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable,
+                                net.loads, self.dof)
+
+    def upper(self, x: FloatNx3) -> tuple[FloatNx3, float, FloatArray]:
+        """Residual, energy and the upper-triangle CSC data at ``x``."""
+        r, energy, _, _, vals = self._kernel(x)
+        data = np.bincount(self._pos, weights=vals[self._upper], minlength=self._nnz).astype(np.float64)
+        return r, float(energy), data
+
+    def matrix(self, data: FloatArray) -> sp.csc_matrix:
+        return sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+    def full(self, data: FloatArray) -> sp.csc_matrix:
+        u = self.matrix(data)
+        return (u + u.T - sp.diags(data[self.diag_pos])).tocsc()
 
 
 def assemble(net: Network, x: FloatNx3, dof: np.ndarray) -> tuple[FloatNx3, float, sp.csc_matrix]:
-    """Residual (N), potential energy (J) and tangent stiffness over the dofs ``dof >= 0``."""
-    r, energy, rows, cols, vals = _assemble_kernel(
-        x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable, net.loads, dof
-    )
-    size = int(dof.max(initial=-1)) + 1
-    k = sp.csc_matrix((vals, (rows, cols)), shape=(size, size))
-    return r, float(energy), k
+    """Residual (N), potential energy (J) and the full tangent stiffness over the dofs ``dof >= 0``."""
+    asm = Assembler(net, dof)
+    r, energy, data = asm.upper(x)
+    return r, energy, asm.full(data)
 
 
-def _energy(net: Network, x: FloatNx3) -> float:
-    return float(
-        _energy_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable, net.loads)
-    )
+def _state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, float]:
+    """(absolute residual N, relative residual, residual array, energy J) at ``x``, compiled."""
+    r, energy, tmax = _state_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable,
+                                    net.loads)
+    act = active_mask(net, x, r)
+    res = float(np.max(np.abs(r[act]), initial=0.0))
+    scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())
+    return res, res / scale, r, float(energy)
 
 
 def zero_energy_modes(k: sp.spmatrix, modes: FloatArray | None, tol: float = 1e-9) -> FloatArray | None:
@@ -192,6 +262,29 @@ def zero_energy_modes(k: sp.spmatrix, modes: FloatArray | None, tol: float = 1e-
     scale = float(np.max(np.abs(k.diagonal()), initial=0.0)) or 1.0
     keep = np.abs(lam) <= tol * scale
     return (q @ vec[:, keep]) if keep.any() else None
+
+
+class SymmetricSolver:
+    """Sparse LDL^T (qdldl) that reuses its symbolic factorization while the pattern holds;
+    SuperLU when LDL^T without pivoting breaks down."""
+
+    def __init__(self) -> None:
+        self._key: bytes | None = None
+        self._ldl: Any = None
+
+    def solve(self, upper: sp.csc_matrix, rhs: FloatArray, key: bytes, asm: Assembler) -> FloatArray | None:
+        """Solve with the upper-triangle matrix ``upper`` (pattern identified by ``key``)."""
+        try:
+            if self._ldl is not None and key == self._key:
+                self._ldl.update(upper, upper=True)
+            else:
+                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
+            sol = self._ldl.solve(rhs)
+            if np.all(np.isfinite(sol)):
+                return np.asarray(sol)
+        except Exception:  # noqa: BLE001 - zero pivot: fall back to pivoting LU
+            self._ldl = None
+        return _solve(asm.full(upper.data), rhs, None)
 
 
 def _solve(k: sp.csc_matrix, rhs: FloatArray, border: FloatArray | None) -> FloatArray | None:
@@ -229,9 +322,10 @@ def newton_polish(
     Newton's region of fast convergence; relaxation is cheaper there).
     """
     x = x.copy()
+    linear = SymmetricSolver()
+    asm: Assembler | None = None
     cap = STEP_CAP * float(np.median(net.rest_length))
-    res, rel, r, _ = residual_norms(net, x)
-    energy = _energy(net, x)
+    res, rel, r, energy = _state(net, x)
     damped = 0
     for it in range(max_iter + 1):
         if rel <= tol_rel:
@@ -241,17 +335,26 @@ def newton_polish(
         act = active_mask(net, x, r).reshape(-1)
         dof = np.full(act.size, -1, dtype=np.int64)
         dof[act] = np.arange(int(act.sum()))
-        _, _, k = assemble(net, x, dof)
+        if asm is None or asm.key != dof.tobytes():
+            asm = Assembler(net, dof)
+        _, _, data = asm.upper(x)
         rhs = r.reshape(-1)[act]
         border = None
         if rigid_free:
-            border = zero_energy_modes(k, unconstrained_modes(net, x)[act])
-        diag = np.abs(k.diagonal())
+            border = zero_energy_modes(asm.full(data), unconstrained_modes(net, x)[act])
+        d0 = data[asm.diag_pos]
+        diag = np.abs(d0)
         diag = np.where(diag > 0.0, diag, max(float(diag.max(initial=0.0)), 1.0))
         accepted = False
         while not accepted:
-            kk = k if mu == 0.0 else k + sp.diags(mu * diag, format="csc")
-            step = _solve(kk, rhs, border)
+            damped_data = data
+            if mu > 0.0:
+                damped_data = data.copy()
+                damped_data[asm.diag_pos] = d0 + mu * diag
+            if border is not None:
+                step = _solve(asm.full(damped_data), rhs, border)
+            else:
+                step = linear.solve(asm.matrix(damped_data), rhs, asm.key, asm)
             if step is not None and float(step @ rhs) > 0.0:
                 longest = float(np.max(np.abs(step)))
                 if longest > cap:
@@ -262,8 +365,7 @@ def newton_polish(
                 if net.ground:
                     below = net.free[:, 2] & (trial[:, 2] < 0.0)
                     trial[below, 2] = 0.0
-                t_res, t_rel, t_r, _ = residual_norms(net, trial)
-                t_energy = _energy(net, trial)
+                t_res, t_rel, t_r, t_energy = _state(net, trial)
                 if np.isfinite(t_energy) and (t_energy < energy or t_res < 0.5 * res or t_rel <= tol_rel):
                     accepted = True
                     x, res, rel, r, energy = trial, t_res, t_rel, t_r, t_energy

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -71,6 +72,10 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False) -> Stability:
         return Stability(np.inf, 0.0, True)
     scale = float(np.max(np.abs(k.diagonal()), initial=0.0)) or 1.0
     modes = zero_energy_modes(k, None if free_modes is None else free_modes[act])
+    if modes is None:
+        lam = _ldl_min_eigenvalue(k)
+        if lam is not None:
+            return Stability(lam, scale, lam > ROUNDOFF * scale)
     if n <= DENSE_LIMIT:
         dense = k.toarray()
         if modes is not None:
@@ -81,6 +86,37 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False) -> Stability:
     return Stability(lam, scale, lam > ROUNDOFF * scale)
 
 
+def _start(n: int) -> FloatArray:
+    """A fixed Lanczos start vector: the same input gives the same digits."""
+    return np.random.default_rng(0).standard_normal(n)
+
+
+def _ldl_min_eigenvalue(k: sp.csc_matrix) -> float | None:
+    """Smallest eigenvalue when an LDL^T factorization shows k positive definite, else None.
+
+    By Sylvester's law of inertia the signs of D count the signs of the eigenvalues; when all
+    are positive the smallest eigenvalue is the one nearest zero, which shift-invert Lanczos
+    finds in a few solves with the same factorization.
+    """
+    try:
+        ldl = qdldl.Solver(k)
+        d = ldl.factors()[1]
+    except Exception:  # noqa: BLE001 - a zero pivot: no verdict from this route
+        return None
+    if not np.all(d > 0.0):
+        return None
+    n = k.shape[0]
+    if n == 1:
+        return float(k.toarray()[0, 0])
+    op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
+    try:
+        vals = spla.eigsh(k, k=1, sigma=0.0, which="LM", OPinv=op, tol=1e-12, maxiter=10 * n,
+                          v0=_start(n))[0]
+    except spla.ArpackNoConvergence:
+        return None
+    return float(vals[0])
+
+
 def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: float, n: int) -> float:
     if modes is not None:
         shift = 2.0 * scale
@@ -89,18 +125,18 @@ def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: fl
             return k @ v + shift * (modes @ (modes.T @ v))
 
         op = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
-        return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n)[0][0])
+        return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
     # shift-invert at a small negative shift finds the eigenvalue nearest zero;
     # a positive-definite check (symmetric LU pivots) tells whether that is the smallest
     sigma = -1e-9 * scale
     try:
-        near = float(np.min(spla.eigsh(k, k=1, sigma=sigma, which="LM", tol=1e-10)[0]))
+        near = float(np.min(spla.eigsh(k, k=1, sigma=sigma, which="LM", tol=1e-10, v0=_start(n))[0]))
     except (RuntimeError, spla.ArpackNoConvergence):
         near = np.nan
     if np.isfinite(near) and near > 0.0 and _positive_pivots(k):
         return near
     try:
-        return float(spla.eigsh(k, k=1, which="SA", tol=1e-8, maxiter=20 * n)[0][0])
+        return float(spla.eigsh(k, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
     except spla.ArpackNoConvergence as exc:
         vals = exc.eigenvalues
         return float(np.min(vals)) if len(vals) else (near if np.isfinite(near) else -0.0)
