@@ -5,14 +5,13 @@
 For each network size and tolerance it reports time, the achieved relative residual (one shared
 definition, measured on every solver's output) and the geometric error against a reference
 solved by knitshell to 1e-13. Writes benchmarks/results/formfind.json and formfind.png.
-Networks are the pavilion-like petal shells of benchmarks/networks.py with the ground contact
-off, since none of the peers has one.
+Networks (benchmarks/networks.py): the pavilion-2019 preset's shell (180 nodes), a refinement with
+about 10x the nodes, and a synthetic 100x petal shell; ground contact off, since no peer has one.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import platform
 import statistics
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.networks import petal_shell
+from benchmarks.networks import pavilion_network
 from benchmarks.peers import PEERS
 from core.newton import residual_norms
 from core.solve import SOLVER_VERSION, SolverOptions, solve
@@ -44,8 +43,8 @@ PLAN = {
 def cold_start_seconds() -> float:
     code = (
         "import time; t = time.perf_counter();"
-        "from benchmarks.networks import petal_shell; from core.solve import solve, SolverOptions;"
-        "net, lift = petal_shell(1); solve(net, options=SolverOptions(perturbation=lift));"
+        "from benchmarks.networks import pavilion_network; from core.solve import solve, SolverOptions;"
+        "net, lift, _ = pavilion_network(1); solve(net, options=SolverOptions(perturbation=lift));"
         "print(time.perf_counter() - t)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -59,16 +58,15 @@ def main() -> None:
                              "network, 10 and 100 are 10x and 100x larger")
     args = parser.parse_args()
     scales = [int(s) for s in args.sizes.split(",")]
-    solve(*petal_shell(1)[:1], options=SolverOptions())  # warm the compiled kernels
+    solve(pavilion_network(1)[0], options=SolverOptions())  # warm the compiled kernels
     rows = []
     for scale in scales:
-        net, lift = petal_shell(scale)
-        net = dataclasses.replace(net, ground=False)
+        net, lift, label = pavilion_network(scale)
         t0 = time.perf_counter()
         ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=60,
                                                max_iterations=10**9, compute_stability=False))
         ref_s = time.perf_counter() - t0
-        print(f"\n== {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "
+        print(f"\n== {label}: {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "
               f"rel {ref.residual_rel:.1e} in {ref_s:.2f} s")
         for name, (peer_scales, budget) in PLAN.items():
             if scale not in peer_scales:

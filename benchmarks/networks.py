@@ -67,3 +67,33 @@ def petal_shell(scale: int = 1, *, n_petals: int = 3, stretch: float = 1.8,
     lift = np.zeros_like(nodes)
     lift[:, 2] = 0.3 * np.clip(1.0 - (rad / r1) ** 2, 0.0, None) * r1
     return net, lift
+
+
+def pavilion_network(scale: int = 1) -> tuple[Network, np.ndarray, str]:
+    """The pavilion-2019 preset's shell network (scale 1: 180 nodes), its refinement with about
+    ten times the strut units (scale 10), and for scale 100 the synthetic petal shell above
+    (the design model caps rows and columns below 100x). Ground contact off: no peer has one."""
+    import dataclasses
+
+    from core.cable_net import cable_net
+    from core.design import Design
+    from core.pattern import strut_pattern
+    from core.presets import PRESETS
+    from core.shell import shell_network
+
+    if scale == 100:
+        net, lift = petal_shell(100)
+        return dataclasses.replace(net, ground=False), lift, "synthetic petal shell x100"
+    base = dict(PRESETS["pavilion-2019"])
+    label = "pavilion-2019"
+    if scale == 10:
+        rows, cols = 16, 9
+        base.update(rows=rows, columns=cols, row_spacing=base["row_spacing"] * 5 / rows,
+                    column_spacing=base["column_spacing"] * 3 / cols,
+                    course_strut_length=base["course_strut_length"] * 3 / cols,
+                    wale_strut_lengths=tuple(w * 5 / rows for w in base["wale_strut_lengths"]))
+        label = "pavilion-2019 refined 16x9 units a petal"
+    design = Design(**base)
+    pattern = strut_pattern(design)
+    model = shell_network(pattern, cable_net(pattern, design), design)
+    return dataclasses.replace(model.network, ground=False), model.perturbation, label

@@ -75,6 +75,9 @@ class Design(_Strict):
     # supports -----------------------------------------------------------------------------
     feet: Literal["outer_row"] = Field(default="outer_row",
                                        description="which strut ends stand on the ground")
+    footprint_radius: float | None = Field(
+        default=None, gt=0.0, le=50.0,
+        description="radius the feet stand on, m; when set it replaces footprint_contraction")
     footprint_contraction: float = Field(
         default=0.55, gt=0.05, le=1.0, description="foot radius on the ground over its flat radius")
     upward_bias: float = Field(

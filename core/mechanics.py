@@ -68,6 +68,11 @@ def unconstrained_modes(net: Network, x: FloatNx3 | None = None) -> FloatArray:
     rotation about z) count: the ground itself resists the others.
     """
     x = net.nodes if x is None else x
+    pinned = np.flatnonzero(net.fixed.all(axis=1))
+    if len(pinned) >= 3:
+        p = x[pinned] - x[pinned[0]]
+        if np.linalg.matrix_rank(p, tol=1e-9 * max(float(np.abs(p).max()), 1e-300)) >= 2:
+            return np.zeros((3 * net.n_nodes, 0))  # three non-collinear pins hold every rigid motion
     modes = rigid_body_modes(x)
     if net.ground:
         c = x - x.mean(axis=0)

@@ -73,10 +73,11 @@ def _relax_kernel(
             if at > tmax:
                 tmax = at
             if length > 0.0:
-                q = t / length
-                ux = abs(dx) / length
-                uy = abs(dy) / length
-                uz = abs(dz) / length
+                inv = 1.0 / length  # one division; the rest are products
+                q = t * inv
+                ux = abs(dx) * inv
+                uy = abs(dy) * inv
+                uz = abs(dz) * inv
             else:
                 q = 0.0
                 ux = uy = uz = 1.0

@@ -2,7 +2,8 @@
 
 Struts get their physical length as rest length (they push the flat membrane open: the drawn
 pocket distance is length / stretch); cables keep their flat lengths; the feet are pinned on the
-ground at their flat positions times ``footprint_contraction``; the ground is a one-sided
+ground at their flat positions times ``footprint_contraction`` (or on the circle of
+``footprint_radius``); the ground is a one-sided
 contact; the start is the flat pattern lifted by a dome-shaped ``upward_bias``.
 """
 
@@ -16,7 +17,7 @@ from core.cable_net import CableNet
 from core.design import Design
 from core.network import Network, build_network
 from core.pattern import StrutPattern
-from core.types import FloatNx3
+from core.types import GRAVITY, FloatNx3
 
 __all__ = ["ShellModel", "shell_network"]
 
@@ -34,7 +35,11 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
     nodes = np.c_[pattern.ends, np.zeros(n_ends)]
     fixed = np.zeros((n_ends, 3), dtype=bool)
     fixed[pattern.feet] = True
-    nodes[pattern.feet, :2] *= design.footprint_contraction
+    if design.footprint_radius is not None:
+        flat = np.linalg.norm(nodes[pattern.feet, :2], axis=1)
+        nodes[pattern.feet, :2] *= (design.footprint_radius / flat)[:, None]
+    else:
+        nodes[pattern.feet, :2] *= design.footprint_contraction
     s = pattern.n_struts
     struts = np.c_[np.arange(0, n_ends, 2), np.arange(1, n_ends, 2)]
     edges = np.vstack([struts, net.edges])
@@ -54,7 +59,7 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
                             fixed=fixed, member_mass=mass, ground=True)
     if design.self_weight:
         loads = network.loads.copy()
-        loads[:, 2] -= 9.80665 * mass_nodes
+        loads[:, 2] -= GRAVITY * mass_nodes
         network = Network(nodes=network.nodes, edges=network.edges, is_cable=network.is_cable,
                           rest_length=network.rest_length, ea=network.ea, fixed=network.fixed,
                           loads=loads, ground=True)

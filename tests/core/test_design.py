@@ -212,3 +212,27 @@ def test_every_design_gets_a_full_score_card_or_reasons(design: Design) -> None:
         assert not ev.reasons and m["converged"] and m["stable"] and m["fabricable"]
     else:
         assert ev.reasons
+
+
+def test_feet_stand_on_the_footprint_radius() -> None:
+    ev = evaluate(Design(**{**PRESETS["pavilion-2019"], "footprint_radius": 2.1}), compute="form")
+    feet = ev.model.network.nodes[ev.pattern.feet]
+    np.testing.assert_allclose(np.linalg.norm(feet[:, :2], axis=1), 2.1, rtol=1e-12)
+    assert ev.metrics["footprint_diameter"] == pytest.approx(4.2, rel=1e-12)
+
+
+def test_self_weight_loads_add_up_to_the_weight() -> None:
+    """Struts: length x mass per length; membrane: flat area of its triangles x mass per area."""
+    d = Design(**{**PRESETS["pavilion-2019"], "self_weight": True})
+    ev = evaluate(d)
+    p, net = ev.pattern, ev.cable_net
+    xy = p.ends
+    a, b, c = xy[net.triangles[:, 0]], xy[net.triangles[:, 1]], xy[net.triangles[:, 2]]
+    u, v = b - a, c - a
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]).sum()
+    mass = d.strut_mass_per_length * p.physical_length.sum() + d.membrane_mass_per_area * area
+    assert ev.model.network.loads[:, 2].sum() == pytest.approx(-9.80665 * mass, rel=1e-12)
+    assert np.all(ev.model.network.loads[:, :2] == 0.0)
+    assert ev.metrics["converged"], ev.reasons
+    weightless = evaluate(preset("pavilion-2019"))
+    assert ev.metrics["apex_height"] < weightless.metrics["apex_height"]
