@@ -114,3 +114,19 @@ def test_initial_velocity_is_an_explicit_option() -> None:
     assert down.nodes[1, 2] == pytest.approx(-expected, rel=1e-9)
     lifted = solve(net, options=SolverOptions(perturbation=[0, 0, 0.01]))
     assert lifted.nodes[1, 2] == pytest.approx(expected, rel=1e-9)
+
+
+def test_newton_falls_back_to_pivoting_lu_when_ldl_breaks_down(monkeypatch) -> None:
+    import core.newton as newton_module
+
+    class Broken:
+        def __init__(self, *args, **kwargs):
+            raise ValueError("zero pivot")
+
+    monkeypatch.setattr(newton_module.qdldl, "Solver", Broken)
+    ref = prism(4)
+    net = build_network(nodes=ref["nodes"] * 1.02, edges=ref["edges"], is_cable=ref["is_cable"],
+                        rest_length=ref["rest_length"], ea=ref["ea"])
+    res = solve(net, options=SolverOptions(compute_stability=False))
+    assert res.converged and res.newton_iterations > 0
+    np.testing.assert_allclose(res.forces, ref["force"], rtol=1e-7)
