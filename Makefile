@@ -17,7 +17,7 @@ $(VENV)/.bench: $(STAMP)
 	touch $(VENV)/.bench
 
 run: $(STAMP)
-	$(VENV)/bin/knitshell formfind examples/prism.json
+	$(VENV)/bin/knitshell run
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks

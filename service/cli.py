@@ -184,6 +184,123 @@ def _print_summary(payload: dict) -> None:
     out.print(table)
 
 
+
+
+db_app = typer.Typer(help="Database migrations.", no_args_is_help=True)
+apikey_app = typer.Typer(help="API keys.", no_args_is_help=True)
+app.add_typer(db_app, name="db")
+app.add_typer(apikey_app, name="apikey")
+
+
+@db_app.command("upgrade")
+def db_upgrade(revision: Annotated[str, typer.Argument()] = "head") -> None:
+    """Apply migrations to KNITSHELL_DATABASE_URL."""
+    from service.migrate import upgrade
+    from service.settings import get_settings
+
+    upgrade(get_settings().database_url, revision)
+    out.print(f"database at {revision}")
+
+
+@db_app.command("downgrade")
+def db_downgrade(revision: Annotated[str, typer.Argument()]) -> None:
+    """Revert migrations down to REVISION (``base`` for an empty database)."""
+    from service.migrate import downgrade
+    from service.settings import get_settings
+
+    downgrade(get_settings().database_url, revision)
+    out.print(f"database at {revision}")
+
+
+@apikey_app.command("create")
+def apikey_create(name: Annotated[str, typer.Argument()]) -> None:
+    """Create an API key; it is printed once and stored hashed."""
+    from sqlalchemy.orm import Session
+
+    from service.auth import create_key
+    from service.db import make_engine
+    from service.settings import get_settings
+
+    engine = make_engine(get_settings().database_url)
+    with Session(engine) as session:
+        token = create_key(session, name)
+        session.commit()
+    sys.stdout.write(token + "\n")
+
+
+@app.command()
+def serve(host: str = "127.0.0.1", port: int = 8000) -> None:
+    """Run the HTTP API (uvicorn)."""
+    import uvicorn
+
+    from service.api.main import create_app
+
+    uvicorn.run(create_app(), host=host, port=port, log_level="info")
+
+
+@app.command()
+def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
+           max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:
+    """Run worker processes against KNITSHELL_DATABASE_URL."""
+    from service.settings import get_settings
+    from workers.loop import run_worker, run_workers
+
+    if processes == 1:
+        run_worker(get_settings(), max_idle_seconds=max_idle)
+    else:
+        run_workers(get_settings(), processes)
+
+
+@app.command()
+def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int = 300) -> None:
+    """The main job: migrate, start the API and workers, queue a demo sweep on first start."""
+    import signal
+    import subprocess
+    import time
+
+    from sqlalchemy import func, select
+    from sqlalchemy.orm import Session
+
+    from service import catalog
+    from service.auth import create_key
+    from service.db import make_engine
+    from service.migrate import upgrade
+    from service.models import Sweep
+    from service.settings import get_settings
+
+    settings = get_settings()
+    upgrade(settings.database_url)
+    engine = make_engine(settings.database_url)
+    with Session(engine) as session:
+        key = create_key(session, "make-run")
+        if demo and not session.scalar(select(func.count()).select_from(Sweep)):
+            base = catalog.design_from_request(None, "pavilion-2019", None)
+            vary = {"wale_stretch": [1.8, 2.2], "footprint_contraction": [0.5, 0.7]}
+            sweep = catalog.submit_sweep(session, base, vary, "sobol", demo, 1, settings.max_sweep_points)
+            out.print(f"queued demo sweep {sweep.id} ({sweep.n} designs around pavilion-2019)")
+        session.commit()
+    exe = [sys.executable, "-m", "service.cli"]
+    procs = [subprocess.Popen([*exe, "serve", "--host", host, "--port", str(port)]),
+             subprocess.Popen([*exe, "worker", "--processes", str(workers)])]
+    out.print(f"API http://{host}:{port}/docs  catalog http://{host}:{port}/api/v1/shells  "
+              f"health http://{host}:{port}/health\nAPI key (shown once): {key}\nCtrl-C stops everything.")
+    stopping = False
+
+    def stop(*_: object) -> None:
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    while not stopping and all(p.poll() is None for p in procs):
+        time.sleep(0.5)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in procs:
+        p.wait(timeout=60)
+
+
 def main() -> None:  # pragma: no cover
     app()
 

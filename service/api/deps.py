@@ -1,0 +1,41 @@
+"""Shared dependencies: the database session and the API-key checks."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Header, HTTPException, Request
+from sqlalchemy.orm import Session
+
+from service.auth import check_key
+from service.settings import Settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    with request.app.state.sessions() as session:
+        yield session
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+def require_key(session: SessionDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
+    if not check_key(session, x_api_key):
+        raise HTTPException(status_code=401, detail="a valid X-API-Key header is needed for writes")
+
+
+def reader(session: SessionDep, settings: SettingsDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
+    if settings.reads_need_key and not check_key(session, x_api_key):
+        raise HTTPException(status_code=401, detail="reads are closed: a valid X-API-Key header is needed")
+
+
+WriteKey = Depends(require_key)
+ReadKey = Depends(reader)

@@ -1,0 +1,80 @@
+"""Jobs and sweeps: queue work (202 + Location), report status and progress."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, HTTPException, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from service import catalog
+from service.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey
+
+router = APIRouter(prefix="/api/v1", tags=["jobs"])
+
+LOCATION = {"Location": {"description": "the status resource", "schema": {"type": "string"}}}
+ERRORS: dict[int | str, dict[str, Any]] = {401: {"description": "API key missing or wrong"},
+                                           422: {"description": "invalid input, with the field and its limit"}}
+
+
+class JobIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    design: dict[str, Any] | None = None
+    preset: str | None = None
+    overrides: dict[str, Any] | None = None
+
+
+class SweepIn(JobIn):
+    vary: dict[str, list[float]] = Field(description="parameter name -> [low, high]")
+    method: Literal["grid", "random", "lhs", "sobol"] = "sobol"
+    n: int = Field(default=100, ge=1, le=1_000_000)
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)
+
+
+def _unprocessable(exc: catalog.CatalogError) -> HTTPException:
+    return HTTPException(status_code=422, detail=[{"loc": ["body", *loc.split(".")], "msg": msg, "type": "value_error"}
+                                                  for loc, msg in exc.errors])
+
+
+@router.post("/jobs", status_code=202, dependencies=[WriteKey],
+             responses={202: {"headers": LOCATION}, **ERRORS})
+def create_job(body: JobIn, session: SessionDep, response: Response) -> dict[str, Any]:
+    try:
+        design = catalog.design_from_request(body.design, body.preset, body.overrides)
+    except catalog.CatalogError as exc:
+        raise _unprocessable(exc) from None
+    job = catalog.submit_design(session, design)
+    session.commit()
+    response.headers["Location"] = f"/api/v1/jobs/{job.id}"
+    return catalog.job_status(session, job.id) or {}
+
+
+@router.get("/jobs/{job_id}", dependencies=[ReadKey], responses={404: {"description": "unknown job"}})
+def read_job(job_id: int, session: SessionDep) -> dict[str, Any]:
+    status = catalog.job_status(session, job_id)
+    if status is None:
+        raise HTTPException(status_code=404, detail=f"no job {job_id}")
+    return status
+
+
+@router.post("/sweeps", status_code=202, dependencies=[WriteKey],
+             responses={202: {"headers": LOCATION}, **ERRORS})
+def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, response: Response) -> dict[str, Any]:
+    try:
+        base = catalog.design_from_request(body.design, body.preset, body.overrides)
+        sweep = catalog.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
+                                     settings.max_sweep_points)
+    except catalog.CatalogError as exc:
+        session.rollback()
+        raise _unprocessable(exc) from None
+    session.commit()
+    response.headers["Location"] = f"/api/v1/sweeps/{sweep.id}"
+    return catalog.sweep_progress(session, sweep.id) or {}
+
+
+@router.get("/sweeps/{sweep_id}", dependencies=[ReadKey], responses={404: {"description": "unknown sweep"}})
+def read_sweep(sweep_id: int, session: SessionDep) -> dict[str, Any]:
+    progress = catalog.sweep_progress(session, sweep_id)
+    if progress is None:
+        raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")
+    return progress

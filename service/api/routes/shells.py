@@ -1,0 +1,49 @@
+"""The catalog of form-found shells: filter, sort, page; one shell in full; service health."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Request
+from sqlalchemy import text
+
+from service import catalog
+from service.api.deps import ReadKey, SessionDep
+
+router = APIRouter(tags=["shells"])
+
+
+@router.get("/api/v1/shells", dependencies=[ReadKey],
+            responses={422: {"description": "unknown filter, sort or cursor"}})
+def list_shells(
+    request: Request,
+    session: SessionDep,
+    sort: str = "id",
+    order: Literal["asc", "desc"] = "asc",
+    limit: int = Query(default=50, ge=1, le=1000),
+    cursor: str | None = None,
+    fields: str | None = Query(default=None, description="comma-separated metric names (and params)"),
+) -> dict[str, Any]:
+    """Filters: ``min_<metric>``/``max_<metric>`` on numeric metrics, ``<flag>=true|false`` on flags."""
+    reserved = {"sort", "order", "limit", "cursor", "fields"}
+    filters = {k: v for k, v in request.query_params.items() if k not in reserved}
+    try:
+        return catalog.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
+                                   fields=[f for f in fields.split(",") if f] if fields else None)
+    except catalog.CatalogError as exc:
+        raise HTTPException(status_code=422, detail=[{"loc": ["query", loc], "msg": msg, "type": "value_error"}
+                                                     for loc, msg in exc.errors]) from None
+
+
+@router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
+def read_shell(shell_id: int, session: SessionDep) -> dict[str, Any]:
+    shell = catalog.get_shell(session, shell_id)
+    if shell is None:
+        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    return shell
+
+
+@router.get("/health")
+def health(session: SessionDep) -> dict[str, Any]:
+    session.execute(text("SELECT 1"))
+    return catalog.health(session)

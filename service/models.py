@@ -1,0 +1,143 @@
+"""The catalog schema (SQLAlchemy 2). Every change here is an Alembic migration too."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+__all__ = ["Base", "Design", "Job", "Result", "Sweep", "Campaign", "ApiKey", "METRIC_COLUMNS", "JobStatus"]
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobStatus:
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+class Design(Base):
+    __tablename__ = "designs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    hash: Mapped[str] = mapped_column(String(64), unique=True)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Sweep(Base):
+    __tablename__ = "sweeps"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    n: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Campaign(Base):
+    __tablename__ = "campaigns"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(16), default="queued")
+    state: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    sweep_id: Mapped[int | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True)
+    campaign_id: Mapped[int | None] = mapped_column(ForeignKey("campaigns.id"), nullable=True)
+    status: Mapped[str] = mapped_column(String(16), default=JobStatus.QUEUED)
+    priority: Mapped[int] = mapped_column(Integer, default=0)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    lease_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    lease_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    __table_args__ = (
+        Index("ix_jobs_claim", "status", "priority", "id"),
+        Index("ix_jobs_sweep", "sweep_id", "status"),
+    )
+
+
+METRIC_COLUMNS: dict[str, type] = {
+    "feasible": bool, "converged": bool, "stable": bool, "above_ground": bool, "fabricable": bool,
+    "residual_rel": float, "solve_ms": float, "apex_height": float, "footprint_diameter": float,
+    "min_opening_height": float, "curvature_wale": float, "curvature_course": float,
+    "min_stiffness_eigenvalue": float, "max_strut_compression": float, "max_cable_tension": float,
+    "membrane_area": float, "petal_width": float, "n_struts": int, "n_feet": int,
+    "max_pockets_per_course": int, "pocket_intersections": int, "n_knit_sections": int,
+}
+"""Metrics stored as columns (filterable, sortable); all of them are in ``metrics`` too."""
+
+
+class Result(Base):
+    __tablename__ = "results"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    solver_version: Mapped[str] = mapped_column(String(32))
+    status: Mapped[str] = mapped_column(String(32))
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
+    form: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    feasible: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    converged: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    stable: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    above_ground: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    fabricable: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    residual_rel: Mapped[float | None] = mapped_column(Float, nullable=True)
+    solve_ms: Mapped[float | None] = mapped_column(Float, nullable=True)
+    apex_height: Mapped[float | None] = mapped_column(Float, nullable=True)
+    footprint_diameter: Mapped[float | None] = mapped_column(Float, nullable=True)
+    min_opening_height: Mapped[float | None] = mapped_column(Float, nullable=True)
+    curvature_wale: Mapped[float | None] = mapped_column(Float, nullable=True)
+    curvature_course: Mapped[float | None] = mapped_column(Float, nullable=True)
+    min_stiffness_eigenvalue: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_strut_compression: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_cable_tension: Mapped[float | None] = mapped_column(Float, nullable=True)
+    membrane_area: Mapped[float | None] = mapped_column(Float, nullable=True)
+    petal_width: Mapped[float | None] = mapped_column(Float, nullable=True)
+    n_struts: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    n_feet: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    max_pockets_per_course: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    pocket_intersections: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    n_knit_sections: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    __table_args__ = (
+        UniqueConstraint("design_id", "solver_version", name="uq_results_design_solver"),
+        Index("ix_results_feasible_apex", "feasible", "apex_height"),
+        Index("ix_results_opening", "min_opening_height"),
+        Index("ix_results_petal_width", "petal_width"),
+    )
+
+
+class ApiKey(Base):
+    __tablename__ = "api_keys"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100))
+    hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

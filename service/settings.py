@@ -1,0 +1,30 @@
+"""One settings object for the API, the workers and Alembic (environment or ``.env``)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "get_settings"]
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="KNITSHELL_", env_file=".env", extra="ignore")
+
+    database_url: str = Field(default="sqlite:///./data/knitshell.db",
+                              description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://...")
+    lease_seconds: float = Field(default=60.0, gt=0, description="a claimed job's lease, s")
+    heartbeat_seconds: float = Field(default=10.0, gt=0, description="lease renewal period, s")
+    poll_seconds: float = Field(default=0.5, gt=0, description="idle worker's wait between claims, s")
+    claim_batch: int = Field(default=4, ge=1, le=100, description="jobs claimed at once")
+    max_attempts: int = Field(default=3, ge=1, le=20, description="tries before a job is failed")
+    max_sweep_points: int = Field(default=10_000, ge=1, description="points one sweep request may queue")
+    max_body_bytes: int = Field(default=1_000_000, ge=1024, description="largest request body, bytes")
+    reads_need_key: bool = Field(default=False, description="close reads to holders of an API key")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

@@ -1,0 +1,86 @@
+"""API contract in-process (FastAPI TestClient on a real SQLite file): validation, auth, errors."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session
+
+from service.api.main import create_app
+from service.auth import create_key
+from service.settings import Settings
+
+
+@pytest.fixture
+def client(migrated: str):
+    app = create_app(Settings(database_url=migrated, max_sweep_points=50, max_body_bytes=4096))
+    with Session(app.state.engine) as s:
+        key = create_key(s, "t")
+        s.commit()
+    with TestClient(app) as c:
+        c.headers["X-API-Key"] = key
+        yield c
+    app.state.engine.dispose()
+
+
+def _fields(response) -> list[str]:
+    return [".".join(str(p) for p in e["loc"]) for e in response.json()["detail"]]
+
+
+def test_bad_design_is_422_naming_the_field(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"preset": "pavilion-2019", "overrides": {"wale_stretch": 0.2}})
+    assert r.status_code == 422 and any("wale_stretch" in f for f in _fields(r))
+    r = client.post("/api/v1/jobs", json={"preset": "nope"})
+    assert r.status_code == 422 and "pavilion-2019" in r.text
+    r = client.post("/api/v1/jobs", json={"design": {"n_petals": 0}})
+    assert r.status_code == 422 and any("n_petals" in f for f in _fields(r))
+    r = client.post("/api/v1/jobs", json={"design": {}, "preset": "pavilion-2019"})
+    assert r.status_code == 422
+
+
+def test_sweep_limits_and_names(client: TestClient) -> None:
+    base = {"preset": "study-1-10", "method": "sobol", "seed": 1}
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [1.8, 2.2]}, "n": 51})
+    assert r.status_code == 422 and "at most 50 points" in r.text
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"colour": [1, 2]}, "n": 4})
+    assert r.status_code == 422 and "vary.colour" in ".".join(_fields(r)) + r.text
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [0.1, 0.5]}, "n": 4})
+    assert r.status_code == 422 and "wale_stretch" in r.text
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [1.8, 2.2]}, "n": 4, "method": "magic"})
+    assert r.status_code == 422
+
+
+def test_sweep_is_reproducible_and_deduplicated(client: TestClient) -> None:
+    body = {"preset": "study-1-10", "vary": {"wale_stretch": [1.8, 2.2]}, "method": "lhs", "n": 5, "seed": 7}
+    a = client.post("/api/v1/sweeps", json=body)
+    b = client.post("/api/v1/sweeps", json=body)
+    assert a.status_code == b.status_code == 202
+    assert a.headers["Location"] != b.headers["Location"]
+    from sqlalchemy import func, select
+
+    from service.models import Design
+
+    with Session(client.app.state.engine) as s:
+        assert s.scalar(select(func.count()).select_from(Design)) == 5  # same seed, same five designs
+
+
+def test_writes_need_a_key_and_unknown_ids_are_404(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"preset": "study-1-10"}, headers={"X-API-Key": "wrong"})
+    assert r.status_code == 401
+    for path in ("/api/v1/jobs/999", "/api/v1/sweeps/999", "/api/v1/shells/999"):
+        assert client.get(path).status_code == 404
+    assert client.get("/api/v1/shells", params={"min_colour": 1}).status_code == 422
+    assert client.get("/api/v1/shells", params={"cursor": "garbage"}).status_code == 422
+    assert client.get("/api/v1/shells", params={"min_apex_height": "high"}).status_code == 422
+
+
+def test_body_size_limit(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"design": {"x": "y" * 5000}})
+    assert r.status_code == 413 and "limit" in r.text
+
+
+def test_openapi_documents_location_headers(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    post = spec["paths"]["/api/v1/sweeps"]["post"]
+    assert "Location" in post["responses"]["202"]["headers"]
+    assert "422" in post["responses"]
