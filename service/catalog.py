@@ -148,9 +148,17 @@ def _decode(cursor: str) -> list[Any]:
 
 def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
                 cursor: str | None, fields: list[str] | None) -> dict[str, Any]:
-    """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags."""
+    """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags,
+    ``sweep=ID`` for one sweep's shells."""
     errors = []
     conds = [Result.solver_version == SOLVER_VERSION]
+    filters = dict(filters)
+    sweep = filters.pop("sweep", None)
+    if sweep is not None:
+        try:
+            conds.append(Result.design_id.in_(select(Job.design_id).where(Job.sweep_id == int(sweep))))
+        except ValueError:
+            errors.append(("sweep", f"must be a sweep id, got {sweep!r}"))
     for key, value in filters.items():
         name = key[4:] if key[:4] in ("min_", "max_") else key
         if name not in METRIC_COLUMNS:

@@ -301,6 +301,83 @@ def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int =
         p.wait(timeout=60)
 
 
+@app.command()
+def sweep(
+    preset_name: Annotated[str, typer.Option("--preset", help="base design")] = "pavilion-2019",
+    vary: Annotated[list[str], typer.Option(help="NAME=LOW:HIGH, repeatable")] = [],  # noqa: B006
+    n: Annotated[int, typer.Option(min=1)] = 100,
+    method: Annotated[str, typer.Option(help="grid, random, lhs or sobol")] = "sobol",
+    seed: int = 1,
+    processes: Annotated[int, typer.Option(min=1, max=64, help="local worker processes")] = 2,
+    top: int = 10,
+) -> None:
+    """Queue a sweep, work it with local worker processes (progress bar), print the best feasible shells."""
+    import subprocess
+    import time
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from sqlalchemy.orm import Session
+
+    from service import catalog
+    from service.db import make_engine
+    from service.migrate import upgrade
+    from service.settings import get_settings
+
+    ranges: dict[str, list[float]] = {}
+    for item in vary:
+        try:
+            name, span = item.split("=", 1)
+            lo, hi = span.split(":", 1)
+            ranges[name.strip()] = [float(lo), float(hi)]
+        except ValueError:
+            _fail(f"--vary {item!r}: expected NAME=LOW:HIGH, e.g. wale_stretch=1.6:2.4")
+    if method not in ("grid", "random", "lhs", "sobol"):
+        _fail(f"--method {method!r}: one of grid, random, lhs, sobol")
+    settings = get_settings()
+    upgrade(settings.database_url)
+    engine = make_engine(settings.database_url)
+    with Session(engine) as session:
+        try:
+            base = catalog.design_from_request(None, preset_name, None)
+            sw = catalog.submit_sweep(session, base, ranges, method, n, seed, settings.max_sweep_points)
+        except catalog.CatalogError as exc:
+            _fail("invalid sweep\n  " + "\n  ".join(f"{loc}: {msg}" for loc, msg in exc.errors))
+        session.commit()
+        sweep_id, total = sw.id, sw.n
+    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", "2"])
+             for _ in range(processes)]
+    try:
+        with Progress(TextColumn("sweep {task.fields[id]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                      TextColumn("{task.fields[feasible]} feasible"), TimeRemainingColumn(), console=err) as bar:
+            task = bar.add_task("sweep", total=total, id=sweep_id, feasible=0)
+            while True:
+                with Session(engine) as session:
+                    p = catalog.sweep_progress(session, sweep_id) or {}
+                bar.update(task, completed=p["done"] + p["failed"], feasible=p["feasible"])
+                if p["done"] + p["failed"] >= total:
+                    break
+                if all(proc.poll() is not None for proc in procs):
+                    _fail("the workers stopped before the sweep finished")
+                time.sleep(0.5)
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in procs:
+            proc.wait(timeout=60)
+    with Session(engine) as session:
+        best = catalog.list_shells(session, filters={"sweep": sweep_id, "feasible": "true"}, sort="apex_height",
+                                   order="desc", limit=top, cursor=None, fields=None)["items"]
+    table = Table(title=f"sweep {sweep_id}: best feasible shells by apex height")
+    cols = ["id", "apex_height", "min_opening_height", "footprint_diameter", "petal_width", *ranges]
+    for c in cols:
+        table.add_column(c)
+    for item in best:
+        values = [item.get(c, item["params"].get(c)) for c in cols]
+        table.add_row(*[f"{v:.4g}" if isinstance(v, float) else str(v) for v in values])
+    out.print(table)
+
+
 def main() -> None:  # pragma: no cover
     app()
 

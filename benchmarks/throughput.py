@@ -1,0 +1,118 @@
+"""End-to-end throughput: designs per second through the API and worker processes.
+
+    python -m benchmarks.throughput [--n 300] [--workers 1,2,4]
+
+For SQLite (a temporary file) and PostgreSQL (a fresh database on 127.0.0.1:5432) and each worker
+count: start the API (uvicorn) and the workers, submit one Sobol sweep of pavilion-sized designs
+over HTTP, and time it from the first finished job to the last (steady state; process start-up
+and compiled-code loading are reported apart). Writes benchmarks/results/throughput.json and .png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import psycopg
+from sqlalchemy import create_engine, func, select
+from sqlalchemy.orm import Session
+
+from service.auth import create_key
+from service.migrate import upgrade
+from service.models import Job
+from tests.service.processes import env_for, start, start_api, stop
+
+OUT = Path(__file__).resolve().parent / "results"
+PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
+
+
+def _finish_times(url: str) -> list[float]:
+    engine = create_engine(url)
+    with Session(engine) as s:
+        times = [t.timestamp() for t in s.scalars(select(Job.finished_at).where(Job.finished_at.is_not(None)))]
+        assert s.scalar(select(func.count()).select_from(Job).where(Job.status != "done")) == 0
+    engine.dispose()
+    return sorted(times)
+
+
+def run_once(url: str, workers: int, n: int, log: Path) -> dict:
+    upgrade(url)
+    engine = create_engine(url)
+    with Session(engine) as s:
+        key = create_key(s, "bench")
+        s.commit()
+    engine.dispose()
+    env = env_for(url, KNITSHELL_CLAIM_BATCH="4", KNITSHELL_POLL_SECONDS="0.05")
+    api, base = start_api(env, log)
+    body = {"preset": "pavilion-2019", "vary": {"wale_stretch": [1.8, 2.2], "footprint_contraction": [0.5, 0.7]},
+            "method": "sobol", "n": n, "seed": 7}
+    t_submit = time.time()
+    r = httpx.post(base + "/api/v1/sweeps", json=body, headers={"X-API-Key": key}, timeout=120)
+    location = r.headers["Location"]
+    t_start = time.time()
+    procs = [start(["worker"], env, log) for _ in range(workers)]
+    while httpx.get(base + location, timeout=30).json()["done"] < n:
+        time.sleep(0.2)
+    for p in procs:
+        stop(p)
+    stop(api)
+    times = _finish_times(url)
+    steady = (n - 1) / max(times[-1] - times[0], 1e-9)
+    return {"workers": workers, "n": n, "designs_per_s": steady, "first_result_s": times[0] - t_start,
+            "total_s": times[-1] - t_start, "submit_s": t_start - t_submit}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--n", type=int, default=300)
+    parser.add_argument("--workers", default="1,2,4")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "bench.log"
+        for backend in ("sqlite", "postgresql"):
+            for w in [int(x) for x in args.workers.split(",")]:
+                if backend == "sqlite":
+                    url = f"sqlite:///{tmp}/bench-{w}.db"
+                else:
+                    name = f"knitshell_bench_{uuid.uuid4().hex[:8]}"
+                    with psycopg.connect(PG_ADMIN, autocommit=True) as c:
+                        c.execute(f'CREATE DATABASE "{name}"')
+                    url = f"postgresql+psycopg://postgres@127.0.0.1:5432/{name}"
+                try:
+                    row = {"backend": backend, **run_once(url, w, args.n, log)}
+                finally:
+                    if backend == "postgresql":
+                        with psycopg.connect(PG_ADMIN, autocommit=True) as c:
+                            c.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+                rows.append(row)
+                print(f"{backend:10s} {w} workers: {row['designs_per_s']:7.1f} designs/s steady, first result after "
+                      f"{row['first_result_s']:.1f} s, {row['n']} designs in {row['total_s']:.1f} s "
+                      f"(submit {row['submit_s']:.2f} s)")
+    OUT.mkdir(exist_ok=True)
+    (OUT / "throughput.json").write_text(json.dumps(rows, indent=1))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for backend in ("sqlite", "postgresql"):
+        pts = [r for r in rows if r["backend"] == backend]
+        ax.plot([r["workers"] for r in pts], [r["designs_per_s"] for r in pts], "o-", label=backend)
+    ax.set_xlabel("worker processes (2 cores)")
+    ax.set_ylabel("designs per second (steady)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(OUT / "throughput.png", dpi=110)
+    print(f"wrote {OUT / 'throughput.json'} and {OUT / 'throughput.png'}")
+
+
+if __name__ == "__main__":
+    main()
