@@ -21,7 +21,7 @@ from service.models import Design as DesignRow
 from workers.queue import enqueue
 
 __all__ = ["CatalogError", "submit_design", "submit_sweep", "job_status", "sweep_progress",
-           "list_shells", "get_shell", "health", "design_from_request"]
+           "list_shells", "get_shell", "health", "design_from_request", "pareto", "export_rows"]
 
 
 class CatalogError(ValueError):
@@ -217,6 +217,46 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
         last = rows[limit - 1][0]
         next_cursor = _encode([last.id if sort == "id" else getattr(last, sort), last.id])
     return {"items": items, "next_cursor": next_cursor}
+
+
+def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[str, Any]:
+    """Non-dominated shells for 2 or 3 ``metric:max|min`` objectives among the filtered catalog."""
+    from core.pareto import pareto_front
+
+    specs = [o.strip() for o in objectives.split(",") if o.strip()]
+    errors = []
+    parsed: list[tuple[str, bool]] = []
+    for spec in specs:
+        name, _, sense = spec.partition(":")
+        if name not in METRIC_COLUMNS or METRIC_COLUMNS[name] is bool:
+            errors.append(("objectives", f"{name!r} is not a numeric metric"))
+        elif sense not in ("", "max", "min"):
+            errors.append(("objectives", f"{spec!r}: the sense is max or min"))
+        else:
+            parsed.append((name, sense != "min"))
+    if not 2 <= len(specs) <= 3:
+        errors.append(("objectives", "give 2 or 3 objectives, e.g. apex_height:max,petal_width:min"))
+    if errors:
+        raise CatalogError(errors)
+    page = list_shells(session, filters=filters, sort="id", order="asc", limit=1_000_000, cursor=None,
+                       fields=[n for n, _ in parsed])
+    items = [i for i in page["items"] if all(i[n] is not None for n, _ in parsed)]
+    import numpy as np
+
+    values = np.array([[i[n] for n, _ in parsed] for i in items], dtype=float).reshape(len(items), len(parsed))
+    keep = pareto_front(values, [up for _, up in parsed])
+    return {"objectives": [{"metric": n, "sense": "max" if up else "min"} for n, up in parsed],
+            "considered": len(items), "items": [items[k] for k in keep]}
+
+
+def export_rows(session: Session, filters: dict[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """Design Explorer CSV: ``in:`` columns for numeric design parameters, ``out:`` for metrics."""
+    page = list_shells(session, filters=filters, sort="id", order="asc", limit=1_000_000, cursor=None, fields=None)
+    params = sorted(NUMERIC_FIELDS)
+    metrics = [m for m in METRIC_COLUMNS]
+    header = ["id", *[f"in:{p}" for p in params], *[f"out:{m}" for m in metrics]]
+    rows = [[i["id"], *[i["params"].get(p) for p in params], *[i[m] for m in metrics]] for i in page["items"]]
+    return header, rows
 
 
 def get_shell(session: Session, shell_id: int) -> dict[str, Any] | None:

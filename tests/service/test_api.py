@@ -6,6 +6,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
 
+from core.solve import SOLVER_VERSION
 from service.api.main import create_app
 from service.auth import create_key
 from service.settings import Settings
@@ -84,3 +85,26 @@ def test_openapi_documents_location_headers(client: TestClient) -> None:
     post = spec["paths"]["/api/v1/sweeps"]["post"]
     assert "Location" in post["responses"]["202"]["headers"]
     assert "422" in post["responses"]
+
+
+def test_pareto_and_design_explorer_export(client: TestClient) -> None:
+    """Store three results directly, then read the front and the CSV back."""
+    from service.models import Result
+    from workers.queue import enqueue
+
+    values = [(3.0, 1.0), (2.5, 0.9), (2.0, 1.2)]  # apex (max), petal width (min)
+    with Session(client.app.state.engine) as s:
+        for k, (apex, width) in enumerate(values):
+            job = enqueue(s, {"n_petals": 3, "wale_stretch": 1.8 + 0.1 * k})
+            s.add(Result(design_id=job.design_id, solver_version=SOLVER_VERSION,
+                         status="converged", metrics={}, apex_height=apex, petal_width=width, feasible=True))
+        s.commit()
+    r = client.get("/api/v1/shells/pareto", params={"objectives": "apex_height:max,petal_width:min"})
+    assert r.status_code == 200, r.text
+    front = sorted((i["apex_height"], i["petal_width"]) for i in r.json()["items"])
+    assert front == [(2.5, 0.9), (3.0, 1.0)]  # (2.0, 1.2) is beaten by both
+    assert client.get("/api/v1/shells/pareto", params={"objectives": "apex_height"}).status_code == 422
+    csv_text = client.get("/api/v1/shells/export.csv").text
+    header = csv_text.splitlines()[0].split(",")
+    assert "in:wale_stretch" in header and "out:apex_height" in header
+    assert len(csv_text.strip().splitlines()) == 4

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import csv
+import io
 from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import PlainTextResponse
 from sqlalchemy import text
 
 from service import catalog
@@ -33,6 +36,40 @@ def list_shells(
     except catalog.CatalogError as exc:
         raise HTTPException(status_code=422, detail=[{"loc": ["query", loc], "msg": msg, "type": "value_error"}
                                                      for loc, msg in exc.errors]) from None
+
+
+def _filters(request: Request, reserved: set[str]) -> dict[str, str]:
+    return {k: v for k, v in request.query_params.items() if k not in reserved}
+
+
+def _query_error(exc: catalog.CatalogError) -> HTTPException:
+    return HTTPException(status_code=422, detail=[{"loc": ["query", loc], "msg": msg, "type": "value_error"}
+                                                  for loc, msg in exc.errors])
+
+
+@router.get("/api/v1/shells/pareto", dependencies=[ReadKey], responses={422: {"description": "bad objectives"}})
+def pareto(request: Request, session: SessionDep,
+           objectives: str = Query(description="2 or 3 of metric:max|min, comma-separated")) -> dict[str, Any]:
+    """The non-dominated shells for the objectives, among the shells the other filters select."""
+    try:
+        return catalog.pareto(session, objectives, _filters(request, {"objectives"}))
+    except catalog.CatalogError as exc:
+        raise _query_error(exc) from None
+
+
+@router.get("/api/v1/shells/export.csv", dependencies=[ReadKey], response_class=PlainTextResponse,
+            responses={200: {"content": {"text/csv": {}}}, 422: {"description": "unknown filter"}})
+def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
+    """The (filtered) catalog in Design Explorer's CSV format (``in:`` and ``out:`` columns)."""
+    try:
+        header, rows = catalog.export_rows(session, _filters(request, set()))
+    except catalog.CatalogError as exc:
+        raise _query_error(exc) from None
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(header)
+    writer.writerows(rows)
+    return PlainTextResponse(buf.getvalue(), media_type="text/csv")
 
 
 @router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
