@@ -21,6 +21,12 @@ def pareto_front(values: FloatArray, maximize: list[bool]) -> np.ndarray:
         if not up:
             v[:, j] = -v[:, j]
     order = np.lexsort(tuple(-v[:, j] for j in reversed(range(v.shape[1]))))
+    if v.shape[1] == 2:
+        # sorted by the first objective (best first, ties by the second): a row is on the front
+        # when its second objective beats every row before it
+        second = v[order, 1]
+        best_before = np.maximum.accumulate(np.r_[-np.inf, second[:-1]])
+        return np.sort(order[second > best_before])
     front: list[int] = []
     for i in order:
         row = v[i]

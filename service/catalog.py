@@ -146,10 +146,8 @@ def _decode(cursor: str) -> list[Any]:
         raise CatalogError([("cursor", "not a cursor this API returned")]) from None
 
 
-def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
-                cursor: str | None, fields: list[str] | None) -> dict[str, Any]:
-    """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags,
-    ``sweep=ID`` for one sweep's shells."""
+def _conditions(filters: dict[str, Any]) -> tuple[list[Any], list[tuple[str, str]]]:
+    """SQL conditions for catalog filters, and the errors of the filters that are not valid."""
     errors = []
     conds = [Result.solver_version == SOLVER_VERSION]
     filters = dict(filters)
@@ -177,6 +175,14 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
                 conds.append(col == float(value))
         except ValueError:
             errors.append((key, f"must be a number, got {value!r}"))
+    return conds, errors
+
+
+def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
+                cursor: str | None, fields: list[str] | None) -> dict[str, Any]:
+    """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags,
+    ``sweep=ID`` for one sweep's shells."""
+    conds, errors = _conditions(filters)
     if sort != "id" and sort not in METRIC_COLUMNS:
         errors.append(("sort", f"sort by id or a metric: {', '.join(sorted(METRIC_COLUMNS))}"))
     if fields:
@@ -238,12 +244,16 @@ def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[s
         errors.append(("objectives", "give 2 or 3 objectives, e.g. apex_height:max,petal_width:min"))
     if errors:
         raise CatalogError(errors)
-    page = list_shells(session, filters=filters, sort="id", order="asc", limit=1_000_000, cursor=None,
-                       fields=[n for n, _ in parsed])
-    items = [i for i in page["items"] if all(i[n] is not None for n, _ in parsed)]
+    conds, bad = _conditions(filters)
+    if bad:
+        raise CatalogError(bad)
+    cols = [getattr(Result, n) for n, _ in parsed]
+    rows = session.execute(select(Result.id, *cols).where(*conds, *[c.is_not(None) for c in cols])
+                           .order_by(Result.id)).all()
     import numpy as np
 
-    values = np.array([[i[n] for n, _ in parsed] for i in items], dtype=float).reshape(len(items), len(parsed))
+    values = np.array([r[1:] for r in rows], dtype=float).reshape(len(rows), len(parsed))
+    items = [{"id": r[0], **{n: r[k + 1] for k, (n, _) in enumerate(parsed)}} for r in rows]
     keep = pareto_front(values, [up for _, up in parsed])
     return {"objectives": [{"metric": n, "sense": "max" if up else "min"} for n, up in parsed],
             "considered": len(items), "items": [items[k] for k in keep]}
