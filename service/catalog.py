@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import json
 import time
-import zlib
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
@@ -14,6 +13,7 @@ from sqlalchemy import and_, func, or_, select
 from sqlalchemy.orm import Session
 
 from core.design import Design
+from core.formpack import unpack_form
 from core.sampling import sample
 from core.solve import SOLVER_VERSION
 from service.models import METRIC_COLUMNS, Job, JobStatus, Result, Sweep
@@ -274,7 +274,7 @@ def get_shell(session: Session, shell_id: int) -> dict[str, Any] | None:
     if res is None:
         return None
     design = session.get(DesignRow, res.design_id)
-    form = json.loads(zlib.decompress(res.form)) if res.form else None
+    form = unpack_form(res.form) if res.form else None
     return {"id": res.id, "design_id": res.design_id, "solver_version": res.solver_version,
             "design": design.params if design else None, "metrics": res.metrics, "form": form}
 

@@ -242,6 +242,11 @@ def serve(host: str = "127.0.0.1", port: int = 8000) -> None:
 def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
            max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:
     """Run worker processes against KNITSHELL_DATABASE_URL."""
+    import os
+
+    # one process per core does the parallelism: BLAS threads inside each would oversubscribe
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     from service.settings import get_settings
     from workers.loop import run_worker, run_workers
 

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
-import zlib
 from typing import Any
 
 from core.design import Design
 from core.evaluate import evaluate
+from core.formpack import pack_form
 from core.solve import SOLVER_VERSION
 from service.models import METRIC_COLUMNS
 
@@ -29,6 +28,11 @@ def run_design(params: dict[str, Any]) -> dict[str, Any]:
     metrics = {k: _clean(v) for k, v in ev.metrics.items()}
     metrics["reasons"] = ev.reasons
     row: dict[str, Any] = {k: metrics.get(k) for k in METRIC_COLUMNS}
-    row.update(solver_version=SOLVER_VERSION, status=str(metrics.get("status", "")), metrics=metrics,
-               form=zlib.compress(json.dumps(ev.form_json()).encode(), 6))
+    form = None
+    if ev.result is not None and ev.model is not None:
+        net = ev.model.network
+        form = pack_form(nodes=ev.result.nodes, edges=net.edges, forces=ev.result.forces,
+                         rest_length=net.rest_length, feet=ev.pattern.feet, n_struts=ev.model.n_struts,
+                         status=ev.result.status.value)
+    row.update(solver_version=SOLVER_VERSION, status=str(metrics.get("status", "")), metrics=metrics, form=form)
     return row
