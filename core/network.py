@@ -162,9 +162,9 @@ def build_network(
     m = e.shape[0]
     if m == 0:
         raise NetworkError("members", "a network needs at least one member")
-    bad = np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1) | (e[:, 0] == e[:, 1]))
-    if bad.size:  # report the first offending member, as a loop over them would
-        k = int(bad[0])
+    wrong = np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1) | (e[:, 0] == e[:, 1]))
+    if wrong.size:  # report the first offending member, as a loop over them would
+        k = int(wrong[0])
         i, j = int(e[k, 0]), int(e[k, 1])
         if not (0 <= i < n):
             raise NetworkError(f"members[{k}].i", f"node index {i} is out of range 0..{n - 1}")
