@@ -159,8 +159,20 @@ def _conditions(filters: dict[str, Any]) -> tuple[list[Any], list[tuple[str, str
             errors.append(("sweep", f"must be a sweep id, got {sweep!r}"))
     for key, value in filters.items():
         name = key[4:] if key[:4] in ("min_", "max_") else key
+        if name not in METRIC_COLUMNS and name in NUMERIC_FIELDS:
+            param = DesignRow.params[name].as_float()
+            try:
+                bound = float(value)
+            except ValueError:
+                errors.append((key, f"must be a number, got {value!r}"))
+                continue
+            test = param >= bound if key.startswith("min_") else param <= bound if key.startswith("max_") else (
+                param == bound)
+            conds.append(Result.design_id.in_(select(DesignRow.id).where(test)))
+            continue
         if name not in METRIC_COLUMNS:
-            errors.append((key, f"unknown filter; metrics: {', '.join(sorted(METRIC_COLUMNS))}"))
+            errors.append((key, f"unknown filter; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}"))
             continue
         col = getattr(Result, name)
         kind = METRIC_COLUMNS[name]

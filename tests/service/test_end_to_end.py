@@ -61,6 +61,13 @@ def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
                                                           "limit": 1000}).json()["items"]
         expected = {i["id"] for i in every if i["feasible"] and i["apex_height"] >= threshold}
         assert {i["id"] for i in got} == expected
+        # and filters on design parameters too (stored as JSON, filtered in SQL on both databases)
+        cut = sorted(i["params"]["wale_stretch"] for i in every)[len(every) // 2]
+        got = httpx.get(base + "/api/v1/shells", params={"min_wale_stretch": cut, "max_course_stretch": 2.0,
+                                                          "limit": 1000}).json()["items"]
+        expected = {i["id"] for i in every
+                    if i["params"]["wale_stretch"] >= cut and i["params"]["course_stretch"] <= 2.0}
+        assert expected and {i["id"] for i in got} == expected
         # keyset paging walks the same set once, in order
         seen, cursor = [], None
         while True:
