@@ -18,7 +18,7 @@ from core.sampling import sample
 from core.solve import SOLVER_VERSION
 from service.models import METRIC_COLUMNS, Job, JobStatus, Result, Sweep
 from service.models import Design as DesignRow
-from workers.queue import enqueue
+from workers.queue import enqueue, enqueue_invalid
 
 __all__ = ["CatalogError", "submit_design", "submit_sweep", "job_status", "sweep_progress",
            "list_shells", "get_shell", "health", "design_from_request", "pareto", "export_rows"]
@@ -73,23 +73,41 @@ def submit_sweep(session: Session, base: Design, vary: dict[str, list[float]], m
         errors.append(("n", f"at most {max_points} points a sweep (got {n})"))
     if errors:
         raise CatalogError(errors)
+    for name, rng in vary.items():
+        for end, value in zip(("low", "high"), rng, strict=True):
+            problem = _field_bound_violation(name, value)
+            if problem:
+                errors.append((f"vary.{name}", f"{end} {value}: {problem}"))
+    if errors:
+        raise CatalogError(errors)
     points = sample({k: (float(v[0]), float(v[1])) for k, v in vary.items()}, method=method,  # type: ignore[arg-type]
                     n=n, seed=seed, integer=INTEGER_FIELDS)
     base_params = base.model_dump(mode="json")
-    designs = []
-    for k, point in enumerate(points):
-        try:
-            designs.append(Design.model_validate({**base_params, **point}))
-        except ValidationError as exc:
-            first = exc.errors()[0]
-            where = ".".join(map(str, first["loc"]))
-            raise CatalogError([(f"vary (point {k}: {point})", f"{where}: {first['msg']}")]) from None
-    sweep = Sweep(spec={"base": base_params, "vary": vary, "method": method, "n": n, "seed": seed}, n=len(designs))
+    sweep = Sweep(spec={"base": base_params, "vary": vary, "method": method, "n": n, "seed": seed}, n=len(points))
     session.add(sweep)
     session.flush()
-    for d in designs:
-        enqueue(session, d.model_dump(mode="json"), sweep_id=sweep.id)
+    for point in points:
+        params = {**base_params, **point}
+        try:
+            design = Design.model_validate(params)
+        except ValidationError as exc:
+            # inside the ranges but not a consistent design: recorded as a failed point, with why
+            reason = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'design'}: {e['msg']}" for e in exc.errors())
+            enqueue_invalid(session, params, f"invalid design: {reason}", sweep_id=sweep.id)
+            continue
+        enqueue(session, design.model_dump(mode="json"), sweep_id=sweep.id)
     return sweep
+
+
+def _field_bound_violation(name: str, value: float) -> str | None:
+    """The per-field limit (ge/gt/le/lt) a value breaks, as text; None when within."""
+    for meta in Design.model_fields[name].metadata:
+        for attr, test, word in (("ge", lambda v, b: v >= b, ">="), ("gt", lambda v, b: v > b, ">"),
+                                 ("le", lambda v, b: v <= b, "<="), ("lt", lambda v, b: v < b, "<")):
+            bound = getattr(meta, attr, None)
+            if bound is not None and not test(value, bound):
+                return f"{name} must be {word} {bound}"
+    return None
 
 
 def _iso(value: datetime | None) -> str | None:

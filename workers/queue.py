@@ -22,7 +22,8 @@ from sqlalchemy.orm import Session
 from core.solve import SOLVER_VERSION
 from service.models import Design, Job, JobStatus, Result
 
-__all__ = ["canonical", "design_hash", "enqueue", "claim", "heartbeat", "complete", "fail", "release"]
+__all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "fail",
+           "release"]
 
 
 def canonical(params: dict[str, Any]) -> str:
@@ -59,6 +60,16 @@ def enqueue(session: Session, params: dict[str, Any], *, sweep_id: int | None = 
     job = Job(design_id=design_id, sweep_id=sweep_id, campaign_id=campaign_id, priority=priority,
               status=JobStatus.DONE if done is not None else JobStatus.QUEUED, attempts=0,
               finished_at=now if done is not None else None)
+    session.add(job)
+    session.flush()
+    return job
+
+
+def enqueue_invalid(session: Session, params: dict[str, Any], error: str, *, sweep_id: int | None = None) -> Job:
+    """Record a point that is not a valid design as a failed job with the reason (never claimed)."""
+    now = datetime.now(UTC)
+    job = Job(design_id=_design_id(session, params), sweep_id=sweep_id, status=JobStatus.FAILED, attempts=0,
+              priority=0, error=error[:4000], finished_at=now)
     session.add(job)
     session.flush()
     return job

@@ -46,9 +46,26 @@ def test_sweep_limits_and_names(client: TestClient) -> None:
     r = client.post("/api/v1/sweeps", json={**base, "vary": {"colour": [1, 2]}, "n": 4})
     assert r.status_code == 422 and "vary.colour" in ".".join(_fields(r)) + r.text
     r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [0.1, 0.5]}, "n": 4})
-    assert r.status_code == 422 and "wale_stretch" in r.text
+    assert r.status_code == 422 and "wale_stretch must be >= 1.0" in r.text  # outside the field's bounds
     r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [1.8, 2.2]}, "n": 4, "method": "magic"})
     assert r.status_code == 422
+
+
+def test_inconsistent_points_are_failed_jobs_with_reasons(client: TestClient) -> None:
+    """Within the bounds, a low wale stretch draws struts too long for the petal: those points
+    are stored as failed with why; the rest are queued."""
+    body = {"preset": "pavilion-2019", "vary": {"wale_stretch": [1.0, 2.4]}, "method": "grid", "n": 8, "seed": 0}
+    r = client.post("/api/v1/sweeps", json=body)
+    assert r.status_code == 202, r.text
+    p = client.get(r.headers["Location"]).json()
+    assert p["n"] == 8 and p["failed"] >= 1 and p["queued"] >= 1 and p["failed"] + p["queued"] == 8
+    from sqlalchemy import select
+
+    from service.models import Job
+
+    with Session(client.app.state.engine) as s:
+        errors = s.scalars(select(Job.error).where(Job.status == "failed")).all()
+    assert errors and all(e.startswith("invalid design: ") and "wale strut" in e for e in errors)
 
 
 def test_sweep_is_reproducible_and_deduplicated(client: TestClient) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException, Response
@@ -32,8 +33,9 @@ class SweepIn(JobIn):
 
 
 def _unprocessable(exc: catalog.CatalogError) -> HTTPException:
-    return HTTPException(status_code=422, detail=[{"loc": ["body", *loc.split(".")], "msg": msg, "type": "value_error"}
-                                                  for loc, msg in exc.errors])
+    return HTTPException(status_code=422, detail=[
+        {"loc": ["body", *(loc.split(".") if re.fullmatch(r"[\w.]+", loc) else [loc])], "msg": msg,
+         "type": "value_error"} for loc, msg in exc.errors])
 
 
 @router.post("/jobs", status_code=202, dependencies=[WriteKey],
