@@ -143,7 +143,7 @@ def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:
     if last is not None and last.tzinfo is None:
         last = last.replace(tzinfo=UTC)
     elapsed = max(((last or datetime.now(UTC)) - created).total_seconds(), 1e-3)
-    rate = (done + failed) / elapsed if done + failed else 0.0
+    rate = done / elapsed if done else 0.0  # computed designs; invalid points fail at once
     left = sweep.n - done - failed
     return {"id": sweep.id, "n": sweep.n, "queued": counts.get(JobStatus.QUEUED, 0),
             "running": counts.get(JobStatus.RUNNING, 0), "done": done, "failed": failed,
