@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from typing import Annotated
 
@@ -9,6 +10,7 @@ from fastapi import Depends, Header, HTTPException, Request
 from sqlalchemy.orm import Session
 
 from service.auth import check_key
+from service.catalog import CatalogError
 from service.settings import Settings
 
 
@@ -39,3 +41,12 @@ def reader(session: SessionDep, settings: SettingsDep, x_api_key: Annotated[str 
 
 WriteKey = Depends(require_key)
 ReadKey = Depends(reader)
+
+
+def unprocessable(exc: CatalogError, where: str) -> HTTPException:
+    """422 in FastAPI's error shape: one entry per offending field, ``where`` is body or query."""
+    def loc(text: str) -> list[str]:
+        return [where, *(text.split(".") if re.fullmatch(r"[\w.]+", text) else [text])]
+
+    return HTTPException(status_code=422, detail=[{"loc": loc(field), "msg": msg, "type": "value_error"}
+                                                  for field, msg in exc.errors])

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from service import catalog
-from service.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey
+from service.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, unprocessable
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
 
@@ -32,19 +31,13 @@ class SweepIn(JobIn):
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
 
 
-def _unprocessable(exc: catalog.CatalogError) -> HTTPException:
-    return HTTPException(status_code=422, detail=[
-        {"loc": ["body", *(loc.split(".") if re.fullmatch(r"[\w.]+", loc) else [loc])], "msg": msg,
-         "type": "value_error"} for loc, msg in exc.errors])
-
-
 @router.post("/jobs", status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_job(body: JobIn, session: SessionDep, response: Response) -> dict[str, Any]:
     try:
         design = catalog.design_from_request(body.design, body.preset, body.overrides)
     except catalog.CatalogError as exc:
-        raise _unprocessable(exc) from None
+        raise unprocessable(exc, "body") from None
     job = catalog.submit_design(session, design)
     session.commit()
     response.headers["Location"] = f"/api/v1/jobs/{job.id}"
@@ -68,7 +61,7 @@ def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, resp
                                      settings.max_sweep_points)
     except catalog.CatalogError as exc:
         session.rollback()
-        raise _unprocessable(exc) from None
+        raise unprocessable(exc, "body") from None
     session.commit()
     response.headers["Location"] = f"/api/v1/sweeps/{sweep.id}"
     return catalog.sweep_progress(session, sweep.id) or {}

@@ -11,7 +11,7 @@ from fastapi.responses import PlainTextResponse
 from sqlalchemy import text
 
 from service import catalog
-from service.api.deps import ReadKey, SessionDep
+from service.api.deps import ReadKey, SessionDep, unprocessable
 
 router = APIRouter(tags=["shells"])
 
@@ -34,17 +34,11 @@ def list_shells(
         return catalog.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
                                    fields=[f for f in fields.split(",") if f] if fields else None)
     except catalog.CatalogError as exc:
-        raise HTTPException(status_code=422, detail=[{"loc": ["query", loc], "msg": msg, "type": "value_error"}
-                                                     for loc, msg in exc.errors]) from None
+        raise unprocessable(exc, "query") from None
 
 
 def _filters(request: Request, reserved: set[str]) -> dict[str, str]:
     return {k: v for k, v in request.query_params.items() if k not in reserved}
-
-
-def _query_error(exc: catalog.CatalogError) -> HTTPException:
-    return HTTPException(status_code=422, detail=[{"loc": ["query", loc], "msg": msg, "type": "value_error"}
-                                                  for loc, msg in exc.errors])
 
 
 @router.get("/api/v1/shells/pareto", dependencies=[ReadKey], responses={422: {"description": "bad objectives"}})
@@ -54,7 +48,7 @@ def pareto(request: Request, session: SessionDep,
     try:
         return catalog.pareto(session, objectives, _filters(request, {"objectives"}))
     except catalog.CatalogError as exc:
-        raise _query_error(exc) from None
+        raise unprocessable(exc, "query") from None
 
 
 @router.get("/api/v1/shells/export.csv", dependencies=[ReadKey], response_class=PlainTextResponse,
@@ -64,7 +58,7 @@ def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
     try:
         header, rows = catalog.export_rows(session, _filters(request, set()))
     except catalog.CatalogError as exc:
-        raise _query_error(exc) from None
+        raise unprocessable(exc, "query") from None
     buf = io.StringIO()
     writer = csv.writer(buf)
     writer.writerow(header)
