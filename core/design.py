@@ -23,22 +23,116 @@ class _Strict(BaseModel):
 
 
 class MachineProfile(_Strict):
-    """What the knitting machine allows (defaults: Shima Seiki MACH2XS, 15 gauge, paper Sec. 2.2)."""
+    """The knitting machine and its yarns (defaults: Shima Seiki MACH2XS 80-inch, 15 gauge; paper
+    Sec. 2.2, 3; shared/reference/knitout-notes.md).
 
-    bed_width: float = Field(default=1.25, gt=0.1, le=5.0, description="usable petal width after shrinkage, m")
-    pockets_per_course: int = Field(default=2, ge=1, le=10, description="strut-end pockets one course may cross")
+    The paper publishes the machine, the gauge, the 1.25 m usable petal width, the carrier limit
+    of 2 pockets a course, the yarns and the ~30 h for 6 sections. Every other default is a
+    reasoned estimate named as such in its description; all are parameters.
+    """
+
+    # needle bed -------------------------------------------------------------------------------
+    gauge: int = Field(default=15, ge=3, le=18, description="needles per inch (MACH2XS: 15)")
+    needle_count: int = Field(
+        default=1200, ge=20, le=5000,
+        description="needles per bed (an 80-inch MACH2XS at 15 needles per inch)")
+    bed_width: float = Field(
+        default=1.25, gt=0.01, le=5.0,
+        description="usable petal width after the elastic yarn's shrinkage, m (paper Sec. 2.2)")
+    edge_needles: int = Field(
+        default=8, ge=0, le=200,
+        description="needles kept free at each end of the bed (selvedge, carrier turnaround); not published")
+    carriers: int = Field(default=10, ge=2, le=16, description="yarn carriers on the machine (MACH2XS: 10)")
+    pockets_per_course: int = Field(
+        default=2, ge=1, le=10,
+        description="carriers threaded with the pocket yarn: each pocket a course crosses needs its "
+                    "own, so this many pockets may share a course (paper Sec. 2.2: 2)")
+    courses_per_section: int = Field(
+        default=3000, ge=100, le=100_000,
+        description="data input limit: courses one knitting program may hold (not published; chosen "
+                    "so a pavilion petal with its hub triangle needs two sections, as the paper reports)")
+    # pockets ----------------------------------------------------------------------------------
     pocket_length: float = Field(default=0.04, gt=0.0, le=0.5, description="pocket size along its strut, m")
     pocket_width: float = Field(default=0.025, gt=0.0, le=0.5, description="pocket size across its strut, m")
+    pocket_clearance: float = Field(
+        default=0.005, ge=0.0, le=0.2, description="least fabric between two pockets, m (not published)")
+    reinforcement_margin: float = Field(
+        default=0.01, ge=0.0, le=0.2,
+        description="single-jersey reinforcement around each pocket, each side, m (not published)")
+    # stitch dimensions after relaxation (one pixel of the stitch map is one body stitch) ------
     course_height: float = Field(
-        default=0.00075, gt=0.0, le=0.01,
-        description="fabric length of one course after relaxation, m (not published; a piquet "
-                    "lacoste at 15 gauge in 550D yarn is about 13 courses per cm)",
-    )
-    courses_per_section: int = Field(
-        default=2400, ge=100, le=100_000,
-        description="data input limit: courses one knitting program may hold (not published; chosen "
-                    "so a pavilion petal needs two sections, as the paper reports)",
-    )
+        default=0.00075, gt=0.0, le=0.05,
+        description="body (piquet lacoste, 550D spandex-polyester) fabric length of one course after "
+                    "relaxation, m (not published; about 13 courses per cm at 15 gauge)")
+    wale_width: float = Field(
+        default=0.0011, gt=0.0, le=0.05,
+        description="body fabric width of one wale after relaxation, m (not published: the 1.693 mm "
+                    "needle pitch shrunk by about 0.65, so the 1.25 m petal takes 1136 needles)")
+    pocket_course_height: float = Field(
+        default=0.0009, gt=0.0, le=0.05,
+        description="pocket yarn (540D UHMWPE-spandex, single jersey) course length, m (not published; "
+                    "the stiffer yarn shrinks less)")
+    pocket_wale_width: float = Field(
+        default=0.0013, gt=0.0, le=0.05, description="pocket yarn wale width, m (not published)")
+    # yarns ------------------------------------------------------------------------------------
+    body_denier: float = Field(default=550.0, gt=0.0, le=10_000.0, description="body yarn, g per 9000 m")
+    pocket_denier: float = Field(default=540.0, gt=0.0, le=10_000.0, description="pocket yarn, g per 9000 m")
+    waste_denier: float = Field(default=300.0, gt=0.0, le=10_000.0,
+                                description="water-soluble waste yarn, g per 9000 m (not published)")
+    loop_length: float = Field(
+        default=0.0045, gt=0.0, le=0.1,
+        description="yarn consumed per stitch, m (not published; about 2.7 needle pitches at 15 gauge)")
+    # shaping ----------------------------------------------------------------------------------
+    outside: Literal["shaping", "waste_yarn"] = Field(
+        default="waste_yarn",
+        description="outside the outline: 'shaping' adds and removes stitches course by course; "
+                    "'waste_yarn' knits the section's full rectangle, the outside in water-soluble "
+                    "waste yarn (one carrier each side) that is dissolved after knitting (paper Sec. 3.1)")
+    seam_allowance: float = Field(default=0.01, ge=0.0, le=0.2,
+                                  description="overlap added to each side of a section cut, m")
+    # time -------------------------------------------------------------------------------------
+    carriage_speed: float = Field(
+        default=1.2, gt=0.0, le=5.0,
+        description="carriage speed, m/s (not published; MACH2XS tops at about 1.4 m/s)")
+    turnaround: float = Field(default=0.3, ge=0.0, le=60.0,
+                              description="seconds per carriage turnaround (not published)")
+    time_calibration: float = Field(
+        default=0.701, gt=0.0, le=100.0,
+        description="factor on the pass-time model (passes x (pass width / carriage_speed + turnaround)): "
+                    "the pavilion's 6 generated programs make 80,103 passes, 42.8 h uncalibrated; 0.701 "
+                    "puts them at the paper's ~30 h (Sec. 4.2), the one published machine time")
+
+    @property
+    def needle_pitch(self) -> float:
+        """m between neighbouring needles."""
+        return 0.0254 / self.gauge
+
+    @property
+    def shrinkage(self) -> float:
+        """Relaxed body wale width over the needle pitch."""
+        return self.wale_width / self.needle_pitch
+
+    @property
+    def usable_needles(self) -> int:
+        return int(math.floor(self.bed_width / self.wale_width + 1e-9))
+
+    @property
+    def waste_carriers(self) -> int:
+        return 2 if self.outside == "waste_yarn" else 0
+
+    @model_validator(mode="after")
+    def _fits(self) -> MachineProfile:
+        if self.usable_needles > self.needle_count - 2 * self.edge_needles:
+            raise ValueError(
+                f"bed_width: {self.bed_width:.3g} m at wale_width {self.wale_width * 1e3:.3g} mm takes "
+                f"{self.usable_needles} needles, more than needle_count - 2 edge_needles = "
+                f"{self.needle_count - 2 * self.edge_needles}")
+        need = 1 + self.waste_carriers + self.pockets_per_course
+        if need > self.carriers:
+            raise ValueError(
+                f"carriers: {self.carriers} carriers cannot hold the body yarn, {self.waste_carriers} waste "
+                f"carriers and pockets_per_course {self.pockets_per_course} pocket carriers ({need})")
+        return self
 
 
 class Design(_Strict):

@@ -5,13 +5,15 @@ across. In a petal's knitting frame courses run across the petal and wales along
 pocket occupies the courses of its extent along the petal axis. Metrics:
 
 - ``petal_width``: the widest petal, outline or pockets, m;
-- ``max_pockets_per_course``: the most pockets any one course of a petal crosses (the yarn
-  carrier limit);
+- ``max_pockets_per_course``: the most pockets any one course of a petal crosses, each with its
+  reinforcement margin (the courses its carrier is busy): the yarn carrier limit;
 - ``pocket_intersections``: the paper's criterion: the course-wise lines along the upper and
   lower edge of each pocket, counting every other pocket of the same petal that a line passes
   through;
 - ``n_knit_sections``: sections needed so each fits the bed width and the data input limit;
-- ``fabricable``: width within the bed and pockets per course within the carrier limit.
+- ``pocket_overlaps``: pairs of pockets (``pocket_length`` x ``pocket_width`` along their struts,
+  centred on the strut ends) closer than ``pocket_clearance``: two pockets cannot share fabric;
+- ``fabricable``: width within the bed, pockets per course within the carrier limit, no overlaps.
 """
 
 from __future__ import annotations
@@ -25,7 +27,10 @@ from core.design import Design
 from core.pattern import StrutPattern, to_local
 from core.types import FloatArray
 
-__all__ = ["Fabrication", "fabrication", "pocket_extents", "pockets_per_course", "count_intersections"]
+__all__ = [
+    "Fabrication", "count_intersections", "count_overlaps", "fabrication", "pocket_extents", "pocket_rectangles",
+    "pockets_per_course",
+]
 
 
 @dataclass(frozen=True)
@@ -35,6 +40,7 @@ class Fabrication:
     max_pockets_per_course: int
     pocket_intersections: int
     n_knit_sections: int
+    pocket_overlaps: int
     fabricable: bool
     reasons: list[str] = field(default_factory=list)
 
@@ -44,6 +50,7 @@ class Fabrication:
             "max_pockets_per_course": self.max_pockets_per_course,
             "pocket_intersections": self.pocket_intersections,
             "n_knit_sections": self.n_knit_sections,
+            "pocket_overlaps": self.pocket_overlaps,
             "fabricable": self.fabricable,
         }
 
@@ -86,20 +93,52 @@ def count_intersections(s_ranges: FloatArray) -> int:
     return int(inside.sum())
 
 
+def pocket_rectangles(pattern: StrutPattern, design: Design) -> FloatArray:
+    """(2S, 4, 2) flat corners of every pocket, centred on its strut end, long side along the strut."""
+    m = design.machine
+    a, b = pattern.ends[0::2], pattern.ends[1::2]
+    d = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+    d = np.repeat(d, 2, axis=0)
+    n = np.c_[-d[:, 1], d[:, 0]]
+    u, v = 0.5 * m.pocket_length * d, 0.5 * m.pocket_width * n
+    c = pattern.ends
+    return np.stack([c - u - v, c + u - v, c + u + v, c - u + v], axis=1)
+
+
+def count_overlaps(rects: FloatArray, clearance: float) -> int:
+    """Pairs of convex quadrilaterals closer than ``clearance`` (separating-axis test)."""
+    if len(rects) < 2:
+        return 0
+    edges = np.roll(rects, -1, axis=1) - rects
+    normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)[:, :2]  # two axes per rectangle
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    i, j = np.triu_indices(len(rects), 1)
+    axes = np.concatenate([normals[i], normals[j]], axis=1)  # (P, 4, 2)
+    pi = np.einsum("pkd,pcd->pkc", axes, rects[i])
+    pj = np.einsum("pkd,pcd->pkc", axes, rects[j])
+    gap = np.maximum(pj.min(-1) - pi.max(-1), pi.min(-1) - pj.max(-1))
+    return int((gap.max(axis=1) < clearance).sum())
+
+
 def fabrication(pattern: StrutPattern, design: Design) -> Fabrication:
     m = design.machine
     s_rng, t_rng = pocket_extents(pattern, design)
     width = length = 0.0
-    most = crossings = sections = 0
+    most = crossings = sections = overlaps = 0
+    rects = pocket_rectangles(pattern, design)
     for p in range(len(pattern.axes)):
         ends = np.flatnonzero(pattern.end_petal == p)
         w = max(max(design.petal_base_width, design.petal_tip_width),
                 float(t_rng[ends, 1].max() - t_rng[ends, 0].min()))
-        lo = min(0.0, float(s_rng[ends, 0].min()))
+        lo = min(-design.hub_radius, float(s_rng[ends, 0].min()))  # the piece holds its hub triangle
         hi = max(design.petal_length, float(s_rng[ends, 1].max()))
         width, length = max(width, w), max(length, hi - lo)
-        most = max(most, pockets_per_course(s_rng[ends]))
+        # a pocket's carrier also knits its reinforcement: it is busy over the pocket's courses
+        # plus the margin each side (and half a course for rounding to whole courses)
+        busy = s_rng[ends] + np.array([-1.0, 1.0]) * (m.reinforcement_margin + 0.5 * m.course_height)
+        most = max(most, pockets_per_course(busy))
         crossings += count_intersections(s_rng[ends])
+        overlaps += count_overlaps(rects[ends], m.pocket_clearance)
         section_length = m.courses_per_section * m.course_height
         sections += math.ceil(w / m.bed_width - 1e-12) * math.ceil((hi - lo) / section_length - 1e-12)
     reasons = []
@@ -107,4 +146,7 @@ def fabrication(pattern: StrutPattern, design: Design) -> Fabrication:
         reasons.append(f"petal_width {width:.3f} m exceeds the usable bed width {m.bed_width:.3f} m")
     if most > m.pockets_per_course:
         reasons.append(f"max_pockets_per_course {most} exceeds the carrier limit {m.pockets_per_course}")
-    return Fabrication(width, length, most, crossings, sections, not reasons, reasons)
+    if overlaps:
+        reasons.append(f"pocket_overlaps: {overlaps} pairs of pockets closer than pocket_clearance "
+                       f"{m.pocket_clearance * 1e3:.3g} mm")
+    return Fabrication(width, length, most, crossings, sections, overlaps, not reasons, reasons)

@@ -18,7 +18,10 @@ import numpy as np
 from core.design import Design
 from core.types import FloatArray, IntArray
 
-__all__ = ["COURSE", "WALE", "StrutPattern", "inside_convex", "outline_violations", "strut_pattern", "to_local"]
+__all__ = [
+    "COURSE", "WALE", "StrutPattern", "inside_convex", "outline_violations", "petal_piece", "strut_pattern",
+    "to_local",
+]
 
 COURSE = 0
 WALE = 1
@@ -60,6 +63,16 @@ def to_local(points: FloatArray, axis: FloatArray, hub_radius: float) -> FloatAr
     """Petal coordinates (s along the axis from the hub edge, t across) of flat points."""
     normal = np.array([-axis[1], axis[0]])
     return np.c_[points @ axis - hub_radius, points @ normal]
+
+
+def petal_piece(design: Design) -> FloatArray:
+    """A petal's knit piece in petal coordinates (s, t), counter-clockwise: the outline plus the
+    hub triangle its hub edge closes with the centre (at s = -hub_radius)."""
+    hb, tb, length = design.petal_base_width / 2, design.petal_tip_width / 2, design.petal_length
+    corners = [(0.0, -hb), (length, -tb), (length, tb), (0.0, hb)]
+    if design.hub_radius > 0:
+        corners = [(-design.hub_radius, 0.0), *corners]
+    return np.array(corners, dtype=float)
 
 
 def strut_pattern(design: Design) -> StrutPattern:

@@ -24,9 +24,11 @@ PAVILION: dict[str, Any] = dict(
     course_strut_length=0.89, wale_strut_lengths=(1.51, 1.71),  # cycled over the 3 columns
     # the paper's range is 1.7-2.4x; more wale-wise than course-wise stretch rose higher (Fig. 5)
     course_stretch=1.9, wale_stretch=2.0,
-    # calibrated layout (not published; Fig. 11 only): at most 2 pockets a course, 6 sections
+    # calibrated layout (not published; Fig. 11 only): at most 2 pockets a course, no overlapping
+    # pockets, 6 sections, valid over stretches of 1.7-2.4x course-wise and 1.9-2.4x wale-wise
+    # (python -m benchmarks.calibrate --n 20000 --seed 1)
     petal_length=3.157, petal_base_width=1.1, petal_tip_width=1.2, hub_radius=0.72,
-    row_spacing=0.517, column_spacing=0.261, column_offset=0.685, stagger=0.246, cross_angle=-9.685,
+    row_spacing=0.5487, column_spacing=0.2560, column_offset=0.5285, stagger=0.2908, cross_angle=-17.379,
     # calibrated supports and materials: the feet stand at 0.6 of their flat radius; the
     # membrane is modelled 20x softer than the carbon tubes (EA about 2 MN for a 14 mm tube)
     # and 3x stiffer wale-wise than course-wise (knit anisotropy, Sec. 2.1)
@@ -53,7 +55,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "cable_ea": PAVILION["cable_ea"] * _STUDY_SCALE**2,
         "strut_ea": PAVILION["strut_ea"] * _STUDY_SCALE**2,
         "min_apex_height": 0.05,
-        "machine": {"pocket_length": 0.004, "pocket_width": 0.0025},
+        "machine": {"pocket_length": 0.004, "pocket_width": 0.0025, "pocket_clearance": 0.0005,
+                    "reinforcement_margin": 0.0005, "seam_allowance": 0.001},
     },
 }
 

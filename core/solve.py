@@ -26,8 +26,10 @@ from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.0.0"
-"""Bumped whenever a change can alter the numbers a solve returns."""
+SOLVER_VERSION = "1.1.0"
+"""Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
+results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
+checks, the hub triangle in each knit piece."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts."""

@@ -170,6 +170,88 @@ def preview(
     out.print(f"wrote {out_file}")
 
 
+@app.command()
+def export(
+    file: Annotated[Path | None, typer.Argument(help="design JSON")] = None,
+    preset_name: Annotated[str | None, typer.Option("--preset", help="a named design")] = None,
+    shell: Annotated[int | None, typer.Option("--shell", help="a catalog shell id (KNITSHELL_DATABASE_URL)")] = None,
+    out_dir: Annotated[Path, typer.Option("--out", help="directory to write")] = Path("export"),
+    formats: Annotated[str, typer.Option("--format", help="comma-separated: all, zip, knitout, stitchmap, "
+                                         "manifest, assembly, obj, glb, 3dm")] = "all",
+    section: Annotated[list[str], typer.Option(help="only these sections (repeatable)")] = [],  # noqa: B006
+    validate: Annotated[bool | None, typer.Option(
+        "--validate/--no-validate",
+        help="run the knitout on knitout-interpreter (default: when the programs are small enough)")] = None,
+) -> None:
+    """Knit files, manifest, assembly documents and geometry of a shell, into a directory."""
+    from core.export import FORMATS
+    from core.knit import KnitPlanError
+    from service.exporting import export_shell, zip_bundle
+
+    if sum(x is not None for x in (file, preset_name, shell)) != 1:
+        _fail("give a FILE, --preset NAME or --shell ID (one of them)")
+    wanted = {f.strip() for f in formats.split(",") if f.strip()}
+    as_zip = "zip" in wanted
+    wanted.discard("zip")
+    if not wanted or "all" in wanted:
+        wanted = set(FORMATS)
+    bad = wanted - set(FORMATS)
+    if bad:
+        _fail(f"--format: unknown {', '.join(sorted(bad))}; formats: all, zip, {', '.join(FORMATS)}")
+    if shell is not None:
+        design, name = _design_of_shell(shell), f"shell-{shell}"
+    else:
+        data = {"preset": preset_name} if preset_name else _load_json(file)  # type: ignore[arg-type]
+        design, name = _design_from(data), preset_name or Path(str(file)).stem
+    with err.status(f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"):
+        try:
+            result = export_shell(design, wanted, sections=set(section) or None, validate=validate,  # type: ignore[arg-type]
+                                  name=name)
+        except (KnitPlanError, ValueError) as exc:
+            _fail(f"cannot export {name}: {exc}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if as_zip:
+        (out_dir / f"{name}.zip").write_bytes(zip_bundle(result.files))
+    else:
+        for fname, blob in result.files.items():
+            (out_dir / fname).write_bytes(blob)
+    m = result.manifest
+    if m:
+        table = Table(title=f"{name}: knit sections")
+        for col in ("section", "needles", "courses", "pockets", "passes", "machine time h", "check"):
+            table.add_column(col)
+        checks = m["validation"].get("programs", {})
+        for s in m["sections"]:
+            est = m["estimates"]["sections"][s["name"]]
+            chk = checks.get(s["files"]["knitout"])
+            verdict = "-" if chk is None else ("ok" if chk["ok"] else "FAILED") + (
+                f" ({chk['warnings']['count']} warnings)" if chk and chk.get("warnings") else "")
+            table.add_row(s["name"], str(s["needles"]), str(s["courses"]), str(s["pockets"]),
+                          str(est["carriage_passes"]), f"{est['machine_time_h']:.1f}", verdict)
+        out.print(table)
+        tot = m["estimates"]["total"]
+        out.print(f"{len(m['pockets'])} pockets, {tot['stitches']:,} stitches, {tot['machine_time_h']:.1f} h "
+                  f"machine time (calibrated on the paper's ~30 h), yarn {tot['yarn_g']['body'] / 1e3:.2f} kg body + "
+                  f"{tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; knitout check: {m['validation']['status']}")
+    out.print(f"wrote {len(result.files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
+    if m and m["validation"]["status"] == "failed":
+        raise typer.Exit(1)
+
+
+def _design_of_shell(shell_id: int) -> object:
+    from sqlalchemy.orm import Session
+
+    from service import catalog
+    from service.db import make_engine
+    from service.settings import get_settings
+
+    with Session(make_engine(get_settings().database_url)) as session:
+        found = catalog.get_shell(session, shell_id)
+    if found is None or found["design"] is None:
+        _fail(f"--shell: no shell {shell_id} in the catalog")
+    return _design_from({"design": found["design"]})  # type: ignore[index]
+
+
 def _print_summary(payload: dict) -> None:
     table = Table(title="form-finding", show_header=False)
     for key in ("status", "message", "iterations", "newton_iterations", "residual_abs",
@@ -280,7 +362,7 @@ def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int =
         key = create_key(session, "make-run")
         if demo and not session.scalar(select(func.count()).select_from(Sweep)):
             base = catalog.design_from_request(None, "pavilion-2019", None)
-            vary = {"wale_stretch": [1.8, 2.2], "footprint_contraction": [0.5, 0.7]}
+            vary = {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]}
             sweep = catalog.submit_sweep(session, base, vary, "sobol", demo, 1, settings.max_sweep_points)
             out.print(f"queued demo sweep {sweep.id} ({sweep.n} designs around pavilion-2019)")
         session.commit()

@@ -91,7 +91,7 @@ METRIC_COLUMNS: dict[str, type] = {
     "min_opening_height": float, "curvature_wale": float, "curvature_course": float,
     "min_stiffness_eigenvalue": float, "max_strut_compression": float, "max_cable_tension": float,
     "membrane_area": float, "petal_width": float, "n_struts": int, "n_feet": int,
-    "max_pockets_per_course": int, "pocket_intersections": int, "n_knit_sections": int,
+    "max_pockets_per_course": int, "pocket_intersections": int, "n_knit_sections": int, "pocket_overlaps": int,
 }
 """Metrics stored as columns (filterable, sortable); all of them are in ``metrics`` too."""
 
@@ -127,6 +127,7 @@ class Result(Base):
     max_pockets_per_course: Mapped[int | None] = mapped_column(Integer, nullable=True)
     pocket_intersections: Mapped[int | None] = mapped_column(Integer, nullable=True)
     n_knit_sections: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    pocket_overlaps: Mapped[int | None] = mapped_column(Integer, nullable=True)
     __table_args__ = (
         UniqueConstraint("design_id", "solver_version", name="uq_results_design_solver"),
         Index("ix_results_feasible_apex", "feasible", "apex_height"),

@@ -129,3 +129,35 @@ def test_preview_writes_a_png(tmp_path: Path) -> None:
     out = run("preview", "--preset", "study-1-10", "--out", str(target))
     assert out.returncode == 0, out.stderr
     assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_export_writes_the_bundle(tmp_path: Path) -> None:
+    out = run("export", "--preset", "study-1-10", "--out", str(tmp_path), "--format", "manifest,assembly,glb",
+              "--no-validate")
+    assert out.returncode == 0, out.stderr
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {"manifest.json", "struts.csv", "footings.csv", "insertion-order.csv", "assembly.png", "shell.glb"} <= names
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert len(manifest["pockets"]) == 180 and manifest["validation"]["status"] == "not run"
+    assert "petal-1" in out.stdout and "machine time" in out.stdout
+    zipped = run("export", "--preset", "study-1-10", "--out", str(tmp_path / "z"), "--format", "zip,knitout",
+                 "--section", "petal-2", "--no-validate")
+    assert zipped.returncode == 0, zipped.stderr
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "z" / "study-1-10.zip") as zf:
+        assert zf.namelist() == ["petal-2.k"]
+        assert zf.read("petal-2.k").startswith(b";!knitout-2\n")
+
+
+def test_export_errors_name_the_problem(tmp_path: Path) -> None:
+    bad = run("export", "--preset", "study-1-10", "--out", str(tmp_path), "--format", "dxf")
+    assert bad.returncode == 2 and "--format" in bad.stderr and "dxf" in bad.stderr
+    design = tmp_path / "d.json"
+    design.write_text(json.dumps({"preset": "pavilion-2019", "overrides": {"machine": {"pockets_per_course": 1}}}))
+    crowded = run("export", str(design), "--out", str(tmp_path / "x"), "--format", "knitout")
+    assert crowded.returncode == 2
+    assert "petal-1-upper" in crowded.stderr and "pockets_per_course" in crowded.stderr
+    assert not (tmp_path / "x").exists()  # nothing half-written
+    none = run("export", "--out", str(tmp_path))
+    assert none.returncode == 2 and "--preset" in none.stderr

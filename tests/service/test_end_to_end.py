@@ -14,7 +14,7 @@ from service.auth import create_key
 from service.models import Job, Result
 from tests.service.processes import env_for, start, start_api, stop, wait_sweep
 
-SWEEP = {"preset": "study-1-10", "vary": {"wale_stretch": [1.8, 2.2], "course_stretch": [1.8, 2.1]},
+SWEEP = {"preset": "study-1-10", "vary": {"wale_stretch": [1.9, 2.3], "course_stretch": [1.8, 2.1]},
          "method": "sobol", "n": 16, "seed": 1}
 
 

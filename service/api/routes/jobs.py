@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from service import catalog
-from service.api.deps import ReadKey, SessionDep, SettingsDep, WriteKey, unprocessable
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
 
@@ -45,7 +45,7 @@ def create_job(body: JobIn, session: SessionDep, response: Response) -> dict[str
 
 
 @router.get("/jobs/{job_id}", dependencies=[ReadKey], responses={404: {"description": "unknown job"}})
-def read_job(job_id: int, session: SessionDep) -> dict[str, Any]:
+def read_job(job_id: RowId, session: SessionDep) -> dict[str, Any]:
     status = catalog.job_status(session, job_id)
     if status is None:
         raise HTTPException(status_code=404, detail=f"no job {job_id}")
@@ -68,7 +68,7 @@ def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, resp
 
 
 @router.get("/sweeps/{sweep_id}", dependencies=[ReadKey], responses={404: {"description": "unknown sweep"}})
-def read_sweep(sweep_id: int, session: SessionDep) -> dict[str, Any]:
+def read_sweep(sweep_id: RowId, session: SessionDep) -> dict[str, Any]:
     progress = catalog.sweep_progress(session, sweep_id)
     if progress is None:
         raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")

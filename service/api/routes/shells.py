@@ -7,11 +7,11 @@ import io
 from typing import Any, Literal
 
 from fastapi import APIRouter, HTTPException, Query, Request
-from fastapi.responses import PlainTextResponse
+from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy import text
 
 from service import catalog
-from service.api.deps import ReadKey, SessionDep, unprocessable
+from service.api.deps import ReadKey, RowId, SessionDep, unprocessable
 
 router = APIRouter(tags=["shells"])
 
@@ -67,11 +67,62 @@ def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
 
 
 @router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
-def read_shell(shell_id: int, session: SessionDep) -> dict[str, Any]:
+def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     shell = catalog.get_shell(session, shell_id)
     if shell is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
     return shell
+
+
+EXPORT_MEDIA = {"knitout": "text/plain; charset=utf-8", "stitchmap": "image/png", "manifest": "application/json",
+                "obj": "text/plain; charset=utf-8", "glb": "model/gltf-binary", "3dm": "application/octet-stream"}
+
+
+@router.get("/api/v1/shells/{shell_id}/export", dependencies=[ReadKey],
+            responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
+                                         "application/json": {}, "model/gltf-binary": {}}},
+                       404: {"description": "unknown shell"},
+                       409: {"description": "the shell cannot be knitted on its machine profile"},
+                       422: {"description": "unknown format or section"}})
+def export_shell(
+    shell_id: RowId, session: SessionDep,
+    format: Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm"] = "zip",
+    section: str | None = Query(default=None, description="one section (knitout, stitchmap)"),
+    validate: Literal["auto", "true", "false"] = Query(
+        default="auto", description="run the knitout on knitout-interpreter; auto: when small enough"),
+) -> Response:
+    """The shell's export: the bundle (zip) or one format. The knitout check's outcome (warnings
+    included) is in the manifest and in the ``X-Knitout-Check`` header."""
+    from core.knit import KnitPlanError
+    from service.exporting import export_shell as run_export
+    from service.exporting import zip_bundle
+
+    shell = catalog.get_shell(session, shell_id)
+    if shell is None or shell["design"] is None:
+        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    design = catalog.design_from_request(shell["design"], None, None)
+    formats = None if format == "zip" else {format}
+    if format == "knitout":
+        formats = {"knitout", "manifest"}  # the check's verdict travels in the manifest
+    try:
+        result = run_export(design, formats, sections={section} if section else None,
+                            validate={"auto": None, "true": True, "false": False}[validate], name=f"shell-{shell_id}")
+    except KnitPlanError as exc:
+        raise HTTPException(status_code=409, detail=str(exc)) from None
+    except ValueError as exc:
+        raise unprocessable(catalog.CatalogError([("section", str(exc))]), "query") from None
+    check = result.validation.get("status", "not run")
+    headers = {"X-Knitout-Check": check}
+    files = result.files
+    if format == "knitout":
+        files = {k: v for k, v in files.items() if k.endswith(".k")}
+    if format in ("zip", "assembly") or len(files) != 1:
+        name = f"shell-{shell_id}" + ("" if format == "zip" else f"-{format}") + ".zip"
+        headers["Content-Disposition"] = f'attachment; filename="{name}"'
+        return Response(zip_bundle(files), media_type="application/zip", headers=headers)
+    (fname, blob), = files.items()
+    headers["Content-Disposition"] = f'attachment; filename="{fname}"'
+    return Response(blob, media_type=EXPORT_MEDIA[format], headers=headers)
 
 
 @router.get("/health")
