@@ -4,7 +4,13 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench clean
+DAT_VENV := .venv-dat
+DAT_STAMP := $(DAT_VENV)/.installed
+# knitout-to-dat-python works only with these exact versions (service/datconvert.py): its own venv
+DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knitting-machine==0.0.22 \
+	knit-graphs==0.0.11 parglare==0.19.0
+
+.PHONY: run test lint bench clean dat-env
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -12,22 +18,29 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+$(DAT_STAMP):
+	test -x $(DAT_VENV)/bin/python || $(PYTHON) -m venv $(DAT_VENV)
+	$(DAT_VENV)/bin/python -m pip install --quiet $(DAT_PINS)
+	touch $(DAT_STAMP)
+
+dat-env: $(DAT_STAMP)
+
 $(VENV)/.bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
 
-run: $(STAMP)
+run: $(STAMP) $(DAT_STAMP)
 	$(VENV)/bin/knitshell run
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks
 	$(VENV)/bin/mypy
 
-test: lint
+test: lint $(DAT_STAMP)
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(DAT_VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -25,7 +25,7 @@ from core.pattern import StrutPattern, strut_pattern
 from core.solve import SOLVER_VERSION
 from core.stitchmap import stitchmap_png
 
-__all__ = ["FORMATS", "NEEDS_FORM", "export_files", "manifest"]
+__all__ = ["FORMATS", "NEEDS_FORM", "export_files", "knitout_for_bed", "manifest"]
 
 FORMATS = ("knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm")
 NEEDS_FORM = {"assembly", "obj", "glb", "3dm"}
@@ -119,3 +119,19 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
     if "manifest" in formats:
         files["manifest.json"] = json.dumps(info, indent=1).encode()
     return files, info
+
+
+def knitout_for_bed(design: Design, bed: int, sections: set[str] | None = None,
+                    name: str = "shell") -> dict[str, KnitoutProgram | str]:
+    """Each section's program centred on a bed of ``bed`` needles (for converters that assume
+    one), or the reason it does not fit."""
+    plan = knit_plan(strut_pattern(design), design)
+    out: dict[str, KnitoutProgram | str] = {}
+    for s in plan.sections:
+        if sections is not None and s.name not in sections:
+            continue
+        try:
+            out[s.name] = knitout(s, design.machine, title=name, bed=bed)
+        except ValueError as exc:
+            out[s.name] = str(exc)
+    return out

@@ -66,14 +66,16 @@ class _Writer:
             self.rack = r
 
 
-def knitout(section: Section, machine: MachineProfile, *, title: str = "") -> KnitoutProgram:
-    """The knitout program of one section (raises ValueError when it does not fit the bed)."""
+def knitout(section: Section, machine: MachineProfile, *, title: str = "", bed: int | None = None) -> KnitoutProgram:
+    """The knitout program of one section, centred on a bed of ``bed`` needles (default: the
+    profile's ``needle_count``); ValueError when it does not fit."""
     m = machine
     codes, tube, region = section.map, section.tube, section.region
     height, width = codes.shape
-    if width > m.needle_count - 2 * m.edge_needles:
-        raise ValueError(f"{section.name}: {width} needles exceed the bed ({m.needle_count} - 2 x {m.edge_needles})")
-    off = max(m.edge_needles, (m.needle_count - width) // 2)
+    bed = m.needle_count if bed is None else bed
+    if width > bed - 2 * m.edge_needles:
+        raise ValueError(f"{section.name}: {width} needles exceed the bed ({bed} - 2 x {m.edge_needles} edge needles)")
+    off = max(m.edge_needles, (bed - width) // 2)
     fab = np.isin(codes, FABRIC)
     w = _Writer()
     head = [";!knitout-2", ";;Machine: SWG091N2", f";;Gauge: {m.gauge}",

@@ -177,7 +177,8 @@ def export(
     shell: Annotated[int | None, typer.Option("--shell", help="a catalog shell id (KNITSHELL_DATABASE_URL)")] = None,
     out_dir: Annotated[Path, typer.Option("--out", help="directory to write")] = Path("export"),
     formats: Annotated[str, typer.Option("--format", help="comma-separated: all, zip, knitout, stitchmap, "
-                                         "manifest, assembly, obj, glb, 3dm")] = "all",
+                                         "manifest, assembly, obj, glb, 3dm, dat (all = every format "
+                                         "but dat, which takes about a minute a small section)")] = "all",
     section: Annotated[list[str], typer.Option(help="only these sections (repeatable)")] = [],  # noqa: B006
     validate: Annotated[bool | None, typer.Option(
         "--validate/--no-validate",
@@ -186,7 +187,7 @@ def export(
     """Knit files, manifest, assembly documents and geometry of a shell, into a directory."""
     from core.export import FORMATS
     from core.knit import KnitPlanError
-    from service.exporting import export_shell, zip_bundle
+    from service.exporting import ALL_FORMATS, export_shell, zip_bundle
 
     if sum(x is not None for x in (file, preset_name, shell)) != 1:
         _fail("give a FILE, --preset NAME or --shell ID (one of them)")
@@ -194,10 +195,10 @@ def export(
     as_zip = "zip" in wanted
     wanted.discard("zip")
     if not wanted or "all" in wanted:
-        wanted = set(FORMATS)
-    bad = wanted - set(FORMATS)
+        wanted = (wanted - {"all"}) | set(FORMATS)
+    bad = wanted - set(ALL_FORMATS)
     if bad:
-        _fail(f"--format: unknown {', '.join(sorted(bad))}; formats: all, zip, {', '.join(FORMATS)}")
+        _fail(f"--format: unknown {', '.join(sorted(bad))}; formats: all, zip, {', '.join(ALL_FORMATS)}")
     if shell is not None:
         design, name = _design_of_shell(shell), f"shell-{shell}"
     else:
@@ -233,6 +234,8 @@ def export(
         out.print(f"{len(m['pockets'])} pockets, {tot['stitches']:,} stitches, {tot['machine_time_h']:.1f} h "
                   f"machine time (calibrated on the paper's ~30 h), yarn {tot['yarn_g']['body'] / 1e3:.2f} kg body + "
                   f"{tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; knitout check: {m['validation']['status']}")
+    for sec, d in m.get("dat", {}).get("sections", {}).items():
+        out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
     out.print(f"wrote {len(result.files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
     if m and m["validation"]["status"] == "failed":
         raise typer.Exit(1)

@@ -75,7 +75,8 @@ def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
 
 
 EXPORT_MEDIA = {"knitout": "text/plain; charset=utf-8", "stitchmap": "image/png", "manifest": "application/json",
-                "obj": "text/plain; charset=utf-8", "glb": "model/gltf-binary", "3dm": "application/octet-stream"}
+                "obj": "text/plain; charset=utf-8", "glb": "model/gltf-binary", "3dm": "application/octet-stream",
+                "dat": "application/octet-stream"}
 
 
 @router.get("/api/v1/shells/{shell_id}/export", dependencies=[ReadKey],
@@ -86,10 +87,11 @@ EXPORT_MEDIA = {"knitout": "text/plain; charset=utf-8", "stitchmap": "image/png"
                        422: {"description": "unknown format or section"}})
 def export_shell(
     shell_id: RowId, session: SessionDep,
-    format: Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm"] = "zip",
+    format: Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"] = "zip",
     section: str | None = Query(default=None, description="one section (knitout, stitchmap)"),
     validate: Literal["auto", "true", "false"] = Query(
         default="auto", description="run the knitout on knitout-interpreter; auto: when small enough"),
+    dat: bool = Query(default=False, description="add Shima DAT files to the zip (about a minute a small section)"),
 ) -> Response:
     """The shell's export: the bundle (zip) or one format. The knitout check's outcome (warnings
     included) is in the manifest and in the ``X-Knitout-Check`` header."""
@@ -101,9 +103,11 @@ def export_shell(
     if shell is None or shell["design"] is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
     design = catalog.design_from_request(shell["design"], None, None)
-    formats = None if format == "zip" else {format}
-    if format == "knitout":
-        formats = {"knitout", "manifest"}  # the check's verdict travels in the manifest
+    from core.export import FORMATS
+
+    formats = (set(FORMATS) | ({"dat"} if dat else set())) if format == "zip" else {format}
+    if format in ("knitout", "dat"):
+        formats = {format, "manifest"}  # the check's and the converter's verdicts travel in the manifest
     try:
         result = run_export(design, formats, sections={section} if section else None,
                             validate={"auto": None, "true": True, "false": False}[validate], name=f"shell-{shell_id}")
@@ -114,8 +118,10 @@ def export_shell(
     check = result.validation.get("status", "not run")
     headers = {"X-Knitout-Check": check}
     files = result.files
-    if format == "knitout":
-        files = {k: v for k, v in files.items() if k.endswith(".k")}
+    if format in ("knitout", "dat"):
+        files = {k: v for k, v in files.items() if k.endswith(".k" if format == "knitout" else ".dat")}
+        if not files:
+            raise HTTPException(status_code=409, detail=result.manifest.get("dat", {}))
     if format in ("zip", "assembly") or len(files) != 1:
         name = f"shell-{shell_id}" + ("" if format == "zip" else f"-{format}") + ".zip"
         headers["Content-Disposition"] = f'attachment; filename="{name}"'
