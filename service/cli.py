@@ -343,7 +343,7 @@ def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
 
 @app.command()
 def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int = 300) -> None:
-    """The main job: migrate, start the API and workers, queue a demo sweep on first start."""
+    """The main job: migrate, start the API, workers and a campaign driver, queue a demo sweep on first start."""
     import signal
     import subprocess
     import time
@@ -371,7 +371,8 @@ def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int =
         session.commit()
     exe = [sys.executable, "-m", "service.cli"]
     procs = [subprocess.Popen([*exe, "serve", "--host", host, "--port", str(port)]),
-             subprocess.Popen([*exe, "worker", "--processes", str(workers)])]
+             subprocess.Popen([*exe, "worker", "--processes", str(workers)]),
+             subprocess.Popen([*exe, "driver"])]
     out.print(f"API http://{host}:{port}/docs  catalog http://{host}:{port}/api/v1/shells  "
               f"health http://{host}:{port}/health\nAPI key (shown once): {key}\nCtrl-C stops everything.")
     stopping = False
@@ -466,6 +467,108 @@ def sweep(
         values = [item.get(c, item["params"].get(c)) for c in cols]
         table.add_row(*[f"{v:.4g}" if isinstance(v, float) else str(v) for v in values])
     out.print(table)
+
+
+@app.command()
+def driver(max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:
+    """Run a campaign driver (a worker role): claims campaigns, asks RBFOpt for points, queues them."""
+    from service.migrate import upgrade
+    from service.settings import get_settings
+    from workers.campaign import run_drivers
+
+    settings = get_settings()
+    upgrade(settings.database_url)
+    run_drivers(settings, max_idle_seconds=max_idle)
+
+
+@app.command()
+def optimize(
+    spec_file: Annotated[Path, typer.Argument(help='campaign spec JSON: {"preset", "variables", "objective", ...}')],
+    as_json: Annotated[bool, typer.Option("--json", help="print the result JSON on stdout")] = False,
+    processes: Annotated[int, typer.Option(min=0, max=64, help="local worker processes besides the driver")] = 1,
+) -> None:
+    """Run an optimization campaign here (progress bar, final table); the same spec as the API's."""
+    import subprocess
+    import threading
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    from sqlalchemy.orm import Session
+
+    from service import campaigns
+    from service.catalog import CatalogError
+    from service.db import make_engine
+    from service.migrate import upgrade
+    from service.settings import get_settings
+    from workers.campaign import claim_campaign, drive
+    from workers.loop import owner_id
+
+    body = _load_json(spec_file)
+    if not isinstance(body, dict):
+        _fail(f"{spec_file}: a campaign spec is a JSON object")
+    settings = get_settings()
+    upgrade(settings.database_url)
+    engine = make_engine(settings.database_url)
+    with Session(engine) as session:
+        try:
+            row = campaigns.submit_campaign(session, body, settings.max_campaign_budget)  # type: ignore[arg-type]
+        except CatalogError as exc:
+            _fail("invalid campaign\n  " + "\n  ".join(f"{loc}: {msg}" for loc, msg in exc.errors))
+        session.commit()
+        cid, budget = row.id, int(row.spec["budget"])
+    owner = owner_id()
+    if claim_campaign(engine, owner, settings.lease_seconds, cid) is None:
+        _fail(f"campaign {cid} is driven elsewhere")
+    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", "3"],
+                              stdout=subprocess.DEVNULL) for _ in range(processes)]
+    done = threading.Event()
+
+    def watch(bar: Progress, task: object) -> None:
+        while not done.wait(0.3):
+            with Session(engine) as s:
+                st = campaigns.campaign_status(s, cid, with_history=False) or {}
+            best = st.get("best_value")
+            bar.update(task, completed=st.get("evaluations", 0),  # type: ignore[arg-type]
+                       best="-" if best is None else f"{best:.4g}")
+
+    try:
+        with Progress(TextColumn(f"campaign {cid}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                      TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), console=err,
+                      disable=as_json) as bar:
+            task = bar.add_task("campaign", total=budget, best="-")
+            watcher = threading.Thread(target=watch, args=(bar, task), daemon=True)
+            watcher.start()
+            final = drive(engine, cid, owner, settings)
+            done.set()
+            watcher.join()
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            p.wait(timeout=60)
+    with Session(engine) as session:
+        st = campaigns.campaign_status(session, cid) or {}
+    best = st.get("best") or {}
+    payload = {"id": cid, "status": final, "evaluations": st.get("evaluations"), "best_value": st.get("best_value"),
+               "best_design": best.get("design"), "best_point": best.get("point"),
+               "best_metrics": best.get("metrics"), "history": st.get("history"), "message": st.get("message")}
+    if as_json:
+        sys.stdout.write(json.dumps(payload) + "\n")
+    else:
+        table = Table(title=f"campaign {cid}: {final}, {payload['evaluations']} evaluations", show_header=False)
+        table.add_row("best value", f"{payload['best_value']:.6g}" if payload["best_value"] is not None else "-")
+        for k, v in (payload["best_point"] or {}).items():
+            table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+        metrics = payload["best_metrics"] or {}
+        for k in ("feasible", "apex_height", "min_opening_height", "footprint_diameter", "petal_width",
+                  "pocket_intersections", "max_pockets_per_course", "fabricable"):
+            if k in metrics:
+                v = metrics[k]
+                table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+        table.add_row("message", str(payload["message"]))
+        out.print(table)
+    if final not in ("done",):
+        raise typer.Exit(1)
 
 
 def main() -> None:  # pragma: no cover

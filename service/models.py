@@ -20,7 +20,10 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
-__all__ = ["Base", "Design", "Job", "Result", "Sweep", "Campaign", "ApiKey", "METRIC_COLUMNS", "JobStatus"]
+__all__ = [
+    "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "Design", "Job", "JobStatus", "Result",
+    "Sweep",
+]
 
 
 def utcnow() -> datetime:
@@ -56,12 +59,44 @@ class Sweep(Base):
 
 
 class Campaign(Base):
+    """An optimization run: status queued / running / done / failed / cancelled; ``state`` is
+    RBFOpt's pickled state after the latest iteration; a driver holds it under a lease."""
+
     __tablename__ = "campaigns"
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     spec: Mapped[dict[str, Any]] = mapped_column(JSON)
     status: Mapped[str] = mapped_column(String(16), default="queued")
     state: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    evaluations: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    best_value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    best_design_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    message: Mapped[str | None] = mapped_column(Text, nullable=True)
+    driver_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    driver_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
+    updated_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    __table_args__ = (Index("ix_campaigns_status", "status"),)
+
+
+class CampaignEvaluation(Base):
+    """One evaluation of a campaign, in the order the search asked for it; unique per design."""
+
+    __tablename__ = "campaign_evaluations"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    seq: Mapped[int] = mapped_column(Integer)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"), nullable=True)
+    point: Mapped[dict[str, Any]] = mapped_column(JSON)
+    value: Mapped[float] = mapped_column(Float)
+    raw: Mapped[float | None] = mapped_column(Float, nullable=True)
+    status: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    __table_args__ = (
+        UniqueConstraint("campaign_id", "design_id", name="uq_campaign_evaluation_design"),
+        UniqueConstraint("campaign_id", "seq", name="uq_campaign_evaluation_seq"),
+    )
 
 
 class Job(Base):

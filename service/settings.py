@@ -21,6 +21,7 @@ class Settings(BaseSettings):
     claim_batch: int = Field(default=4, ge=1, le=100, description="jobs claimed at once")
     max_attempts: int = Field(default=3, ge=1, le=20, description="tries before a job is failed")
     max_sweep_points: int = Field(default=10_000, ge=1, description="points one sweep request may queue")
+    max_campaign_budget: int = Field(default=2000, ge=1, description="evaluations one campaign may ask for")
     max_body_bytes: int = Field(default=1_000_000, ge=1024, description="largest request body, bytes")
     reads_need_key: bool = Field(default=False, description="close reads to holders of an API key")
 

@@ -16,6 +16,7 @@ import traceback
 import uuid
 
 from sqlalchemy import select
+from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
 from service.db import make_engine
@@ -24,11 +25,24 @@ from service.settings import Settings
 from workers import queue
 from workers.task import run_design
 
-__all__ = ["run_worker", "run_workers"]
+__all__ = ["owner_id", "run_worker", "run_workers", "work_job"]
 
 
-def _owner() -> str:
+def owner_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+
+
+def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings) -> bool:
+    """Evaluate one claimed job and store the result (or the failure); True when stored done."""
+    with Session(engine) as session:
+        params: dict = session.scalars(select(Design.params).where(Design.id == design_id)).one()
+    try:
+        row = run_design(params)
+    except Exception as exc:  # noqa: BLE001 - stored as the job's error
+        queue.fail(engine, owner, job_id, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
+                   settings.max_attempts)
+        return False
+    return queue.complete(engine, owner, job_id, design_id, row)
 
 
 def run_worker(settings: Settings, *, max_idle_seconds: float | None = None) -> int:
@@ -37,7 +51,7 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None) -> 
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     engine = make_engine(settings.database_url)
-    owner = _owner()
+    owner = owner_id()
     held: list[int] = []
     lock = threading.Lock()
 
@@ -67,16 +81,7 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None) -> 
             if stop.is_set():
                 queue.release(engine, owner, [j for j, _ in batch[k:]])
                 break
-            with Session(engine) as session:
-                params: dict = session.scalars(select(Design.params).where(Design.id == design_id)).one()
-            try:
-                row = run_design(params)
-            except Exception as exc:  # noqa: BLE001 - stored as the job's error
-                queue.fail(engine, owner, job_id, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
-                           settings.max_attempts)
-            else:
-                if queue.complete(engine, owner, job_id, design_id, row):
-                    done += 1
+            done += work_job(engine, owner, job_id, design_id, settings)
             with lock:
                 held[:] = [j for j, _ in batch[k + 1:]]
     stop.set()

@@ -34,7 +34,8 @@ def design_hash(params: dict[str, Any]) -> str:
     return hashlib.sha256(canonical(params).encode()).hexdigest()
 
 
-def _design_id(session: Session, params: dict[str, Any]) -> int:
+def design_row_id(session: Session, params: dict[str, Any]) -> int:
+    """The design row of these params (created once, whoever writes first)."""
     h = design_hash(params)
     found = session.scalar(select(Design.id).where(Design.hash == h))
     if found is not None:
@@ -53,7 +54,7 @@ def enqueue(session: Session, params: dict[str, Any], *, sweep_id: int | None = 
             campaign_id: int | None = None, priority: int = 0) -> Job:
     """Queue one design (validated params). A design already in the catalog at this solver
     version completes at once from the stored result."""
-    design_id = _design_id(session, params)
+    design_id = design_row_id(session, params)
     done = session.scalar(select(Result.id).where(Result.design_id == design_id,
                                                  Result.solver_version == SOLVER_VERSION))
     now = datetime.now(UTC)
@@ -68,7 +69,7 @@ def enqueue(session: Session, params: dict[str, Any], *, sweep_id: int | None = 
 def enqueue_invalid(session: Session, params: dict[str, Any], error: str, *, sweep_id: int | None = None) -> Job:
     """Record a point that is not a valid design as a failed job with the reason (never claimed)."""
     now = datetime.now(UTC)
-    job = Job(design_id=_design_id(session, params), sweep_id=sweep_id, status=JobStatus.FAILED, attempts=0,
+    job = Job(design_id=design_row_id(session, params), sweep_id=sweep_id, status=JobStatus.FAILED, attempts=0,
               priority=0, error=error[:4000], finished_at=now)
     session.add(job)
     session.flush()

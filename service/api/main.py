@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 
-from service.api.routes import jobs, shells
+from service.api.routes import campaigns, jobs, shells
 from service.db import make_engine, make_sessionmaker
 from service.settings import Settings, get_settings
 
@@ -31,4 +31,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(jobs.router)
     app.include_router(shells.router)
+    app.include_router(campaigns.router)
     return app

@@ -161,3 +161,25 @@ def test_export_errors_name_the_problem(tmp_path: Path) -> None:
     assert not (tmp_path / "x").exists()  # nothing half-written
     none = run("export", "--out", str(tmp_path))
     assert none.returncode == 2 and "--preset" in none.stderr
+
+
+def test_optimize_json_and_bad_specs(tmp_path: Path) -> None:
+    import os
+
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps({"preset": "pavilion-2019", "objective": "paper", "budget": 12, "seed": 2,
+                                "variables": {"row_spacing": [0.45, 0.62], "column_spacing": [0.22, 0.34]}}))
+    env = {**os.environ, "KNITSHELL_DATABASE_URL": f"sqlite:///{tmp_path / 'c.db'}"}
+    done = subprocess.run([sys.executable, "-m", "service.cli", "optimize", str(spec), "--json", "--processes", "0"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300, env=env)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert {"status", "evaluations", "best_value", "best_design", "best_metrics", "history"} <= set(result)
+    assert result["status"] == "done" and result["evaluations"] == 12 == len(result["history"])
+    metrics = result["best_metrics"]
+    assert result["best_value"] == min(result["history"])
+    assert result["best_value"] == metrics["pocket_intersections"] + 100 * max(0.0, metrics["petal_width"] - 1.25)
+    spec.write_text(json.dumps({"preset": "pavilion-2019", "variables": {"colour": [0, 1]}, "budget": 0}))
+    bad = subprocess.run([sys.executable, "-m", "service.cli", "optimize", str(spec)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=120, env=env)
+    assert bad.returncode == 2 and "colour" in bad.stderr and "budget" in bad.stderr

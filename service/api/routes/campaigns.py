@@ -1,0 +1,61 @@
+"""Optimization campaigns: queue (202 + Location), status with history, convergence plot, cancel."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException, Response
+
+from core.objective import CampaignSpec
+from service import campaigns
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
+from service.api.routes.jobs import ERRORS, LOCATION
+from service.catalog import CatalogError
+
+router = APIRouter(prefix="/api/v1", tags=["campaigns"])
+
+
+@router.post("/campaigns", status_code=202, dependencies=[WriteKey],
+             responses={202: {"headers": LOCATION}, **ERRORS})
+def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsDep,
+                    response: Response) -> dict[str, Any]:
+    """A campaign: base design, variables, objective, constraints, budget, seed, parallelism,
+    method. A campaign driver (``knitshell driver``, started by ``knitshell run``) runs it."""
+    try:
+        row = campaigns.submit_campaign(session, body.model_dump(mode="json"), settings.max_campaign_budget)
+    except CatalogError as exc:
+        session.rollback()
+        raise unprocessable(exc, "body") from None
+    session.commit()
+    response.headers["Location"] = f"/api/v1/campaigns/{row.id}"
+    return campaigns.campaign_status(session, row.id) or {}
+
+
+@router.get("/campaigns/{campaign_id}", dependencies=[ReadKey], responses={404: {"description": "unknown campaign"}})
+def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
+    status = campaigns.campaign_status(session, campaign_id)
+    if status is None:
+        raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
+    return status
+
+
+@router.get("/campaigns/{campaign_id}/history.png", dependencies=[ReadKey],
+            responses={200: {"content": {"image/png": {}}}, 404: {"description": "unknown campaign"}})
+def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
+    from core.plots import convergence_png
+
+    status = campaigns.campaign_status(session, campaign_id)
+    if status is None:
+        raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
+    title = f"campaign {campaign_id} ({status['method']}): {status['evaluations']} of {status['budget']} evaluations"
+    png = convergence_png({status["method"] or "search": status["history"]}, title=title)
+    return Response(png, media_type="image/png")
+
+
+@router.delete("/campaigns/{campaign_id}", dependencies=[WriteKey], responses={404: {"description": "unknown"}})
+def delete_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
+    """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled."""
+    if not campaigns.cancel_campaign(session, campaign_id):
+        raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
+    session.commit()
+    return campaigns.campaign_status(session, campaign_id, with_history=False) or {}

@@ -1,0 +1,286 @@
+"""The campaign driver: a worker role that runs a campaign's search (``core.search``) and turns
+its points into jobs of the shared queue, so any worker on any host evaluates them.
+
+A driver claims a campaign under a lease (queued, or running with an expired lease: a killed
+driver's campaign is picked up by the next), heartbeats it, and saves RBFOpt's state after every
+iteration. Each evaluation is one ``campaign_evaluations`` row, unique per design: a resumed
+search that asks for a point again is answered from that row, or from the job already queued for
+it, never computed twice. Points already in the catalog complete at once (``queue.enqueue``);
+objectives that read only fabrication metrics are computed here, without form-finding or jobs.
+While it waits, the driver works queued jobs itself, so a campaign also runs with no workers.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime
+from typing import Any
+
+from pydantic import ValidationError
+from sqlalchemy import func, or_, select, update
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import Session
+
+from core.design import Design as DesignModel
+from core.evaluate import Compute, evaluate
+from core.objective import FAILED, CampaignSpec, needs_form, score
+from core.search import Point, search
+from core.solve import SOLVER_VERSION
+from service.models import Campaign, CampaignEvaluation, Design, Job, JobStatus, Result
+from service.settings import Settings
+from workers import queue
+from workers.loop import owner_id, work_job
+
+__all__ = ["CampaignCancelled", "base_design", "claim_campaign", "drive", "run_drivers"]
+
+
+class CampaignCancelled(Exception):
+    pass
+
+
+def base_design(spec: CampaignSpec) -> DesignModel:
+    from core.presets import PRESETS
+
+    if spec.preset is not None:
+        if spec.preset not in PRESETS:
+            raise ValueError(f"preset: unknown preset {spec.preset!r}; presets: {', '.join(sorted(PRESETS))}")
+        return DesignModel(**{**PRESETS[spec.preset], **(spec.overrides or {})})
+    return DesignModel(**{**(spec.design or {}), **(spec.overrides or {})})
+
+
+def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | None = None) -> int | None:
+    """Take a campaign that has no live driver; its id, or None."""
+    now = time.time()
+    with Session(engine) as session, session.begin():
+        session.connection(execution_options={"immediate": True})
+        q = select(Campaign.id).where(
+            or_(Campaign.status == "queued",
+                (Campaign.status == "running") & or_(Campaign.driver_expires.is_(None), Campaign.driver_expires < now)))
+        if campaign_id is not None:
+            q = q.where(Campaign.id == campaign_id)
+        if engine.dialect.name == "postgresql":
+            q = q.with_for_update(skip_locked=True)
+        found = session.scalar(q.order_by(Campaign.id).limit(1))
+        if found is None:
+            return None
+        session.execute(update(Campaign).where(Campaign.id == found).values(
+            status="running", driver_owner=owner, driver_expires=now + lease, updated_at=datetime.now(UTC)))
+        return int(found)
+
+
+class _Driver:
+    def __init__(self, engine: Engine, campaign_id: int, owner: str, settings: Settings) -> None:
+        self.engine, self.cid, self.owner, self.settings = engine, campaign_id, owner, settings
+        with Session(engine) as s:
+            row = s.get(Campaign, campaign_id)
+            assert row is not None
+            self.spec = CampaignSpec.model_validate(row.spec)
+            self.state = row.state
+        self.base = base_design(self.spec)
+        self.base_params = self.base.model_dump(mode="json")
+        self.form = needs_form(self.spec)
+        self.bed = self.base.machine.bed_width
+
+    # ---------------------------------------------------------------- lease and bookkeeping
+    @contextmanager
+    def tx(self) -> Iterator[Session]:
+        """A write transaction; on SQLite it takes the write lock up front (BEGIN IMMEDIATE), so a
+        read-then-write never fails with "database is locked" beside the workers."""
+        with Session(self.engine) as s, s.begin():
+            s.connection(execution_options={"immediate": True})
+            yield s
+
+    def beat(self) -> None:
+        with self.tx() as s:
+            row = s.get(Campaign, self.cid)
+            if row is None or row.status == "cancelled" or row.driver_owner != self.owner:
+                raise CampaignCancelled(f"campaign {self.cid} was cancelled or taken over")
+            row.driver_expires = time.time() + self.settings.lease_seconds
+            row.updated_at = datetime.now(UTC)
+
+    def save_state(self, state: bytes) -> None:
+        with self.tx() as s:
+            s.execute(update(Campaign).where(Campaign.id == self.cid, Campaign.driver_owner == self.owner)
+                      .values(state=state, updated_at=datetime.now(UTC)))
+
+    # ---------------------------------------------------------------- evaluation
+    def params_of(self, point: Point) -> tuple[dict[str, Any] | None, str | None]:
+        try:
+            return DesignModel(**{**self.base_params, **point}).model_dump(mode="json"), None
+        except (ValidationError, ValueError) as exc:
+            first = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
+            return None, first
+
+    def evaluate(self, points: list[Point]) -> list[float]:
+        """Values of a batch: recorded ones at once, the rest as jobs (or here, fabrication only)."""
+        self.beat()
+        pending: dict[int, tuple[int, Point, int]] = {}  # index -> (design_id, point, job_id)
+        values: dict[int, float] = {}
+        with self.tx() as s:
+            for k, p in enumerate(points):
+                params, error = self.params_of(p)
+                raw_params = params if params is not None else {**self.base_params, **p}
+                design_id = queue.design_row_id(s, raw_params)
+                old = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
+                                                                CampaignEvaluation.design_id == design_id))
+                if old is not None:
+                    if old.status != "pending":
+                        values[k] = old.value
+                    else:
+                        pending[k] = (design_id, p, int(old.job_id or 0))
+                    continue
+                if params is None:
+                    job = queue.enqueue_invalid(s, raw_params, error or "not a valid design")
+                    job.campaign_id = self.cid
+                    self._record(s, design_id, job.id, p, FAILED, None, "invalid")
+                    values[k] = FAILED
+                elif not self.form:
+                    metrics = evaluate(DesignModel(**params), compute=Compute.FABRICATION).metrics
+                    value, raw = score(self.spec, metrics, self.bed)
+                    self._record(s, design_id, None, p, value, raw, "done")
+                    values[k] = value
+                else:
+                    job = queue.enqueue(s, params, campaign_id=self.cid, priority=1)
+                    self._record(s, design_id, job.id, p, FAILED, None, "pending")
+                    pending[k] = (design_id, p, job.id)
+        while pending:
+            finished = self._collect(pending)
+            for k, value in finished.items():
+                values[k] = value
+                del pending[k]
+            if pending and not self._help():
+                time.sleep(self.settings.poll_seconds / 5)
+            self.beat()
+        return [values[k] for k in range(len(points))]
+
+    def _record(self, s: Session, design_id: int, job_id: int | None, point: Point, value: float,
+                raw: float | None, status: str) -> None:
+        seq = (s.scalar(select(func.max(CampaignEvaluation.seq)).where(CampaignEvaluation.campaign_id == self.cid))
+               or 0) + 1
+        s.add(CampaignEvaluation(campaign_id=self.cid, seq=seq, design_id=design_id, job_id=job_id, point=point,
+                                 value=value, raw=raw, status=status))
+        s.flush()
+        if status != "pending":
+            self._progress(s, value, design_id)
+
+    def _progress(self, s: Session, value: float, design_id: int) -> None:
+        row = s.get(Campaign, self.cid)
+        assert row is not None
+        row.evaluations = (s.scalar(select(func.count()).select_from(CampaignEvaluation).where(
+            CampaignEvaluation.campaign_id == self.cid, CampaignEvaluation.status != "pending")) or 0)
+        if row.best_value is None or value < row.best_value:
+            row.best_value, row.best_design_id = value, design_id
+
+    def _collect(self, pending: dict[int, tuple[int, Point, int]]) -> dict[int, float]:
+        out: dict[int, float] = {}
+        with self.tx() as s:
+            for k, (design_id, _, job_id) in pending.items():
+                status = s.scalar(select(Job.status).where(Job.id == job_id))
+                if status == JobStatus.DONE:
+                    metrics = s.scalar(select(Result.metrics).where(Result.design_id == design_id,
+                                                                    Result.solver_version == SOLVER_VERSION))
+                    value, raw = score(self.spec, metrics, self.bed)
+                    state = "done"
+                elif status in (JobStatus.FAILED, JobStatus.CANCELLED):
+                    value, raw, state = FAILED, None, "failed"
+                else:
+                    continue
+                ev = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
+                                                               CampaignEvaluation.design_id == design_id))
+                assert ev is not None
+                ev.value, ev.raw, ev.status = value, raw, state
+                self._progress(s, value, design_id)
+                out[k] = value
+        return out
+
+    def _help(self) -> bool:
+        """Work one queued job while waiting (any job: the queue is shared)."""
+        batch = queue.claim(self.engine, self.owner, 1, self.settings.lease_seconds)
+        for job_id, design_id in batch:
+            work_job(self.engine, self.owner, job_id, design_id, self.settings)
+        return bool(batch)
+
+    # ---------------------------------------------------------------- the run
+    def known(self) -> list[tuple[Point, float]]:
+        """Catalog shells that differ from the base design only in the variables (RBFOpt seeds)."""
+        if not self.spec.seed_from_catalog or self.spec.method != "rbfopt":
+            return []
+        names = list(self.spec.bounds())
+        fixed = {k: v for k, v in self.base_params.items() if k not in names}
+        out: list[tuple[Point, float]] = []
+        with Session(self.engine) as s:
+            rows = s.execute(select(Design.params, Result.metrics).join(Result, Result.design_id == Design.id)
+                             .where(Result.solver_version == SOLVER_VERSION).limit(20_000)).all()
+        lo_hi = self.spec.bounds()
+        for row in rows:
+            params: dict[str, Any] = row[0]
+            metrics: dict[str, Any] | None = row[1]
+            if any(params.get(k) != v for k, v in fixed.items()):
+                continue
+            point = {n: params[n] for n in names}
+            if all(lo <= point[n] <= hi for n, (lo, hi, _) in lo_hi.items()):
+                out.append((point, score(self.spec, metrics, self.bed)[0]))
+            if len(out) >= 100:
+                break
+        return out
+
+    def run(self) -> None:
+        target = 0.0 if self.spec.objective == "paper" else None
+        result = search(self.spec, self.evaluate, state=self.state, on_state=self.save_state, known=self.known(),
+                        target=target)
+        with self.tx() as s:
+            row = s.get(Campaign, self.cid)
+            assert row is not None
+            if row.status == "running" and row.driver_owner == self.owner:
+                row.status = "done"
+                row.message = f"stopped: {result.stopped}; best value {result.best_value:.6g}"
+                row.finished_at = datetime.now(UTC)
+                row.driver_owner = None
+
+
+def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> str:
+    """Run one claimed campaign to its end; returns its final status."""
+    try:
+        _Driver(engine, campaign_id, owner, settings).run()
+    except CampaignCancelled:
+        return "cancelled"
+    except Exception as exc:  # noqa: BLE001 - stored with the campaign
+        with Session(engine) as s, s.begin():
+            s.connection(execution_options={"immediate": True})
+            row = s.get(Campaign, campaign_id)
+            if row is not None and row.status == "running":
+                row.status, row.message = "failed", f"{type(exc).__name__}: {exc}"[:4000]
+                row.finished_at = datetime.now(UTC)
+        return "failed"
+    with Session(engine) as s:
+        row = s.get(Campaign, campaign_id)
+        return row.status if row is not None else "missing"
+
+
+def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
+                campaign_id: int | None = None) -> int:
+    """Drive campaigns until stopped or idle; returns how many ended."""
+    from service.db import make_engine
+
+    stop = threading.Event()
+    engine = make_engine(settings.database_url)
+    owner = owner_id()
+    ended = 0
+    idle_since = time.monotonic()
+    while not stop.is_set():
+        cid = claim_campaign(engine, owner, settings.lease_seconds, campaign_id)
+        if cid is None:
+            if max_idle_seconds is not None and time.monotonic() - idle_since > max_idle_seconds:
+                break
+            time.sleep(settings.poll_seconds)
+            continue
+        drive(engine, cid, owner, settings)
+        ended += 1
+        idle_since = time.monotonic()
+        if campaign_id is not None:
+            break
+    engine.dispose()
+    return ended
