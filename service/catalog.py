@@ -169,12 +169,14 @@ def _conditions(filters: dict[str, Any]) -> tuple[list[Any], list[tuple[str, str
     errors = []
     conds = [Result.solver_version == SOLVER_VERSION]
     filters = dict(filters)
-    sweep = filters.pop("sweep", None)
-    if sweep is not None:
+    for group, column in (("sweep", Job.sweep_id), ("campaign", Job.campaign_id)):
+        ident = filters.pop(group, None)
+        if ident is None:
+            continue
         try:
-            conds.append(Result.design_id.in_(select(Job.design_id).where(Job.sweep_id == int(sweep))))
+            conds.append(Result.design_id.in_(select(Job.design_id).where(column == int(ident))))
         except ValueError:
-            errors.append(("sweep", f"must be a sweep id, got {sweep!r}"))
+            errors.append((group, f"must be a {group} id, got {ident!r}"))
     for key, value in filters.items():
         name = key[4:] if key[:4] in ("min_", "max_") else key
         if name not in METRIC_COLUMNS and name in NUMERIC_FIELDS:

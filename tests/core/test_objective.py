@@ -102,3 +102,17 @@ def test_rbfopt_resumes_from_its_saved_state() -> None:
     tail = [p for p, _, _ in resumed]
     points = [p for p, _, _ in full]
     assert tail and points[-len(tail):] == tail
+
+
+def test_two_objective_tchebycheff_campaign_runs() -> None:
+    s = CampaignSpec(preset="study-1-10", variables={"wale_stretch": (1.9, 2.4), "footprint_contraction": (0.45, 0.75)},
+                     objective={"tchebycheff": {"apex_height": "max", "footprint_diameter": "min"},
+                                "ideal": {"apex_height": 0.4, "footprint_diameter": 0.3},
+                                "scale": {"apex_height": 0.1, "footprint_diameter": 0.1}}, budget=10, seed=1)
+    record: list = []
+    result = search(s, local_evaluator(s, PRESETS["study-1-10"], record))
+    assert len(record) == 10 and result.best_value == min(v for _, v, _ in record)
+    for _, value, metrics in record:  # each value is the scalarization of its metrics, by hand
+        d1 = max(0.4 - metrics["apex_height"], 0) / 0.1
+        d2 = max(metrics["footprint_diameter"] - 0.3, 0) / 0.1
+        assert value == pytest.approx(max(d1, d2) + 0.05 * (d1 + d2))

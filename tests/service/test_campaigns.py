@@ -73,9 +73,16 @@ def test_campaign_through_api_driver_and_workers(migrated: str, tmp_path: Path) 
         assert shell["metrics"]["apex_height"] == best["metrics"]["apex_height"]
         png = httpx.get(base + st["links"]["history_png"])
         assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
-        points, per_design = _rows(url, int(location.rsplit("/", 1)[1]))
+        cid = int(location.rsplit("/", 1)[1])
+        points, per_design = _rows(url, cid)
         assert len(points) == SPEC["budget"] and all(c == 1 for c in per_design)
         assert points == _uninterrupted(SPEC)  # the queue changes nothing the search sees
+        # the campaign's shells in the catalog: its Pareto front, and nothing from elsewhere
+        front = httpx.get(base + "/api/v1/shells/pareto", params={
+            "objectives": "apex_height:max,footprint_diameter:min", "campaign": cid}).json()["items"]
+        mine = httpx.get(base + "/api/v1/shells", params={"campaign": cid, "limit": 1000}).json()["items"]
+        assert front and {i["id"] for i in front} <= {i["id"] for i in mine}
+        assert len(mine) == len({tuple(sorted(p.items())) for p in points})
     finally:
         for p in [*procs, api]:
             stop(p)

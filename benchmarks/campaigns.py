@@ -1,0 +1,162 @@
+"""Campaign benchmark: RBFOpt against random search and Latin-hypercube search, same budget.
+
+Two problems on the pavilion: ``paper`` (the seed's criterion, pocket intersections plus width
+over the bed, on the five layout parameters the paper's sliders moved; fabrication only, no
+form-finding; target 0) and ``apex`` (maximize the apex height subject to openings of at least
+2.5 m and feasibility, on the stretches and the foot contraction; every evaluation form-finds;
+target: 99 % of the best height any run found). Each method runs with 10 seeds and a budget of
+300, through ``core.search`` with evaluations in this process (the queue adds nothing the
+search sees: tests/service/test_campaigns.py checks the points are the same).
+
+``python -m benchmarks.campaigns [--seeds 10] [--budget 300] [--processes 2]`` writes
+``benchmarks/results/campaigns.json`` and ``docs/campaigns.png`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from core.objective import CampaignSpec
+from core.presets import PRESETS
+from core.search import local_evaluator, search
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = {
+    "paper": {"preset": "pavilion-2019", "objective": "paper",
+              "variables": {"row_spacing": [0.45, 0.62], "column_spacing": [0.22, 0.34], "column_offset": [0, 1],
+                            "stagger": [0, 1], "cross_angle": [-20, 20]}},
+    "apex": {"preset": "pavilion-2019", "objective": {"maximize": "apex_height"},
+             "constraints": {"min_opening_height": [">=", 2.5], "feasible": True},
+             "variables": {"wale_stretch": [1.9, 2.4], "course_stretch": [1.7, 2.4],
+                           "footprint_contraction": [0.45, 0.75], "upward_bias": [0.1, 0.8]}},
+}
+METHODS = ("rbfopt", "random", "lhs")
+
+
+def run_one(task: tuple[str, str, int, int]) -> dict:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    problem, method, seed, budget = task
+    spec = CampaignSpec.model_validate({**PROBLEMS[problem], "method": method, "seed": seed, "budget": budget,
+                                        "parallelism": 1})
+    record: list = []
+    start = time.perf_counter()
+    target = 0.0 if problem == "paper" else None
+    result = search(spec, local_evaluator(spec, PRESETS["pavilion-2019"], record), target=target)
+    values = [v for _, v, _ in record]
+    return {"problem": problem, "method": method, "seed": seed, "values": values, "best": result.best_value,
+            "stopped": result.stopped, "seconds": time.perf_counter() - start}
+
+
+def best_so_far(values: list[float], budget: int) -> np.ndarray:
+    v = np.minimum.accumulate(np.asarray(values, dtype=float))
+    if len(v) < budget:  # a run that stopped at its target keeps its best
+        v = np.r_[v, np.full(budget - len(v), v[-1] if len(v) else math.inf)]
+    return v[:budget]
+
+
+def reach(values: list[float], target: float) -> int | None:
+    for k, v in enumerate(values, start=1):
+        if v <= target + 1e-12:
+            return k
+    return None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--budget", type=int, default=300)
+    ap.add_argument("--processes", type=int, default=2)
+    ap.add_argument("--problems", default="paper,apex")
+    args = ap.parse_args()
+    problems = args.problems.split(",")
+    tasks = [(p, m, s, args.budget) for p in problems for m in METHODS for s in range(1, args.seeds + 1)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=args.processes) as pool:
+        runs = list(pool.map(run_one, tasks))
+    wall = time.perf_counter() - t0
+    summary: dict = {"budget": args.budget, "seeds": args.seeds, "wall_seconds": wall, "problems": {}}
+    for p in problems:
+        mine = [r for r in runs if r["problem"] == p]
+        target = 0.0 if p == "paper" else -0.99 * -min(r["best"] for r in mine)
+        rows = {}
+        for m in METHODS:
+            rs = [r for r in mine if r["method"] == m]
+            hits = [reach(r["values"], target) for r in rs]
+            curves = np.array([best_so_far(r["values"], args.budget) for r in rs])
+            reached = [h for h in hits if h is not None]
+            rows[m] = {
+                "reached": f"{len(reached)}/{len(rs)}",
+                "evaluations_to_target_median": float(np.median([h if h else math.inf for h in hits])),
+                "evaluations_to_target": hits,
+                "best_after_100_median": float(np.median(curves[:, min(99, args.budget - 1)])),
+                "best_after_300_median": float(np.median(curves[:, -1])),
+                "best_after_300_spread": [float(curves[:, -1].min()), float(curves[:, -1].max())],
+                "seconds_per_run_median": float(np.median([r["seconds"] for r in rs])),
+                "curves_median": np.median(curves, axis=0).tolist(),
+                "curves_q25": np.quantile(curves, 0.25, axis=0).tolist(),
+                "curves_q75": np.quantile(curves, 0.75, axis=0).tolist(),
+            }
+        mine_med = rows["rbfopt"]["evaluations_to_target_median"]
+        ratio = {m: (rows[m]["evaluations_to_target_median"] / mine_med if math.isfinite(mine_med) else None)
+                 for m in ("random", "lhs")}
+        summary["problems"][p] = {"target": target, "methods": rows, "median_evaluations_ratio_vs_rbfopt": ratio}
+    out = ROOT / "benchmarks" / "results"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "campaigns.json").write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
+    _plot(summary, problems, args.budget, ROOT / "docs" / "campaigns.png")
+    print(f"{len(runs)} runs in {wall:.0f} s (budget {args.budget}, {args.seeds} seeds)")
+    print("| problem | method | reached target | median evaluations to target | best after 100 (median) | "
+          "best after 300 (median, range) | s per run |")
+    print("|---|---|---|---|---|---|---|")
+    for p in problems:
+        s = summary["problems"][p]
+        for m in METHODS:
+            r = s["methods"][m]
+            print(f"| {p} (target {s['target']:.4g}) | {m} | {r['reached']} | "
+                  f"{r['evaluations_to_target_median']:.0f} | "
+                  f"{r['best_after_100_median']:.4g} | {r['best_after_300_median']:.4g} "
+                  f"({r['best_after_300_spread'][0]:.4g} .. {r['best_after_300_spread'][1]:.4g}) | "
+                  f"{r['seconds_per_run_median']:.1f} |")
+        ratios = s["median_evaluations_ratio_vs_rbfopt"]
+        shown = ", ".join("-" if ratios[m] is None else f"{ratios[m]:.2f}x" for m in ("random", "lhs"))
+        print(f"| {p} | random / rbfopt, lhs / rbfopt (median evaluations to target) | {shown} | | | | |")
+
+
+def _plot(summary: dict, problems: list[str], budget: int, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(problems), figsize=(6.5 * len(problems), 4.5), squeeze=False)
+    x = np.arange(1, budget + 1)
+    for ax, p in zip(axes[0], problems, strict=True):
+        s = summary["problems"][p]
+        for k, m in enumerate(METHODS):
+            r = s["methods"][m]
+            ax.plot(x, r["curves_median"], color=f"C{k}", lw=2, label=f"{m} (median of {summary['seeds']})")
+            ax.fill_between(x, r["curves_q25"], r["curves_q75"], color=f"C{k}", alpha=0.2)
+        ax.axhline(s["target"], color="0.3", ls="--", lw=1, label="target")
+        ax.set_xlabel("evaluations")
+        ax.set_ylabel("best value so far (penalised)")
+        ax.set_yscale("symlog", linthresh=1.0)
+        ax.set_title(f"{p}: " + ("pocket intersections + width over the bed" if p == "paper"
+                                  else "-apex height, openings >= 2.5 m, feasible"))
+        ax.legend()
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
