@@ -1,4 +1,5 @@
-# knitshell on PostgreSQL: the API, N workers (`docker compose up --scale worker=8`) and the database.
+# knitshell on PostgreSQL: the API, N workers (`docker compose up --scale worker=8`), a campaign
+# driver and the database.
 # The services install the checked-out source into a stock Python image (no Dockerfile needed).
 # Workers on other hosts need nothing but KNITSHELL_DATABASE_URL pointing at the same PostgreSQL.
 x-knitshell: &knitshell
@@ -33,6 +34,12 @@ services:
   worker:
     <<: *knitshell
     command: ["sh", "-c", "pip install -q /app && knitshell worker"]
+    stop_signal: SIGTERM
+    depends_on: {migrate: {condition: service_completed_successfully}}
+
+  driver:
+    <<: *knitshell
+    command: ["sh", "-c", "pip install -q /app && knitshell driver"]
     stop_signal: SIGTERM
     depends_on: {migrate: {condition: service_completed_successfully}}
 

@@ -41,6 +41,13 @@ class CampaignCancelled(Exception):
     pass
 
 
+class DriverStopping(Exception):
+    """SIGTERM: the driver hands the campaign back (its state is saved) and exits."""
+
+
+STOP = threading.Event()
+
+
 def base_design(spec: CampaignSpec) -> DesignModel:
     from core.presets import PRESETS
 
@@ -94,6 +101,8 @@ class _Driver:
             yield s
 
     def beat(self) -> None:
+        if STOP.is_set():
+            raise DriverStopping
         with self.tx() as s:
             row = s.get(Campaign, self.cid)
             if row is None or row.status == "cancelled" or row.driver_owner != self.owner:
@@ -247,6 +256,11 @@ def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> s
         _Driver(engine, campaign_id, owner, settings).run()
     except CampaignCancelled:
         return "cancelled"
+    except DriverStopping:
+        with Session(engine) as s, s.begin():
+            s.execute(update(Campaign).where(Campaign.id == campaign_id, Campaign.driver_owner == owner)
+                      .values(driver_owner=None, driver_expires=None))
+        return "released"
     except Exception as exc:  # noqa: BLE001 - stored with the campaign
         with Session(engine) as s, s.begin():
             s.connection(execution_options={"immediate": True})
@@ -263,9 +277,13 @@ def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> s
 def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
                 campaign_id: int | None = None) -> int:
     """Drive campaigns until stopped or idle; returns how many ended."""
+    import signal
+
     from service.db import make_engine
 
-    stop = threading.Event()
+    stop = STOP
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
     engine = make_engine(settings.database_url)
     owner = owner_id()
     ended = 0
@@ -275,7 +293,7 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
         if cid is None:
             if max_idle_seconds is not None and time.monotonic() - idle_since > max_idle_seconds:
                 break
-            time.sleep(settings.poll_seconds)
+            stop.wait(settings.poll_seconds)
             continue
         drive(engine, cid, owner, settings)
         ended += 1

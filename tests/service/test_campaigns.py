@@ -108,8 +108,11 @@ def test_killed_driver_resumes_without_losing_or_repeating(sqlite_url: str, tmp_
         killed_at = httpx.get(base + location).json()["evaluations"]
         assert killed_at < body["budget"]
         second = start(["driver"], env, log)  # takes the campaign over once the dead driver's lease expires
+        _wait(base, location, lambda s: s["evaluations"] >= killed_at + 4)
+        assert stop(second) == 0  # SIGTERM: the campaign is handed back at once, its state saved
+        third = start(["driver"], env, log)
         st = _wait(base, location, lambda s: s["status"] in ("done", "failed"))
-        stop(second)
+        assert stop(third) == 0
         assert st["status"] == "done" and st["evaluations"] == body["budget"]
         points, per_design = _rows(sqlite_url, int(location.rsplit("/", 1)[1]))
         assert len(points) == body["budget"] and all(c == 1 for c in per_design)  # none lost, none repeated
