@@ -146,6 +146,7 @@ class KnitPlan:
         tot: dict[str, float] = {}
         for sec in self.sections:
             counts = sec.counts()
+            source = "knitout" if passes is not None and sec.name in passes else "model"
             if passes is not None and sec.name in passes:
                 n_pass = passes[sec.name]
             else:
@@ -161,6 +162,7 @@ class KnitPlan:
             row: dict[str, Any] = {
                 "stitches": counts["body"] + counts["reinforcement"] + 2 * counts["pocket"] + counts["waste"],
                 "courses": sec.height, "needles": sec.width, "carriage_passes": n_pass,
+                "carriage_passes_source": source,
                 "machine_time_h": seconds / 3600,
                 "yarn_m": {"body": body_m, "pocket": pocket_m, "waste": waste_m},
                 "yarn_g": {"body": body_m * m.body_denier / 9000, "pocket": pocket_m * m.pocket_denier / 9000,
@@ -178,12 +180,20 @@ class KnitPlan:
             "machine_time_h": tot.get("machine_time_h", 0.0),
             "yarn_m": {y: tot.get(f"yarn_m_{y}", 0.0) for y in ("body", "pocket", "waste")},
             "yarn_g": {y: tot.get(f"yarn_g_{y}", 0.0) for y in ("body", "pocket", "waste")},
+            "carriage_passes_source": _source([r["carriage_passes_source"] for r in out["sections"].values()]),
         }
         out["machine_time_model"] = (
             "passes x ((section width x needle pitch + 0.1 m) / carriage_speed + turnaround) x "
             "time_calibration; the defaults were calibrated once on the paper's ~30 h for the "
-            "pavilion's 6 sections (Sec. 4.2), the only published machine time")
+            "pavilion's 6 sections (Sec. 4.2), the only published machine time, with the passes of "
+            "the generated programs; sections whose program was not generated count passes by a "
+            "simpler model (1 body pass a course, 1 or 2 per pocket course, 1 per waste carrier), "
+            "which undercounts them by about a fifth")
         return out
+
+
+def _source(sources: list[str]) -> str:
+    return sources[0] if sources and len(set(sources)) == 1 else "mixed"
 
 
 def _row_intervals(poly: FloatArray, s: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -231,9 +231,12 @@ def export(
                           str(est["carriage_passes"]), f"{est['machine_time_h']:.1f}", verdict)
         out.print(table)
         tot = m["estimates"]["total"]
+        basis = {"knitout": "", "model": ", passes by the simple model",
+                 "mixed": ", passes by the simple model where no program was generated"}[tot["carriage_passes_source"]]
         out.print(f"{len(m['pockets'])} pockets, {tot['stitches']:,} stitches, {tot['machine_time_h']:.1f} h "
-                  f"machine time (calibrated on the paper's ~30 h), yarn {tot['yarn_g']['body'] / 1e3:.2f} kg body + "
-                  f"{tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; knitout check: {m['validation']['status']}")
+                  f"machine time (calibrated on the paper's ~30 h{basis}), yarn "
+                  f"{tot['yarn_g']['body'] / 1e3:.2f} kg body + {tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; "
+                  f"knitout check: {m['validation']['status']}")
     for sec, d in m.get("dat", {}).get("sections", {}).items():
         out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
     out.print(f"wrote {len(result.files)} files to {out_dir}" + (" (zip)" if as_zip else ""))

@@ -140,3 +140,14 @@ def test_random_fabricable_designs_knit() -> None:
         if found == 2:
             break
     assert found == 2
+
+
+@pytest.mark.slow
+def test_four_petal_preset_on_a_three_gauge_profile() -> None:
+    """A full-size preset, its first section, on a 3-gauge profile (8 mm wales) so the
+    interpreter's run stays short; the pavilion's own full-size sections are checked by
+    ``knitshell export --validate`` (about a quarter of an hour each: see the README)."""
+    coarse = {**COARSE, "gauge": 3, "needle_count": 200, "wale_width": 0.0080, "course_height": 0.0070,
+              "pocket_wale_width": 0.0085, "pocket_course_height": 0.0075}
+    design = Design(**{**PRESETS["four-petal"], "machine": coarse})
+    _check(design, sections=1)
