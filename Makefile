@@ -10,7 +10,7 @@ DAT_STAMP := $(DAT_VENV)/.installed
 DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knitting-machine==0.0.22 \
 	knit-graphs==0.0.11 parglare==0.19.0
 
-.PHONY: run test lint bench clean dat-env
+.PHONY: run test lint bench clean dat-env chromium
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,11 @@ $(DAT_STAMP):
 
 dat-env: $(DAT_STAMP)
 
+# the dashboard tests drive Debian's chromium (Playwright downloads no browser here)
+chromium:
+	command -v chromium >/dev/null || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium \
+	  || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium))
+
 $(VENV)/.bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
@@ -36,7 +41,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks
 	$(VENV)/bin/mypy
 
-test: lint $(DAT_STAMP)
+test: lint $(DAT_STAMP) chromium
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.bench

@@ -16,7 +16,7 @@ from core.design import Design
 from core.formpack import unpack_form
 from core.sampling import sample
 from core.solve import SOLVER_VERSION
-from service.models import METRIC_COLUMNS, Job, JobStatus, Result, Sweep
+from service.models import METRIC_COLUMNS, Campaign, Job, JobStatus, Result, Sweep
 from service.models import Design as DesignRow
 from workers.queue import enqueue, enqueue_invalid
 
@@ -255,6 +255,41 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
         last = rows[limit - 1][0]
         next_cursor = _encode([last.id if sort == "id" else getattr(last, sort), last.id])
     return {"items": items, "next_cursor": next_cursor}
+
+
+def sample_shells(session: Session, filters: dict[str, Any], fields: list[str], limit: int) -> dict[str, Any]:
+    """At most ``limit`` of the filtered shells for plots: all of them, or every k-th by id (a
+    deterministic thinning, said in ``step``) when there are more; numeric metrics only."""
+    conds, errors = _conditions(filters)
+    bad = [f for f in fields if f not in METRIC_COLUMNS]
+    if bad:
+        errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}"))
+    if errors:
+        raise CatalogError(errors)
+    total = int(session.scalar(select(func.count()).select_from(Result).where(*conds)) or 0)
+    step = max(1, -(-total // limit))
+    cols = [getattr(Result, f) for f in fields]
+    stmt = select(Result.id, *cols).where(*conds)
+    if step > 1:
+        stmt = stmt.where(Result.id % step == 0)
+    rows = session.execute(stmt.order_by(Result.id).limit(limit)).all()
+    return {"total": total, "step": step, "sampled": step > 1, "fields": fields,
+            "columns": {"id": [r[0] for r in rows], **{f: [r[k + 1] for r in rows] for k, f in enumerate(fields)}}}
+
+
+def list_runs(session: Session, limit: int = 20) -> dict[str, Any]:
+    """The latest sweeps (with progress) and campaigns (with status), newest first."""
+    from service.campaigns import campaign_status
+
+    sweeps = session.scalars(select(Sweep.id).order_by(Sweep.id.desc()).limit(limit)).all()
+    campaigns = session.scalars(select(Campaign.id).order_by(Campaign.id.desc()).limit(limit)).all()
+    return {"sweeps": [sweep_progress(session, s) for s in sweeps],
+            "campaigns": [campaign_status(session, c) for c in campaigns]}
+
+
+def fields_info() -> dict[str, Any]:
+    kinds = {k: ("flag" if v is bool else "int" if v is int else "float") for k, v in METRIC_COLUMNS.items()}
+    return {"metrics": kinds, "parameters": sorted(NUMERIC_FIELDS)}
 
 
 def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[str, Any]:

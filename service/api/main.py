@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
 
-from service.api.routes import campaigns, jobs, shells
+from service.api.routes import campaigns, dashboard, jobs, shells
 from service.db import make_engine, make_sessionmaker
 from service.settings import Settings, get_settings
 
@@ -32,4 +33,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(shells.router)
     app.include_router(campaigns.router)
+    app.include_router(dashboard.router)
+    app.mount("/static", StaticFiles(directory=dashboard.PAGE), name="static")
     return app

@@ -66,6 +66,59 @@ def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
     return PlainTextResponse(buf.getvalue(), media_type="text/csv")
 
 
+@router.get("/api/v1/shells/sample", dependencies=[ReadKey], responses={422: {"description": "unknown filter"}})
+def sample_shells(request: Request, session: SessionDep,
+                  fields: str = Query(description="comma-separated numeric metrics"),
+                  limit: int = Query(default=2000, ge=1, le=20000)) -> dict[str, Any]:
+    """The filtered catalog thinned to at most ``limit`` shells (every ``step``-th id), as columns."""
+    try:
+        return catalog.sample_shells(session, _filters(request, {"fields", "limit"}),
+                              [f for f in fields.split(",") if f], limit)
+    except catalog.CatalogError as exc:
+        raise unprocessable(exc, "query") from None
+
+
+@router.get("/api/v1/runs", dependencies=[ReadKey])
+def runs(session: SessionDep) -> dict[str, Any]:
+    """The latest sweeps and campaigns with their progress."""
+    return catalog.list_runs(session)
+
+
+@router.get("/api/v1/fields")
+def fields() -> dict[str, Any]:
+    """Metric columns (with kind) and numeric design parameters the filters accept."""
+    return catalog.fields_info()
+
+
+@router.get("/api/v1/shells/{shell_id}/geometry", dependencies=[ReadKey],
+            responses={404: {"description": "unknown shell"}})
+def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
+    """The flat pattern (strut ends, kinds, outlines, feet), the membrane triangles, and the form."""
+    from core.cable_net import cable_net
+    from core.pattern import strut_pattern
+
+    shell = catalog.get_shell(session, shell_id)
+    if shell is None or shell["design"] is None:
+        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    design = catalog.design_from_request(shell["design"], None, None)
+    pattern = strut_pattern(design)
+    net = cable_net(pattern, design)
+    return {"flat": {"ends": pattern.ends.tolist(), "kind": pattern.kind.tolist(),
+                     "outlines": pattern.outlines.tolist(), "feet": pattern.feet.tolist()},
+            "triangles": net.triangles.tolist(), "form": shell["form"], "metrics": shell["metrics"],
+            "sections": _sections(design)}
+
+
+def _sections(design: Any) -> list[str]:
+    from core.knit import KnitPlanError, knit_plan
+    from core.pattern import strut_pattern
+
+    try:
+        return [s.name for s in knit_plan(strut_pattern(design), design).sections]
+    except KnitPlanError:
+        return []
+
+
 @router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
 def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     shell = catalog.get_shell(session, shell_id)

@@ -1,0 +1,341 @@
+// knitshell dashboard: runs, catalog explorer, shell page, compare. Everything is filtered on the
+// server; the page asks for samples (at most SAMPLE shells) and pages of the table, never the catalog.
+"use strict";
+
+const SAMPLE = 3000;
+const PAGE = 50;
+const UNITS = {apex_height: "m", footprint_diameter: "m", min_opening_height: "m", petal_width: "m",
+  curvature_wale: "1/m", curvature_course: "1/m", min_stiffness_eigenvalue: "N/m", max_strut_compression: "N",
+  max_cable_tension: "N", membrane_area: "m²", solve_ms: "ms", residual_rel: "", apex_curvature_max: "1/m",
+  apex_curvature_min: "1/m"};
+const DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
+const TABLE_FIELDS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections",
+  "feasible"];
+
+let fields = {metrics: {}, parameters: []};
+let state = {view: "explore", dims: DEFAULT_DIMS.slice(), filters: {}, x: "footprint_diameter", y: "apex_height",
+  sort: "id", order: "asc", feasible: false, shell: null, compare: [], section: null};
+let cursor = null;
+let refreshTimer = null;
+window.knitshell = {ready: false, tableIds: [], lastQuery: null, renders: 0};
+
+// ------------------------------------------------------------------ state in the URL
+function readHash() {
+  const p = new URLSearchParams(location.hash.slice(1));
+  const s = {...state, filters: {}};
+  if (p.get("view")) s.view = p.get("view");
+  if (p.get("dims")) s.dims = p.get("dims").split(",");
+  for (const k of ["x", "y", "sort", "order", "section"]) if (p.get(k)) s[k] = p.get(k);
+  s.feasible = p.get("feasible") === "1";
+  s.shell = p.get("shell") ? Number(p.get("shell")) : null;
+  s.compare = p.get("compare") ? p.get("compare").split(",").map(Number) : [];
+  for (const [k, v] of p) if (k.startsWith("f.")) s.filters[k.slice(2)] = v.split(":").map(Number);
+  if (s.shell) s.view = "shell";
+  return s;
+}
+function writeHash() {
+  const p = new URLSearchParams();
+  if (state.view !== "explore" && state.view !== "shell") p.set("view", state.view);
+  if (state.dims.join(",") !== DEFAULT_DIMS.join(",")) p.set("dims", state.dims.join(","));
+  for (const k of ["x", "y", "sort", "order"]) p.set(k, state[k]);
+  if (state.feasible) p.set("feasible", "1");
+  if (state.shell) p.set("shell", state.shell);
+  if (state.section) p.set("section", state.section);
+  if (state.compare.length) p.set("compare", state.compare.join(","));
+  for (const [k, [lo, hi]] of Object.entries(state.filters)) p.set("f." + k, `${lo}:${hi}`);
+  history.replaceState(null, "", "#" + p.toString());
+}
+
+// ------------------------------------------------------------------ API
+function key() { return document.getElementById("api-key").value || sessionStorage.getItem("knitshell-key") || ""; }
+async function api(path, opts = {}) {
+  const r = await fetch(path, opts);
+  const body = r.headers.get("content-type")?.includes("json") ? await r.json() : await r.text();
+  if (!r.ok) throw new Error(typeof body === "string" ? body : JSON.stringify(body.detail ?? body));
+  return body;
+}
+function filterParams() {
+  const p = new URLSearchParams();
+  for (const [k, [lo, hi]] of Object.entries(state.filters)) { p.set("min_" + k, lo); p.set("max_" + k, hi); }
+  if (state.feasible) p.set("feasible", "true");
+  return p;
+}
+const fmt = (v) => v === null || v === undefined ? "–" : typeof v === "number" ?
+  (Number.isInteger(v) ? String(v) : Math.abs(v) >= 1e4 || Math.abs(v) < 1e-3 ? v.toExponential(3) : v.toPrecision(4)) : String(v);
+const el = (tag, attrs = {}, ...kids) => { const e = document.createElement(tag); Object.assign(e, attrs); e.append(...kids); return e; };
+
+// ------------------------------------------------------------------ runs
+async function refreshRuns() {
+  try {
+    const [runs, health] = await Promise.all([api("/api/v1/runs"), api("/health")]);
+    document.getElementById("health").textContent =
+      `queue ${health.queue_depth}, running ${health.running}, workers ${health.workers_seen}, ` +
+      `${health.jobs_finished_last_minute} done in the last minute`;
+    const sb = document.querySelector("#sweeps tbody"); sb.replaceChildren();
+    for (const s of runs.sweeps) sb.append(el("tr", {}, ...[s.id, s.n, s.done, s.failed, s.feasible, s.rate_per_s, s.eta_s]
+      .map((v) => el("td", {textContent: fmt(v)}))));
+    const cb = document.querySelector("#campaigns tbody"); cb.replaceChildren();
+    for (const c of runs.campaigns) {
+      const cancel = el("button", {textContent: "cancel", disabled: !["queued", "running"].includes(c.status)});
+      cancel.onclick = (ev) => { ev.stopPropagation(); cancelCampaign(c.id); };
+      const row = el("tr", {}, ...[c.id, c.method, c.status, `${c.evaluations}/${c.budget}`, c.best_value]
+        .map((v) => el("td", {textContent: fmt(v)})), el("td", {}, cancel));
+      row.onclick = () => drawCurve(c);
+      cb.append(row);
+    }
+    if (runs.campaigns.length) drawCurve(runs.campaigns[0]);
+  } catch (e) { document.getElementById("health").textContent = "API unreachable: " + e.message; }
+}
+function drawCurve(c) {
+  const v = c.history || [];
+  let best = Infinity;
+  const bsf = v.map((x) => (best = Math.min(best, x)));
+  Plotly.react("campaign-curve", [
+    {y: v, mode: "markers", marker: {size: 4, opacity: 0.4}, name: "evaluation"},
+    {y: bsf, mode: "lines", line: {shape: "hv", width: 2}, name: "best so far"}],
+    {title: {text: `campaign ${c.id} (${c.method})`, font: {size: 12}}, margin: {t: 30, l: 50, r: 10, b: 30},
+      showlegend: false}, {displayModeBar: false});
+}
+async function cancelCampaign(id) {
+  if (!key()) { alert("Cancelling needs an API key (top right)."); return; }
+  await api(`/api/v1/campaigns/${id}`, {method: "DELETE", headers: {"X-API-Key": key()}}).catch((e) => alert(e.message));
+  refreshRuns();
+}
+
+// ------------------------------------------------------------------ explorer
+function renderDimPicker() {
+  const box = document.getElementById("dims"); box.replaceChildren();
+  const numeric = Object.entries(fields.metrics).filter(([, k]) => k !== "flag").map(([n]) => n);
+  for (const name of numeric) {
+    const cb = el("input", {type: "checkbox", checked: state.dims.includes(name)});
+    cb.onchange = () => {
+      state.dims = cb.checked ? [...state.dims, name] : state.dims.filter((d) => d !== name);
+      delete state.filters[name]; writeHash(); refreshExplorer();
+    };
+    box.append(el("label", {className: "dim"}, cb, name));
+  }
+  for (const id of ["x", "y"]) {
+    const sel = document.getElementById(id); sel.replaceChildren(...numeric.map((n) => el("option", {value: n, textContent: n})));
+    sel.value = state[id];
+    sel.onchange = () => { state[id] = sel.value; writeHash(); refreshScatter(); };
+  }
+}
+async function refreshParcoords() {
+  const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: SAMPLE});
+  if (state.feasible) p.set("feasible", "true");
+  const s = await api("/api/v1/shells/sample?" + p);
+  document.getElementById("sample-note").textContent = s.sampled ?
+    `${s.total} shells: the axes show a sample of ${s.columns.id.length} (1 in ${s.step}); filters apply to all` :
+    `${s.total} shells`;
+  const dims = state.dims.map((d) => ({label: d, values: s.columns[d].map((v) => v ?? NaN),
+    constraintrange: state.filters[d]}));
+  const gd = document.getElementById("parcoords");
+  await Plotly.react(gd, [{type: "parcoords", dimensions: dims,
+    line: {color: s.columns.feasible.map((f) => (f ? 1 : 0)), colorscale: [[0, "#d62728"], [1, "#1f77b4"]], cmin: 0, cmax: 1}}],
+    {margin: {t: 40, l: 60, r: 60, b: 20}});
+  if (!gd._knitshellBound) {
+    gd._knitshellBound = true;
+    gd.on("plotly_restyle", () => {
+      const next = {};
+      gd.data[0].dimensions.forEach((d) => {
+        if (d.constraintrange && d.constraintrange.length) {
+          const r = Array.isArray(d.constraintrange[0]) ? d.constraintrange[0] : d.constraintrange;
+          next[d.label] = [Number(r[0].toPrecision(6)), Number(r[1].toPrecision(6))];
+        }
+      });
+      state.filters = next; writeHash();
+      clearTimeout(refreshTimer); refreshTimer = setTimeout(refreshFiltered, 150);
+    });
+  }
+}
+async function refreshScatter() {
+  const p = filterParams(); p.set("fields", [state.x, state.y, "feasible"].join(",")); p.set("limit", SAMPLE);
+  const q = filterParams(); q.set("objectives", `${state.x}:${document.getElementById("px-sense").value},` +
+    `${state.y}:${document.getElementById("py-sense").value}`);
+  const [s, front] = await Promise.all([api("/api/v1/shells/sample?" + p), api("/api/v1/shells/pareto?" + q)]);
+  const ok = s.columns.feasible.map(Boolean);
+  const pick = (col, want) => s.columns[col].filter((_, i) => ok[i] === want);
+  const pf = front.items.slice().sort((a, b) => a[state.x] - b[state.x]);
+  await Plotly.react("scatter", [
+    {type: "scattergl", mode: "markers", x: pick(state.x, true), y: pick(state.y, true), name: "feasible",
+      marker: {size: 5, color: "#1f77b4"}, customdata: s.columns.id.filter((_, i) => ok[i])},
+    {type: "scattergl", mode: "markers", x: pick(state.x, false), y: pick(state.y, false), name: "not feasible",
+      marker: {size: 4, color: "#d62728", opacity: 0.5}, customdata: s.columns.id.filter((_, i) => !ok[i])},
+    {type: "scatter", mode: "lines+markers", x: pf.map((i) => i[state.x]), y: pf.map((i) => i[state.y]),
+      name: "Pareto front", line: {color: "#222", shape: "hv"}, marker: {size: 7, symbol: "diamond"},
+      customdata: pf.map((i) => i.id)}],
+    {xaxis: {title: {text: state.x}}, yaxis: {title: {text: state.y}}, margin: {t: 20, l: 60, r: 10, b: 50},
+      title: {text: s.sampled ? `sample of ${s.columns.id.length} of ${s.total}` : "", font: {size: 11}}});
+  const gd = document.getElementById("scatter");
+  if (!gd._knitshellBound) { gd._knitshellBound = true; gd.on("plotly_click", (e) => openShell(e.points[0].customdata)); }
+}
+async function refreshTable(append = false) {
+  const p = filterParams();
+  p.set("sort", state.sort); p.set("order", state.order); p.set("limit", PAGE); p.set("fields", TABLE_FIELDS.join(","));
+  if (append && cursor) p.set("cursor", cursor);
+  const query = p.toString();
+  const page = await api("/api/v1/shells?" + query);
+  cursor = page.next_cursor;
+  document.getElementById("more").hidden = !cursor;
+  const head = document.querySelector("#shells thead");
+  if (!head.children.length) {
+    head.append(el("tr", {}, el("th", {textContent: "cmp"}), ...["id", ...TABLE_FIELDS].map((f) => {
+      const th = el("th", {textContent: f});
+      th.onclick = () => { state.order = state.sort === f && state.order === "asc" ? "desc" : "asc"; state.sort = f;
+        writeHash(); refreshTable(); };
+      return th;
+    })));
+  }
+  const body = document.querySelector("#shells tbody");
+  if (!append) { body.replaceChildren(); window.knitshell.tableIds = []; }
+  for (const item of page.items) {
+    const cb = el("input", {type: "checkbox", checked: state.compare.includes(item.id)});
+    cb.onclick = (ev) => ev.stopPropagation();
+    cb.onchange = () => toggleCompare(item.id, cb.checked);
+    const row = el("tr", {}, el("td", {}, cb), ...["id", ...TABLE_FIELDS].map((f) => el("td", {textContent: fmt(item[f])})));
+    row.dataset.id = item.id;
+    row.onclick = () => openShell(item.id);
+    body.append(row);
+    window.knitshell.tableIds.push(item.id);
+  }
+  const n = Object.keys(state.filters).length;
+  document.getElementById("filter-note").textContent = n ? `filtered on ${Object.keys(state.filters).join(", ")}` : "";
+  window.knitshell.lastQuery = query;
+}
+async function refreshFiltered() {
+  await Promise.all([refreshTable(), refreshScatter()]);
+  window.knitshell.renders += 1;
+}
+async function refreshExplorer() {
+  await refreshParcoords();
+  await refreshFiltered();
+  window.knitshell.ready = true;
+}
+function toggleCompare(id, on) {
+  state.compare = on ? [...new Set([...state.compare, id])].slice(-4) : state.compare.filter((c) => c !== id);
+  document.getElementById("compare-count").textContent = state.compare.length; writeHash();
+}
+
+// ------------------------------------------------------------------ one shell
+function openShell(id) { state.shell = id; state.view = "shell"; writeHash(); show(); }
+function form3dTraces(g) {
+  const x = g.form.nodes;
+  const line = (members) => { const xs = [], ys = [], zs = [];
+    for (const m of members) { for (const n of [m.i, m.j]) { xs.push(x[n][0]); ys.push(x[n][1]); zs.push(x[n][2]); }
+      xs.push(null); ys.push(null); zs.push(null); }
+    return [xs, ys, zs]; };
+  const forces = g.form.struts.map((m) => m.force);
+  const [cx, cy, cz] = line(g.form.cables);
+  const traces = [{type: "mesh3d", x: x.map((p) => p[0]), y: x.map((p) => p[1]), z: x.map((p) => p[2]),
+    i: g.triangles.map((t) => t[0]), j: g.triangles.map((t) => t[1]), k: g.triangles.map((t) => t[2]),
+    color: "#f3e9d2", opacity: 0.55, name: "membrane", hoverinfo: "skip"},
+  {type: "scatter3d", mode: "lines", x: cx, y: cy, z: cz, line: {color: "#999", width: 1}, name: "cables", hoverinfo: "skip"}];
+  const lo = Math.min(...forces), hi = Math.max(...forces);
+  g.form.struts.forEach((m, k) => {
+    const t = hi > lo ? (forces[k] - lo) / (hi - lo) : 0.5;
+    traces.push({type: "scatter3d", mode: "lines", x: [x[m.i][0], x[m.j][0]], y: [x[m.i][1], x[m.j][1]],
+      z: [x[m.i][2], x[m.j][2]], line: {width: 6, color: `hsl(${240 * t}, 70%, 45%)`}, showlegend: false,
+      hovertext: `strut ${k}: ${fmt(forces[k])} N`, hoverinfo: "text"});
+  });
+  return traces;
+}
+async function renderShell() {
+  const id = state.shell;
+  const [shell, g] = await Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`)]);
+  const m = shell.metrics || {};
+  document.getElementById("shell-title").textContent =
+    `Shell ${id}: ${m.feasible ? "feasible" : "not feasible"}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m`;
+  const actions = document.getElementById("shell-actions"); actions.replaceChildren();
+  for (const f of ["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm"]) {
+    actions.append(el("a", {href: `/api/v1/shells/${id}/export?format=${f}&validate=false`, textContent: f, className: "dim",
+      download: ""}));
+  }
+  const cmp = el("button", {textContent: state.compare.includes(id) ? "in compare" : "add to compare"});
+  cmp.onclick = () => { toggleCompare(id, true); cmp.textContent = "in compare"; };
+  actions.append(cmp);
+  if (g.form) {
+    await Plotly.react("form3d", form3dTraces(g), {margin: {t: 10, l: 0, r: 0, b: 0}, showlegend: false,
+      scene: {aspectmode: "data", xaxis: {title: {text: "x (m)"}}, yaxis: {title: {text: "y (m)"}}, zaxis: {title: {text: "z (m)"}}}});
+  }
+  const flat = [];
+  for (const o of g.flat.outlines) flat.push({x: [...o.map((p) => p[0]), o[0][0]], y: [...o.map((p) => p[1]), o[0][1]],
+    mode: "lines", line: {color: "#888"}, fill: "toself", fillcolor: "rgba(243,233,210,0.6)", hoverinfo: "skip", showlegend: false});
+  g.flat.kind.forEach((kind, s) => { const a = g.flat.ends[2 * s], b = g.flat.ends[2 * s + 1];
+    flat.push({x: [a[0], b[0]], y: [a[1], b[1]], mode: "lines", line: {color: kind === 0 ? "#c2185b" : "#1565c0", width: 2},
+      hovertext: `strut ${s}`, hoverinfo: "text", showlegend: false}); });
+  flat.push({x: g.flat.ends.map((p) => p[0]), y: g.flat.ends.map((p) => p[1]), mode: "markers", name: "pockets",
+    marker: {size: 5, color: "#2e7d32"}});
+  await Plotly.react("flat", flat, {margin: {t: 10, l: 40, r: 10, b: 30}, yaxis: {scaleanchor: "x"},
+    title: {text: "flat pattern: course struts pink, wale blue, pockets green", font: {size: 11}}});
+  const table = document.getElementById("shell-metrics"); table.replaceChildren();
+  for (const [k, v] of Object.entries(m)) {
+    if (k === "reasons") continue;
+    table.append(el("tr", {}, el("th", {textContent: k}), el("td", {textContent: Array.isArray(v) ? v.map(fmt).join(", ") : fmt(v)}),
+      el("td", {textContent: UNITS[k] ?? ""})));
+  }
+  const reasons = document.getElementById("shell-reasons");
+  reasons.replaceChildren(...(m.reasons || []).map((r) => el("li", {textContent: r})));
+  const sel = document.getElementById("section");
+  sel.replaceChildren(...g.sections.map((s) => el("option", {value: s, textContent: s})));
+  if (g.sections.length) {
+    sel.value = state.section && g.sections.includes(state.section) ? state.section : g.sections[0];
+    const load = () => { state.section = sel.value; writeHash();
+      document.getElementById("stitchmap").src = `/api/v1/shells/${id}/export?format=stitchmap&section=${sel.value}&validate=false`; };
+    sel.onchange = load; load();
+  }
+}
+
+// ------------------------------------------------------------------ compare
+async function renderCompare() {
+  const grid = document.getElementById("compare-grid"); grid.replaceChildren();
+  if (!state.compare.length) { grid.append(el("p", {textContent: "Tick up to four shells in the table to compare them."})); return; }
+  const shells = await Promise.all(state.compare.map((id) => Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`)])));
+  shells.forEach(([shell, g], k) => {
+    const plot = el("div", {className: "plot", id: `cmp-${k}`});
+    const t = el("table");
+    for (const f of [...TABLE_FIELDS, "curvature_wale", "curvature_course", "stable"]) t.append(el("tr", {},
+      el("th", {textContent: f}), el("td", {textContent: fmt(shell.metrics?.[f])}), el("td", {textContent: UNITS[f] ?? ""})));
+    const link = el("a", {href: `#shell=${shell.id}`, textContent: `shell ${shell.id}`});
+    grid.append(el("div", {}, el("h3", {}, link), plot, t));
+    if (g.form) Plotly.newPlot(plot, form3dTraces(g), {margin: {t: 0, l: 0, r: 0, b: 0}, showlegend: false,
+      scene: {aspectmode: "data"}}, {displayModeBar: false});
+  });
+}
+
+// ------------------------------------------------------------------ views and start
+function show() {
+  for (const v of ["explore", "shell", "compare"]) document.getElementById(v).hidden = state.view !== v;
+  document.getElementById("compare-count").textContent = state.compare.length;
+  if (state.view === "shell") return renderShell();
+  if (state.view === "compare") return renderCompare();
+  return refreshExplorer();
+}
+async function start() {
+  document.getElementById("api-key").value = sessionStorage.getItem("knitshell-key") || "";
+  document.getElementById("api-key").onchange = (e) => sessionStorage.setItem("knitshell-key", e.target.value);
+  state = readHash();
+  fields = await api("/api/v1/fields");
+  renderDimPicker();
+  document.getElementById("feasible-only").checked = state.feasible;
+  document.getElementById("feasible-only").onchange = (e) => { state.feasible = e.target.checked; writeHash(); refreshExplorer(); };
+  document.getElementById("clear-filters").onclick = () => { state.filters = {}; writeHash(); refreshExplorer(); };
+  document.getElementById("more").onclick = () => refreshTable(true);
+  for (const id of ["px-sense", "py-sense"]) document.getElementById(id).onchange = refreshScatter;
+  document.getElementById("nav-explore").onclick = (e) => { e.preventDefault(); state.view = "explore"; state.shell = null; writeHash(); show(); };
+  document.getElementById("nav-compare").onclick = (e) => { e.preventDefault(); state.view = "compare"; state.shell = null; writeHash(); show(); };
+  document.getElementById("sweep-form").onsubmit = async (e) => {
+    e.preventDefault();
+    const f = new FormData(e.target), msg = e.target.querySelector(".form-msg");
+    if (!key()) { msg.textContent = "starting a sweep needs an API key (top right)"; return; }
+    try {
+      const body = {preset: f.get("preset"), vary: JSON.parse(f.get("vary")), n: Number(f.get("n")), method: "sobol", seed: 1};
+      const r = await api("/api/v1/sweeps", {method: "POST", headers: {"X-API-Key": key(), "content-type": "application/json"},
+        body: JSON.stringify(body)});
+      msg.textContent = `sweep ${r.id} queued`; refreshRuns();
+    } catch (err) { msg.textContent = err.message; }
+  };
+  window.addEventListener("hashchange", () => { const s = readHash(); if (s.shell !== state.shell || s.view !== state.view) { state = s; show(); } });
+  refreshRuns(); setInterval(refreshRuns, 3000);
+  await show();
+}
+start();

@@ -1,0 +1,117 @@
+"""The dashboard in a real browser: Debian's chromium driven by Playwright against the real API
+(uvicorn) on a seeded SQLite catalog. Brushing an axis filters on the server and the table shows
+exactly the shells the API returns for that filter; the URL holds the state; a shell's page
+renders its 3D form and stitch map. Screenshots land in test-artifacts/."""
+
+from __future__ import annotations
+
+import shutil
+from urllib.parse import parse_qsl
+
+import httpx
+import pytest
+
+from service.migrate import upgrade
+from tests.service.processes import ROOT, env_for, start_api, stop
+from tests.service.seed import seed_catalog
+
+ARTIFACTS = ROOT / "test-artifacts"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--no-first-run"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory):
+    tmp = tmp_path_factory.mktemp("dash")
+    url = f"sqlite:///{tmp / 'catalog.db'}"
+    upgrade(url)
+    real = seed_catalog(url, 400, real=1)
+    api, base = start_api(env_for(url), tmp / "api.log")
+    yield base, real[0]
+    stop(api)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium")
+    assert chromium, "Debian's chromium is missing: `apt-get install chromium` (make test installs it)"
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=chromium, args=ARGS)
+        yield b
+        b.close()
+
+
+def _filters_from_hash(url: str) -> dict[str, str]:
+    fragment = url.split("#", 1)[1] if "#" in url else ""
+    out = {}
+    for k, v in parse_qsl(fragment):
+        if k.startswith("f."):
+            lo, hi = v.split(":")
+            out["min_" + k[2:]], out["max_" + k[2:]] = lo, hi
+    return out
+
+
+def test_brushing_filters_the_table_exactly_as_the_api(site, browser) -> None:
+    base, _ = site
+    ARTIFACTS.mkdir(exist_ok=True)
+    page = browser.new_page(viewport={"width": 1400, "height": 1500})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(base + "/")
+    page.wait_for_function("window.knitshell && window.knitshell.ready", timeout=60_000)
+    assert page.locator("#parcoords .parcoords").count() == 1  # plotly drew the parallel coordinates
+    before = page.evaluate("window.knitshell.renders")
+    # brush the first axis (apex_height) with the mouse, from 30 % to 70 % of its height
+    axis = page.locator("#parcoords .axis-brush").first
+    box = axis.bounding_box()
+    assert box is not None
+    x = box["x"] + box["width"] / 2
+    page.mouse.move(x, box["y"] + 0.3 * box["height"])
+    page.mouse.down()
+    page.mouse.move(x, box["y"] + 0.7 * box["height"], steps=8)
+    page.mouse.up()
+    page.wait_for_function(f"window.knitshell.renders > {before}", timeout=30_000)
+    filters = _filters_from_hash(page.url)
+    assert set(filters) == {"min_apex_height", "max_apex_height"}
+    lo, hi = float(filters["min_apex_height"]), float(filters["max_apex_height"])
+    assert 0.1 < lo < hi < 0.46
+    shown = page.evaluate("window.knitshell.tableIds")
+    expected = httpx.get(base + "/api/v1/shells", params={**filters, "sort": "id", "limit": 50,
+                                                          "fields": "apex_height"}).json()["items"]
+    assert shown == [i["id"] for i in expected] and shown
+    assert all(lo <= i["apex_height"] <= hi for i in expected)
+    page.screenshot(path=str(ARTIFACTS / "explorer.png"), full_page=True)
+    # the URL is the state: a fresh page on it shows the same table
+    other = browser.new_page(viewport={"width": 1400, "height": 1500})
+    other.goto(page.url)
+    other.wait_for_function("window.knitshell && window.knitshell.ready", timeout=60_000)
+    assert other.evaluate("window.knitshell.tableIds") == shown
+    assert not errors
+
+
+def test_shell_page_renders_form_and_stitch_map(site, browser) -> None:
+    base, real = site
+    page = browser.new_page(viewport={"width": 1400, "height": 1400})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{base}/#shell={real}")
+    page.wait_for_selector("#form3d canvas", timeout=60_000)  # WebGL scene of the form
+    page.wait_for_function("document.getElementById('stitchmap').complete && "
+                           "document.getElementById('stitchmap').naturalWidth > 0", timeout=60_000)
+    width = page.evaluate("document.getElementById('stitchmap').naturalWidth")
+    png = httpx.get(f"{base}/api/v1/shells/{real}/export", params={"format": "stitchmap", "section": "petal-1",
+                                                                    "validate": "false"})
+    from io import BytesIO
+
+    from PIL import Image
+
+    assert width == Image.open(BytesIO(png.content)).size[0]
+    rows = page.locator("#shell-metrics tr").count()
+    metrics = httpx.get(f"{base}/api/v1/shells/{real}").json()["metrics"]
+    assert rows == len([k for k in metrics if k != "reasons"])
+    assert page.locator("#shell-actions a").count() == 8  # every export format
+    assert "feasible" in page.locator("#shell-title").inner_text()
+    page.screenshot(path=str(ARTIFACTS / "shell.png"), full_page=True)
+    assert not errors
