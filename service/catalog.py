@@ -259,17 +259,21 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
 
 def sample_shells(session: Session, filters: dict[str, Any], fields: list[str], limit: int) -> dict[str, Any]:
     """At most ``limit`` of the filtered shells for plots: all of them, or every k-th by id (a
-    deterministic thinning, said in ``step``) when there are more; numeric metrics only."""
+    deterministic thinning, said in ``step``) when there are more; numeric metrics and design
+    parameters, as columns."""
     conds, errors = _conditions(filters)
-    bad = [f for f in fields if f not in METRIC_COLUMNS]
+    bad = [f for f in fields if f not in METRIC_COLUMNS and f not in NUMERIC_FIELDS]
     if bad:
-        errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}"))
+        errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                 f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}"))
     if errors:
         raise CatalogError(errors)
     total = int(session.scalar(select(func.count()).select_from(Result).where(*conds)) or 0)
     step = max(1, -(-total // limit))
-    cols = [getattr(Result, f) for f in fields]
+    cols = [getattr(Result, f) if f in METRIC_COLUMNS else DesignRow.params[f].as_float() for f in fields]
     stmt = select(Result.id, *cols).where(*conds)
+    if any(f not in METRIC_COLUMNS for f in fields):
+        stmt = stmt.join(DesignRow, DesignRow.id == Result.design_id)
     if step > 1:
         stmt = stmt.where(Result.id % step == 0)
     rows = session.execute(stmt.order_by(Result.id).limit(limit)).all()

@@ -106,13 +106,13 @@ async function cancelCampaign(id) {
 function renderDimPicker() {
   const box = document.getElementById("dims"); box.replaceChildren();
   const numeric = Object.entries(fields.metrics).filter(([, k]) => k !== "flag").map(([n]) => n);
-  for (const name of numeric) {
+  for (const name of [...numeric, ...fields.parameters]) {
     const cb = el("input", {type: "checkbox", checked: state.dims.includes(name)});
     cb.onchange = () => {
       state.dims = cb.checked ? [...state.dims, name] : state.dims.filter((d) => d !== name);
       delete state.filters[name]; writeHash(); refreshExplorer();
     };
-    box.append(el("label", {className: "dim"}, cb, name));
+    box.append(el("label", {className: "dim" + (numeric.includes(name) ? "" : " param")}, cb, name));
   }
   for (const id of ["x", "y"]) {
     const sel = document.getElementById(id); sel.replaceChildren(...numeric.map((n) => el("option", {value: n, textContent: n})));
@@ -332,6 +332,17 @@ async function start() {
       const r = await api("/api/v1/sweeps", {method: "POST", headers: {"X-API-Key": key(), "content-type": "application/json"},
         body: JSON.stringify(body)});
       msg.textContent = `sweep ${r.id} queued`; refreshRuns();
+    } catch (err) { msg.textContent = err.message; }
+  };
+  document.getElementById("campaign-form").onsubmit = async (e) => {
+    e.preventDefault();
+    const msg = e.target.querySelector(".form-msg");
+    if (!key()) { msg.textContent = "starting a campaign needs an API key (top right)"; return; }
+    try {
+      const body = JSON.parse(new FormData(e.target).get("spec"));
+      const r = await api("/api/v1/campaigns", {method: "POST", headers: {"X-API-Key": key(), "content-type": "application/json"},
+        body: JSON.stringify(body)});
+      msg.textContent = `campaign ${r.id} queued`; refreshRuns();
     } catch (err) { msg.textContent = err.message; }
   };
   window.addEventListener("hashchange", () => { const s = readHash(); if (s.shell !== state.shell || s.view !== state.view) { state = s; show(); } });

@@ -115,3 +115,35 @@ def test_shell_page_renders_form_and_stitch_map(site, browser) -> None:
     assert "feasible" in page.locator("#shell-title").inner_text()
     page.screenshot(path=str(ARTIFACTS / "shell.png"), full_page=True)
     assert not errors
+
+
+def test_sample_thins_by_id_and_reads_parameters(site) -> None:
+    base, _ = site
+    r = httpx.get(base + "/api/v1/shells/sample", params={"fields": "apex_height,upward_bias", "limit": 100})
+    s = r.json()
+    assert r.status_code == 200 and s["total"] == 401 and s["sampled"] and s["step"] == 5
+    assert len(s["columns"]["id"]) <= 100 and all(i % 5 == 0 for i in s["columns"]["id"])
+    assert all(v is not None for v in s["columns"]["upward_bias"])  # a design parameter, from the JSON
+    full = httpx.get(base + "/api/v1/shells/sample", params={"fields": "apex_height", "limit": 1000,
+                                                             "min_apex_height": 0.3}).json()
+    assert not full["sampled"] and all(v >= 0.3 for v in full["columns"]["apex_height"])
+    assert httpx.get(base + "/api/v1/shells/sample", params={"fields": "colour"}).status_code == 422
+
+
+def test_compare_and_writes_ask_for_the_key(site, browser) -> None:
+    base, _ = site
+    page = browser.new_page(viewport={"width": 1400, "height": 1400})
+    page.goto(base + "/")
+    page.wait_for_function("window.knitshell && window.knitshell.ready", timeout=60_000)
+    boxes = page.locator("#shells tbody input[type=checkbox]")
+    boxes.nth(0).check()
+    boxes.nth(1).check()
+    assert page.locator("#compare-count").inner_text() == "2"
+    page.click("#nav-compare")
+    page.wait_for_function("document.querySelectorAll('#compare-grid > div').length === 2", timeout=60_000)
+    assert "compare=" in page.url
+    page.click("#nav-explore")
+    page.click("#runs details summary")  # the new-sweep form
+    page.click("#sweep-form button")
+    assert "API key" in page.locator("#sweep-form .form-msg").inner_text()
+    page.screenshot(path=str(ARTIFACTS / "compare-and-runs.png"), full_page=True)
