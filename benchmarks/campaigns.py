@@ -76,27 +76,39 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=300)
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--problems", default="paper,apex")
+    ap.add_argument("--from-json", action="store_true", help="summarize the runs of the last results file again")
     args = ap.parse_args()
     problems = args.problems.split(",")
-    tasks = [(p, m, s, args.budget) for p in problems for m in METHODS for s in range(1, args.seeds + 1)]
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.processes) as pool:
-        runs = list(pool.map(run_one, tasks))
-    wall = time.perf_counter() - t0
+    out = ROOT / "benchmarks" / "results"
+    if args.from_json:
+        saved = json.loads((out / "campaigns.json").read_text())
+        runs, wall = saved["runs"], saved["summary"]["wall_seconds"]
+        args.budget, args.seeds = saved["summary"]["budget"], saved["summary"]["seeds"]
+    else:
+        tasks = [(p, m, s, args.budget) for p in problems for m in METHODS for s in range(1, args.seeds + 1)]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=args.processes) as pool:
+            runs = list(pool.map(run_one, tasks))
+        wall = time.perf_counter() - t0
     summary: dict = {"budget": args.budget, "seeds": args.seeds, "wall_seconds": wall, "problems": {}}
     for p in problems:
         mine = [r for r in runs if r["problem"] == p]
         target = 0.0 if p == "paper" else -0.99 * -min(r["best"] for r in mine)
         rows = {}
+        # a second yardstick: the level random search reaches (median over seeds) with the budget
+        level = float(np.median([min(r["values"]) for r in mine if r["method"] == "random"]))
         for m in METHODS:
             rs = [r for r in mine if r["method"] == m]
             hits = [reach(r["values"], target) for r in rs]
+            to_level = [reach(r["values"], level) for r in rs]
             curves = np.array([best_so_far(r["values"], args.budget) for r in rs])
             reached = [h for h in hits if h is not None]
             rows[m] = {
                 "reached": f"{len(reached)}/{len(rs)}",
                 "evaluations_to_target_median": float(np.median([h if h else math.inf for h in hits])),
                 "evaluations_to_target": hits,
+                "evaluations_to_random_level": to_level,
+                "evaluations_to_random_level_median": float(np.median([h if h else math.inf for h in to_level])),
                 "best_after_100_median": float(np.median(curves[:, min(99, args.budget - 1)])),
                 "best_after_300_median": float(np.median(curves[:, -1])),
                 "best_after_300_spread": [float(curves[:, -1].min()), float(curves[:, -1].max())],
@@ -108,27 +120,32 @@ def main() -> None:
         mine_med = rows["rbfopt"]["evaluations_to_target_median"]
         ratio = {m: (rows[m]["evaluations_to_target_median"] / mine_med if math.isfinite(mine_med) else None)
                  for m in ("random", "lhs")}
-        summary["problems"][p] = {"target": target, "methods": rows, "median_evaluations_ratio_vs_rbfopt": ratio}
-    out = ROOT / "benchmarks" / "results"
+        lvl = rows["rbfopt"]["evaluations_to_random_level_median"]
+        level_ratio = {m: rows[m]["evaluations_to_random_level_median"] / lvl for m in ("random", "lhs")}
+        summary["problems"][p] = {"target": target, "random_level": level, "methods": rows,
+                                  "median_evaluations_ratio_vs_rbfopt": ratio,
+                                  "median_evaluations_to_random_level_ratio_vs_rbfopt": level_ratio}
     out.mkdir(parents=True, exist_ok=True)
     (out / "campaigns.json").write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
     _plot(summary, problems, args.budget, ROOT / "docs" / "campaigns.png")
     print(f"{len(runs)} runs in {wall:.0f} s (budget {args.budget}, {args.seeds} seeds)")
-    print("| problem | method | reached target | median evaluations to target | best after 100 (median) | "
-          "best after 300 (median, range) | s per run |")
-    print("|---|---|---|---|---|---|---|")
+    print("| problem | method | reached target | median evaluations to target | median evaluations to random's "
+          "level | best after 100 (median) | best after 300 (median, range) | s per run |")
+    print("|---|---|---|---|---|---|---|---|")
     for p in problems:
         s = summary["problems"][p]
         for m in METHODS:
             r = s["methods"][m]
             print(f"| {p} (target {s['target']:.4g}) | {m} | {r['reached']} | "
-                  f"{r['evaluations_to_target_median']:.0f} | "
+                  f"{r['evaluations_to_target_median']:.0f} | {r['evaluations_to_random_level_median']:.0f} | "
                   f"{r['best_after_100_median']:.4g} | {r['best_after_300_median']:.4g} "
                   f"({r['best_after_300_spread'][0]:.4g} .. {r['best_after_300_spread'][1]:.4g}) | "
                   f"{r['seconds_per_run_median']:.1f} |")
         ratios = s["median_evaluations_ratio_vs_rbfopt"]
         shown = ", ".join("-" if ratios[m] is None else f"{ratios[m]:.2f}x" for m in ("random", "lhs"))
-        print(f"| {p} | random / rbfopt, lhs / rbfopt (median evaluations to target) | {shown} | | | | |")
+        lr = s["median_evaluations_to_random_level_ratio_vs_rbfopt"]
+        print(f"| {p} | random / rbfopt, lhs / rbfopt (median evaluations to target) | {shown} | "
+              f"to random's level {s['random_level']:.4g}: {lr['random']:.2f}x, {lr['lhs']:.2f}x | | | | |")
 
 
 def _plot(summary: dict, problems: list[str], budget: int, path: Path) -> None:

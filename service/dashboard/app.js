@@ -83,6 +83,7 @@ async function refreshRuns() {
       row.onclick = () => drawCurve(c);
       cb.append(row);
     }
+    document.getElementById("campaign-curve").hidden = !runs.campaigns.length;
     if (runs.campaigns.length) drawCurve(runs.campaigns[0]);
   } catch (e) { document.getElementById("health").textContent = "API unreachable: " + e.message; }
 }
