@@ -2,7 +2,8 @@
 // server; the page asks for samples (at most SAMPLE shells) and pages of the table, never the catalog.
 "use strict";
 
-const SAMPLE = 3000;
+const SAMPLE = 3000;      // scatter points (WebGL)
+const LINES = 2000;       // parallel-coordinate lines (the WebGL set-up, not the lines, dominates the draw)
 const PAGE = 50;
 const UNITS = {apex_height: "m", footprint_diameter: "m", min_opening_height: "m", petal_width: "m",
   curvature_wale: "1/m", curvature_course: "1/m", min_stiffness_eigenvalue: "N/m", max_strut_compression: "N",
@@ -122,7 +123,7 @@ function renderDimPicker() {
   }
 }
 async function refreshParcoords() {
-  const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: SAMPLE});
+  const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: LINES});
   if (state.feasible) p.set("feasible", "true");
   const s = await api("/api/v1/shells/sample?" + p);
   document.getElementById("sample-note").textContent = s.sampled ?
@@ -204,12 +205,13 @@ async function refreshTable(append = false) {
   window.knitshell.lastQuery = query;
 }
 async function refreshFiltered() {
-  await Promise.all([refreshTable(), refreshScatter()]);
+  await Promise.all([refreshTable().then(() => performance.mark("table")), refreshScatter().then(() => performance.mark("scatter"))]);
   window.knitshell.renders += 1;
 }
 async function refreshExplorer() {
-  await refreshParcoords();
-  await refreshFiltered();
+  performance.mark("explorer-start");
+  await Promise.all([refreshParcoords().then(() => performance.mark("parcoords")), refreshFiltered()]);
+  performance.mark("explorer-ready");
   window.knitshell.ready = true;
 }
 function toggleCompare(id, on) {

@@ -39,7 +39,7 @@ def seed_catalog(url: str, n: int, real: int = 2, seed: int = 0) -> list[int]:
             m = min(batch, n - start)
             designs = []
             for k in range(start, start + m):
-                params = {**base, "upward_bias": round(0.01 + 1e-6 * k, 7)}
+                params = {**base, "upward_bias": round(0.5 + 1e-6 * k, 7)}  # never the base design's 0.03
                 designs.append({"hash": design_hash(params), "params": params})
             ids = s.execute(insert(Design).returning(Design.id), designs).scalars().all()
             apex = rng.uniform(0.1, 0.45, m)
