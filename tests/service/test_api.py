@@ -125,6 +125,15 @@ def test_pareto_and_design_explorer_export(client: TestClient) -> None:
     header = csv_text.splitlines()[0].split(",")
     assert "in:wale_stretch" in header and "out:apex_height" in header
     assert len(csv_text.strip().splitlines()) == 4
+    import io
+
+    import pyarrow.parquet as pq
+
+    r = client.get("/api/v1/shells/export.parquet", params={"min_apex_height": 2.4})
+    assert r.status_code == 200
+    table = pq.read_table(io.BytesIO(r.content)).to_pydict()
+    assert sorted(table["apex_height"]) == [2.5, 3.0] and "wale_stretch" in table and "feasible" in table
+    assert client.get("/api/v1/shells/export.parquet", params={"min_colour": 1}).status_code == 422
 
 
 def _stored_shell(client: TestClient, params: dict) -> int:

@@ -66,6 +66,27 @@ def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
     return PlainTextResponse(buf.getvalue(), media_type="text/csv")
 
 
+@router.get("/api/v1/shells/export.parquet", dependencies=[ReadKey],
+            responses={200: {"content": {"application/vnd.apache.parquet": {}}},
+                       422: {"description": "unknown filter"}})
+def export_parquet(request: Request, session: SessionDep) -> Response:
+    """The (filtered) catalog as Parquet for analysis: id, every numeric design parameter and every
+    metric column, one row per shell (typed columns; pandas, polars, DuckDB read it)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        header, rows = catalog.export_rows(session, _filters(request, set()))
+    except catalog.CatalogError as exc:
+        raise unprocessable(exc, "query") from None
+    names = [h.split(":", 1)[-1] for h in header]
+    table = pa.table({n: [r[k] for r in rows] for k, n in enumerate(names)})
+    buf = io.BytesIO()
+    pq.write_table(table, buf, compression="zstd")
+    return Response(buf.getvalue(), media_type="application/vnd.apache.parquet",
+                    headers={"Content-Disposition": 'attachment; filename="catalog.parquet"'})
+
+
 @router.get("/api/v1/shells/sample", dependencies=[ReadKey], responses={422: {"description": "unknown filter"}})
 def sample_shells(request: Request, session: SessionDep,
                   fields: str = Query(description="comma-separated numeric metrics"),
