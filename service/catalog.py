@@ -354,8 +354,12 @@ def health(session: Session) -> dict[str, Any]:
     queued = session.scalar(select(func.count()).select_from(Job).where(Job.status == JobStatus.QUEUED)) or 0
     running = session.scalar(select(func.count()).select_from(Job).where(Job.status == JobStatus.RUNNING)) or 0
     since = datetime.now(UTC) - timedelta(minutes=1)
-    owners = session.scalars(select(Job.lease_owner).where(Job.lease_expires > time.time(),
-                                                           Job.lease_owner.is_not(None)).distinct()).all()
+    from service.models import Worker
+
+    alive = time.time() - 60.0
+    owners = session.scalars(select(Worker.owner).where(Worker.last_seen > alive, Worker.role == "worker")).all()
+    drivers = session.scalar(select(func.count()).select_from(Worker).where(Worker.last_seen > alive,
+                                                                            Worker.role == "driver")) or 0
     recent = session.scalar(select(func.count()).select_from(Job).where(Job.finished_at >= since)) or 0
     return {"database": "ok", "queue_depth": int(queued), "running": int(running),
-            "workers_seen": len(owners), "jobs_finished_last_minute": int(recent)}
+            "workers_seen": len(owners), "drivers_seen": int(drivers), "jobs_finished_last_minute": int(recent)}

@@ -22,7 +22,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 __all__ = [
     "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "Design", "Job", "JobStatus", "Result",
-    "Sweep",
+    "Sweep", "Worker",
 ]
 
 
@@ -169,6 +169,16 @@ class Result(Base):
         Index("ix_results_opening", "min_opening_height"),
         Index("ix_results_petal_width", "petal_width"),
     )
+
+
+class Worker(Base):
+    """A worker or campaign driver process, as last seen (its heartbeat)."""
+
+    __tablename__ = "workers"
+    owner: Mapped[str] = mapped_column(String(100), primary_key=True)
+    role: Mapped[str] = mapped_column(String(16))
+    last_seen: Mapped[float] = mapped_column(Float)
+    __table_args__ = (Index("ix_workers_last_seen", "last_seen"),)
 
 
 class ApiKey(Base):

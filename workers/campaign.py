@@ -90,6 +90,7 @@ class _Driver:
         self.base_params = self.base.model_dump(mode="json")
         self.form = needs_form(self.spec)
         self.bed = self.base.machine.bed_width
+        self.last_seen = -1e9
 
     # ---------------------------------------------------------------- lease and bookkeeping
     @contextmanager
@@ -109,6 +110,9 @@ class _Driver:
                 raise CampaignCancelled(f"campaign {self.cid} was cancelled or taken over")
             row.driver_expires = time.time() + self.settings.lease_seconds
             row.updated_at = datetime.now(UTC)
+        if time.monotonic() - self.last_seen > self.settings.heartbeat_seconds:
+            queue.seen(self.engine, self.owner, "driver")
+            self.last_seen = time.monotonic()
 
     def save_state(self, state: bytes) -> None:
         with self.tx() as s:

@@ -61,9 +61,11 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None) -> 
                 ids = list(held)
             try:
                 queue.heartbeat(engine, owner, ids, settings.lease_seconds)
+                queue.seen(engine, owner)
             except Exception:  # noqa: BLE001 - a missed beat is retried; the lease is long
                 pass
 
+    queue.seen(engine, owner)
     threading.Thread(target=beat, daemon=True).start()
     done = 0
     idle_since = time.monotonic()

@@ -158,3 +158,16 @@ def release(engine: Engine, owner: str, job_ids: list[int]) -> None:
                  + ",".join(str(int(i)) for i in job_ids) + ")"),
             {"o": owner},
         )
+
+
+def seen(engine: Engine, owner: str, role: str = "worker") -> None:
+    """Record that this worker (or driver) is alive, for ``/health``."""
+    from service.models import Worker
+
+    with Session(engine) as session, session.begin():
+        session.connection(execution_options={"immediate": True})
+        row = session.get(Worker, owner)
+        if row is None:
+            session.add(Worker(owner=owner, role=role, last_seen=time.time()))
+        else:
+            row.last_seen = time.time()

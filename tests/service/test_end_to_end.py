@@ -50,6 +50,8 @@ def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
         location = r.headers["Location"]
         progress = wait_sweep(base, location, SWEEP["n"])
         assert progress["done"] == SWEEP["n"] and progress["failed"] == 0
+        health = httpx.get(base + "/health").json()
+        assert health["workers_seen"] == 2 and health["queue_depth"] == 0  # idle workers are seen too
         status, per_design = _counts(url)
         assert status == {"done": SWEEP["n"]}
         assert per_design and all(c == 1 for c in per_design)  # every design computed exactly once

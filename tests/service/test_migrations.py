@@ -7,7 +7,7 @@ from sqlalchemy import create_engine, inspect
 from service.migrate import downgrade, upgrade
 from service.models import Base
 
-TABLES = {"designs", "sweeps", "campaigns", "campaign_evaluations", "jobs", "results", "api_keys"}
+TABLES = {"designs", "sweeps", "campaigns", "campaign_evaluations", "jobs", "results", "api_keys", "workers"}
 
 
 def _tables(url: str) -> set[str]:
