@@ -49,14 +49,21 @@ def run_once(url: str, workers: int, n: int, log: Path) -> dict:
     engine.dispose()
     env = env_for(url, KNITSHELL_CLAIM_BATCH="4", KNITSHELL_POLL_SECONDS="0.05")
     api, base = start_api(env, log)
-    body = {"preset": "pavilion-2019", "vary": {"wale_stretch": [1.8, 2.2], "footprint_contraction": [0.5, 0.7]},
+    # within the preset's valid stretches (core/presets.py): every point is a design to compute
+    body = {"preset": "pavilion-2019", "vary": {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]},
             "method": "sobol", "n": n, "seed": 7}
     t_submit = time.time()
     r = httpx.post(base + "/api/v1/sweeps", json=body, headers={"X-API-Key": key}, timeout=120)
     location = r.headers["Location"]
     t_start = time.time()
     procs = [start(["worker"], env, log) for _ in range(workers)]
-    while httpx.get(base + location, timeout=30).json()["done"] < n:
+    deadline = time.monotonic() + 600
+    while True:
+        p = httpx.get(base + location, timeout=30).json()
+        if p["done"] + p["failed"] >= n:
+            break
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"sweep not finished in 600 s: {p}")
         time.sleep(0.2)
     for p in procs:
         stop(p)

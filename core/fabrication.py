@@ -109,10 +109,17 @@ def count_overlaps(rects: FloatArray, clearance: float) -> int:
     """Pairs of convex quadrilaterals closer than ``clearance`` (separating-axis test)."""
     if len(rects) < 2:
         return 0
+    # only pairs whose circumscribed circles come within the clearance can be closer than it
+    centre = rects.mean(axis=1)
+    radius = np.linalg.norm(rects - centre[:, None, :], axis=2).max(axis=1)
+    i, j = np.triu_indices(len(rects), 1)
+    near = np.linalg.norm(centre[i] - centre[j], axis=1) < radius[i] + radius[j] + clearance
+    i, j = i[near], j[near]
+    if i.size == 0:
+        return 0
     edges = np.roll(rects, -1, axis=1) - rects
     normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1)[:, :2]  # two axes per rectangle
     normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
-    i, j = np.triu_indices(len(rects), 1)
     axes = np.concatenate([normals[i], normals[j]], axis=1)  # (P, 4, 2)
     pi = np.einsum("pkd,pcd->pkc", axes, rects[i])
     pj = np.einsum("pkd,pcd->pkc", axes, rects[j])
