@@ -158,16 +158,24 @@ def _plot(summary: dict, problems: list[str], budget: int, path: Path) -> None:
     x = np.arange(1, budget + 1)
     for ax, p in zip(axes[0], problems, strict=True):
         s = summary["problems"][p]
+        maximize = s["target"] < 0  # the apex problem minimizes the negated height
         for k, m in enumerate(METHODS):
             r = s["methods"][m]
-            ax.plot(x, r["curves_median"], color=f"C{k}", lw=2, label=f"{m} (median of {summary['seeds']})")
-            ax.fill_between(x, r["curves_q25"], r["curves_q75"], color=f"C{k}", alpha=0.2)
-        ax.axhline(s["target"], color="0.3", ls="--", lw=1, label="target")
+            curves = [np.asarray(r[q], dtype=float) for q in ("curves_median", "curves_q25", "curves_q75")]
+            if maximize:  # show the height itself, and nothing while the best is still penalised
+                curves = [np.where(c < 0, -c, np.nan) for c in curves]
+            ax.plot(x, curves[0], color=f"C{k}", lw=2, label=f"{m} (median of {summary['seeds']})")
+            ax.fill_between(x, curves[1], curves[2], color=f"C{k}", alpha=0.2)
+        ax.axhline(-s["target"] if maximize else s["target"], color="0.3", ls="--", lw=1, label="target")
         ax.set_xlabel("evaluations")
-        ax.set_ylabel("best value so far (penalised)")
-        ax.set_yscale("symlog", linthresh=1.0)
+        if maximize:
+            ax.set_ylabel("best apex height so far (m), feasible shells")
+            ax.set_ylim(3.2, 3.6)
+        else:
+            ax.set_ylabel("best value so far (intersections + 100/m over the bed)")
+            ax.set_ylim(-5, 200)  # invalid points score 1000: off the top
         ax.set_title(f"{p}: " + ("pocket intersections + width over the bed" if p == "paper"
-                                  else "-apex height, openings >= 2.5 m, feasible"))
+                                  else "apex height, openings >= 2.5 m, feasible"))
         ax.legend()
         ax.grid(alpha=0.3)
     fig.tight_layout()
