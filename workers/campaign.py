@@ -292,7 +292,11 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
     owner = owner_id()
     ended = 0
     idle_since = time.monotonic()
+    announced = -1e9
     while not stop.is_set():
+        if time.monotonic() - announced > settings.heartbeat_seconds:  # an idle driver is seen too
+            queue.seen(engine, owner, "driver")
+            announced = time.monotonic()
         cid = claim_campaign(engine, owner, settings.lease_seconds, campaign_id)
         if cid is None:
             if max_idle_seconds is not None and time.monotonic() - idle_since > max_idle_seconds:
