@@ -25,7 +25,7 @@ naming the section, the course and the pockets.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -36,7 +36,7 @@ from core.types import FloatArray, IntArray
 
 __all__ = [
     "BODY", "EMPTY", "LEGEND", "PALETTE", "POCKET", "REINFORCEMENT", "WASTE",
-    "KnitPlan", "KnitPlanError", "Pocket", "Seam", "Section", "knit_plan",
+    "KnitPlan", "KnitPlanError", "Pocket", "Seam", "Section", "knit_plan", "section_names",
 ]
 
 EMPTY, BODY, REINFORCEMENT, POCKET, WASTE = 0, 1, 2, 3, 4
@@ -72,7 +72,6 @@ class Pocket:
     """Tube course range in the petal grid, inclusive."""
     needles: tuple[int, int]
     """Tube needle range (over all its courses) in the petal grid, inclusive."""
-    reinforcement_courses: tuple[int, int]
     section: str = ""
     carrier: int = 0
 
@@ -147,7 +146,7 @@ class KnitPlan:
         for sec in self.sections:
             counts = sec.counts()
             source = "knitout" if passes is not None and sec.name in passes else "model"
-            if passes is not None and sec.name in passes:
+            if passes is not None and source == "knitout":
                 n_pass = passes[sec.name]
             else:
                 pocket_rows = int((sec.region >= 0).any(axis=1).sum())
@@ -248,8 +247,7 @@ def _fill(grid: np.ndarray, spans: list[tuple[int, int, int]], value: int) -> No
         grid[r, a:b + 1] = value
 
 
-def _pocket_rects(pattern: StrutPattern, design: Design, ends: IntArray,
-                  local: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
+def _pocket_rects(design: Design, ends: IntArray, local: FloatArray) -> list[tuple[FloatArray, FloatArray]]:
     """Per end: (tube rectangle, reinforcement rectangle) in local (s, t) coordinates."""
     m = design.machine
     # sized in the pocket yarn's stitches, drawn on the body grid (one pixel one body stitch)
@@ -280,15 +278,9 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
         "pocket tubes are knitted along the wales: open at their first course, closed at their last",
     ]
     n_petals = len(pattern.axes)
+    piece = petal_piece(design)
     for p in range(n_petals):
-        ends = np.flatnonzero(pattern.end_petal == p)
-        local = to_local(pattern.ends[ends], pattern.axes[p], design.hub_radius)
-        piece = petal_piece(design)
-        rects = _pocket_rects(pattern, design, ends, local)
-        pts = np.vstack([piece, *[r for _, r in rects]])
-        s0, t0 = float(pts[:, 0].min()), float(pts[:, 1].min())
-        n_c = int(math.ceil((float(pts[:, 0].max()) - s0) / m.course_height))
-        n_n = int(math.ceil((float(pts[:, 1].max()) - t0) / m.wale_width))
+        ends, local, rects, s0, t0, n_c, n_n = _frame(pattern, design, p, piece)
         grids.append((s0, t0))
         grid = np.full((n_c, n_n), WASTE if m.outside == "waste_yarn" else EMPTY, dtype=np.uint8)
         _fill(grid, _spans(grid.shape, piece, s0, t0, m), BODY)
@@ -306,7 +298,7 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
                 kind="course" if pattern.kind[ends[k] // 2] == COURSE else "wale",
                 courses=(inners[k][0][0], inners[k][-1][0]),
                 needles=(min(a for _, a, _ in inners[k]), max(b for _, _, b in inners[k])),
-                reinforcement_courses=(outers[k][0][0], outers[k][-1][0]) if outers[k] else (0, -1)))
+            ))
         # tubes: one pocket each, never touching another
         for k, spans in enumerate(inners):
             for r, a, b in spans:
@@ -324,10 +316,7 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
         for k in range(len(rects)):
             _fill(grid, inners[k], POCKET)
         # sections: bands of equal courses, strips of equal needles, seam allowance both sides
-        allow_c = int(math.ceil(m.seam_allowance / m.course_height))
-        allow_n = int(math.ceil(m.seam_allowance / m.wale_width))
-        n_bands = _pieces(n_c, m.courses_per_section, allow_c)
-        n_strips = _pieces(n_n, m.usable_needles, allow_n)
+        n_bands, n_strips, allow_c, allow_n = _layout(n_c, n_n, m)
         names = {}
         for band in range(n_bands):
             for strip in range(n_strips):
@@ -335,8 +324,7 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
                 c_hi = min(n_c, (band + 1) * n_c // n_bands + (allow_c if band < n_bands - 1 else 0))
                 n_lo = max(0, strip * n_n // n_strips - (allow_n if strip else 0))
                 n_hi = min(n_n, (strip + 1) * n_n // n_strips + (allow_n if strip < n_strips - 1 else 0))
-                name = f"petal-{p + 1}" + ("" if n_bands == 1 else "-" + _band_name(band, n_bands)) + (
-                    "" if n_strips == 1 else f"-strip-{strip + 1}")
+                name = _section_name(p, band, n_bands, strip, n_strips)
                 names[band, strip] = name
                 sub = grid[c_lo:c_hi, n_lo:n_hi].copy()
                 sub_region = region[c_lo:c_hi, n_lo:n_hi].copy()
@@ -352,8 +340,8 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
                     home = c_lo <= pk.centre[0] < c_hi and n_lo <= pk.centre[1] < n_hi
                     carrier = carriers[first + group[i - first]]
                     if home:
-                        petal_pockets[i - first] = _replace(pk, carrier=carrier, section=name)
-                    sec_pockets.append(_replace(pk, carrier=carrier, section=name))
+                        petal_pockets[i - first] = replace(pk, carrier=carrier, section=name)
+                    sec_pockets.append(replace(pk, carrier=carrier, section=name))
                 yarns = {BODY_CARRIER: "body"}
                 if m.outside == "waste_yarn":
                     yarns.update({2: "waste", 3: "waste"})
@@ -413,10 +401,42 @@ def _patches(region: np.ndarray, outers: list[list[tuple[int, int, int]]],
     return group
 
 
-def _replace(pk: Pocket, **kw: Any) -> Pocket:
-    from dataclasses import replace
+def _frame(pattern: StrutPattern, design: Design, p: int, piece: FloatArray
+           ) -> tuple[IntArray, FloatArray, list[tuple[FloatArray, FloatArray]], float, float, int, int]:
+    """Petal p's strut ends, their petal coordinates, pocket rectangles, and its stitch grid:
+    the corner (s0, t0) and the courses and needles that hold the piece and every pocket."""
+    m = design.machine
+    ends = np.flatnonzero(pattern.end_petal == p)
+    local = to_local(pattern.ends[ends], pattern.axes[p], design.hub_radius)
+    rects = _pocket_rects(design, ends, local)
+    pts = np.vstack([piece, *[r for _, r in rects]])
+    s0, t0 = float(pts[:, 0].min()), float(pts[:, 1].min())
+    n_c = int(math.ceil((float(pts[:, 0].max()) - s0) / m.course_height))
+    n_n = int(math.ceil((float(pts[:, 1].max()) - t0) / m.wale_width))
+    return ends, local, rects, s0, t0, n_c, n_n
 
-    return replace(pk, **kw)
+
+def _layout(n_c: int, n_n: int, m: MachineProfile) -> tuple[int, int, int, int]:
+    """(bands, strips, course allowance, needle allowance) of a petal grid."""
+    allow_c = int(math.ceil(m.seam_allowance / m.course_height))
+    allow_n = int(math.ceil(m.seam_allowance / m.wale_width))
+    return _pieces(n_c, m.courses_per_section, allow_c), _pieces(n_n, m.usable_needles, allow_n), allow_c, allow_n
+
+
+def _section_name(p: int, band: int, n_bands: int, strip: int, n_strips: int) -> str:
+    return (f"petal-{p + 1}" + ("" if n_bands == 1 else "-" + _band_name(band, n_bands))
+            + ("" if n_strips == 1 else f"-strip-{strip + 1}"))
+
+
+def section_names(pattern: StrutPattern, design: Design) -> list[str]:
+    """The names ``knit_plan`` gives the sections, without drawing a stitch."""
+    piece = petal_piece(design)
+    out = []
+    for p in range(len(pattern.axes)):
+        *_, n_c, n_n = _frame(pattern, design, p, piece)
+        n_bands, n_strips, _, _ = _layout(n_c, n_n, design.machine)
+        out += [_section_name(p, b, n_bands, s, n_strips) for b in range(n_bands) for s in range(n_strips)]
+    return out
 
 
 def _band_name(band: int, n: int) -> str:

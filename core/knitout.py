@@ -36,7 +36,6 @@ __all__ = ["KnitoutProgram", "knitout"]
 YARNS = {"body": "550D spandex-polyester", "pocket": "540D UHMWPE-spandex", "waste": "water-soluble waste yarn"}
 # the header's yarn field is "size-plies colour" (knitout spec); the colour names the role
 YARN_HEADER = {"body": "550-1 body", "pocket": "540-1 pocket", "waste": "300-1 waste"}
-MAX_RACK = 4
 
 
 @dataclass(frozen=True)
@@ -262,14 +261,6 @@ def knitout(section: Section, machine: MachineProfile, *, title: str = "", bed: 
         take_out(c)
     text = "\n".join(head + w.lines) + "\n"
     return KnitoutProgram(text=text, passes=w.passes, instructions=w.instructions, tubes=len(tubes), needle_offset=off)
-
-
-def _nearest(row_fab: np.ndarray, i: int) -> int | None:
-    for k in range(1, MAX_RACK + 1):
-        for j in (i - k, i + k) if i >= len(row_fab) // 2 else (i + k, i - k):
-            if 0 <= j < len(row_fab) and row_fab[j]:
-                return j
-    return None
 
 
 def _runs(mask: list[bool]) -> list[tuple[int, int]]:

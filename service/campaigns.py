@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from core.objective import CampaignSpec
 from core.solve import SOLVER_VERSION
-from service.catalog import CatalogError
+from service.catalog import CatalogError, design_from_request
 from service.models import Campaign, CampaignEvaluation, Design, Job, JobStatus, Result
 
 __all__ = ["campaign_status", "cancel_campaign", "history", "submit_campaign"]
@@ -20,8 +20,6 @@ __all__ = ["campaign_status", "cancel_campaign", "history", "submit_campaign"]
 
 def submit_campaign(session: Session, body: dict[str, Any], max_budget: int) -> Campaign:
     """Validate and store a campaign (status queued); CatalogError names every bad field."""
-    from workers.campaign import base_design
-
     try:
         spec = CampaignSpec.model_validate(body)
     except ValidationError as exc:
@@ -33,11 +31,7 @@ def submit_campaign(session: Session, body: dict[str, Any], max_budget: int) -> 
         raise CatalogError(errors) from None
     if spec.budget > max_budget:
         raise CatalogError([("budget", f"at most {max_budget} evaluations (KNITSHELL_MAX_CAMPAIGN_BUDGET)")])
-    try:
-        base_design(spec)
-    except (ValidationError, ValueError) as exc:
-        msg = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
-        raise CatalogError([("preset" if spec.preset else "design", msg)]) from None
+    design_from_request(spec.design, spec.preset, spec.overrides)  # CatalogError names the field
     row = Campaign(spec=spec.model_dump(mode="json"), status="queued", evaluations=0)
     session.add(row)
     session.flush()
@@ -56,6 +50,7 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
     if row is None:
         return None
     spec = row.spec
+    past = history(session, campaign_id)
     best: dict[str, Any] | None = None
     if row.best_design_id is not None:
         design = session.get(Design, row.best_design_id)
@@ -66,8 +61,7 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
             metrics = _fabrication_metrics(design.params)
         best = {"design_id": row.best_design_id, "shell_id": result.id if result else None,
                 "design": design.params if design else None, "metrics": metrics,
-                "point": next((h["point"] for h in history(session, campaign_id)
-                               if h["design_id"] == row.best_design_id), None)}
+                "point": next((h["point"] for h in past if h["design_id"] == row.best_design_id), None)}
     out = {"id": row.id, "status": row.status, "method": spec.get("method"), "objective": spec.get("objective"),
            "budget": spec.get("budget"), "evaluations": row.evaluations, "best_value": row.best_value,
            "best": best, "message": row.message,
@@ -76,7 +70,7 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
            "links": {"history_png": f"/api/v1/campaigns/{row.id}/history.png",
                      "best_shell": f"/api/v1/shells/{best['shell_id']}" if best and best["shell_id"] else None}}
     if with_history:
-        out["history"] = [h["value"] for h in history(session, campaign_id)]
+        out["history"] = [h["value"] for h in past]
     return out
 
 

@@ -240,7 +240,7 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
         ordering = ordering[:1]
     stmt = (select(Result, DesignRow.params).join(DesignRow, DesignRow.id == Result.design_id)
             .where(*conds).order_by(*ordering).limit(limit + 1))
-    rows = session.execute(stmt).all()
+    rows: list[Any] = list(session.execute(stmt).all())
     items = []
     for res, params in rows[:limit]:
         item: dict[str, Any] = {"id": res.id}

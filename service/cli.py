@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -348,7 +351,6 @@ def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
 def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int = 300) -> None:
     """The main job: migrate, start the API, workers and a campaign driver, queue a demo sweep on first start."""
     import signal
-    import subprocess
     import time
 
     from sqlalchemy import func, select
@@ -406,7 +408,6 @@ def sweep(
     top: int = 10,
 ) -> None:
     """Queue a sweep, work it with local worker processes (progress bar), print the best feasible shells."""
-    import subprocess
     import time
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -438,9 +439,7 @@ def sweep(
             _fail("invalid sweep\n  " + "\n  ".join(f"{loc}: {msg}" for loc, msg in exc.errors))
         session.commit()
         sweep_id, total = sw.id, sw.n
-    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", "2"])
-             for _ in range(processes)]
-    try:
+    with _local_workers(processes, max_idle=2) as procs:
         with Progress(TextColumn("sweep {task.fields[id]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                       TextColumn("{task.fields[feasible]} feasible"), TimeRemainingColumn(), console=err) as bar:
             task = bar.add_task("sweep", total=total, id=sweep_id, feasible=0)
@@ -453,12 +452,6 @@ def sweep(
                 if all(proc.poll() is not None for proc in procs):
                     _fail("the workers stopped before the sweep finished")
                 time.sleep(0.5)
-    finally:
-        for proc in procs:
-            if proc.poll() is None:
-                proc.terminate()
-        for proc in procs:
-            proc.wait(timeout=60)
     with Session(engine) as session:
         best = catalog.list_shells(session, filters={"sweep": sweep_id, "feasible": "true"}, sort="apex_height",
                                    order="desc", limit=top, cursor=None, fields=None)["items"]
@@ -491,7 +484,6 @@ def optimize(
     processes: Annotated[int, typer.Option(min=0, max=64, help="local worker processes besides the driver")] = 1,
 ) -> None:
     """Run an optimization campaign here (progress bar, final table); the same spec as the API's."""
-    import subprocess
     import threading
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -521,8 +513,6 @@ def optimize(
     owner = owner_id()
     if claim_campaign(engine, owner, settings.lease_seconds, cid) is None:
         _fail(f"campaign {cid} is driven elsewhere")
-    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", "3"],
-                              stdout=subprocess.DEVNULL) for _ in range(processes)]
     done = threading.Event()
 
     def watch(bar: Progress, task: object) -> None:
@@ -533,22 +523,16 @@ def optimize(
             bar.update(task, completed=st.get("evaluations", 0),  # type: ignore[arg-type]
                        best="-" if best is None else f"{best:.4g}")
 
-    try:
-        with Progress(TextColumn(f"campaign {cid}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                      TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), console=err,
-                      disable=as_json) as bar:
+    with _local_workers(processes, max_idle=3, quiet=True), \
+            Progress(TextColumn(f"campaign {cid}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                     TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), console=err,
+                     disable=as_json) as bar:
             task = bar.add_task("campaign", total=budget, best="-")
             watcher = threading.Thread(target=watch, args=(bar, task), daemon=True)
             watcher.start()
             final = drive(engine, cid, owner, settings)
             done.set()
             watcher.join()
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            p.wait(timeout=60)
     with Session(engine) as session:
         st = campaigns.campaign_status(session, cid) or {}
     best = st.get("best") or {}
@@ -572,6 +556,22 @@ def optimize(
         out.print(table)
     if final not in ("done",):
         raise typer.Exit(1)
+
+
+@contextmanager
+def _local_workers(n: int, *, max_idle: float, quiet: bool = False) -> Iterator[list[subprocess.Popen]]:
+    """``n`` worker processes on this machine for the duration of a command, then stopped."""
+    out = subprocess.DEVNULL if quiet else None
+    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", str(max_idle)], stdout=out)
+             for _ in range(n)]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            p.wait(timeout=60)
 
 
 def main() -> None:  # pragma: no cover

@@ -22,8 +22,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-__all__ = ["DAT_BED", "DAT_PINS", "DatError", "dat_knit_pixels", "dat_python", "dat_raster", "dat_to_knitout",
-           "knitout_to_dat"]
+__all__ = ["DAT_BED", "DAT_PINS", "DatError", "dat_knit_pixels", "dat_python", "dat_raster", "knitout_to_dat"]
 
 DAT_BED = 540
 DAT_PINS = ("knitout-to-dat-python==0.0.4", "knitout-interpreter==0.1.2", "virtual-knitting-machine==0.0.22",
@@ -35,8 +34,6 @@ _PRELUDE = ("import functools, typing, sys\n"
             "typing._get_protocol_attrs = functools.lru_cache(maxsize=None)(typing._get_protocol_attrs)\n")
 _TO_DAT = _PRELUDE + ("from knitout_to_dat_python.knitout_to_dat import knitout_to_dat\n"
                       "knitout_to_dat(sys.argv[1], sys.argv[2])\n")
-_TO_KNITOUT = _PRELUDE + ("from knitout_to_dat_python.knitout_to_dat import dat_to_knitout\n"
-                          "dat_to_knitout(sys.argv[1], sys.argv[2])\n")
 
 
 class DatError(RuntimeError):
@@ -72,10 +69,6 @@ def _run(script: str, source: bytes, src_name: str, dst_name: str, timeout: floa
 
 def knitout_to_dat(text: str, timeout: float = 1800.0) -> bytes:
     return _run(_TO_DAT, text.encode(), "program.k", "program.dat", timeout)
-
-
-def dat_to_knitout(dat: bytes, timeout: float = 1800.0) -> str:
-    return _run(_TO_KNITOUT, dat, "program.dat", "program.k", timeout).decode()
 
 
 def dat_raster(dat: bytes) -> list[bytes]:

@@ -29,12 +29,13 @@ from core.evaluate import Compute, evaluate
 from core.objective import FAILED, CampaignSpec, needs_form, score
 from core.search import Point, search
 from core.solve import SOLVER_VERSION
+from service.catalog import design_from_request
 from service.models import Campaign, CampaignEvaluation, Design, Job, JobStatus, Result
 from service.settings import Settings
 from workers import queue
 from workers.loop import owner_id, work_job
 
-__all__ = ["CampaignCancelled", "base_design", "claim_campaign", "drive", "run_drivers"]
+__all__ = ["CampaignCancelled", "claim_campaign", "drive", "run_drivers"]
 
 
 class CampaignCancelled(Exception):
@@ -46,16 +47,6 @@ class DriverStopping(Exception):
 
 
 STOP = threading.Event()
-
-
-def base_design(spec: CampaignSpec) -> DesignModel:
-    from core.presets import PRESETS
-
-    if spec.preset is not None:
-        if spec.preset not in PRESETS:
-            raise ValueError(f"preset: unknown preset {spec.preset!r}; presets: {', '.join(sorted(PRESETS))}")
-        return DesignModel(**{**PRESETS[spec.preset], **(spec.overrides or {})})
-    return DesignModel(**{**(spec.design or {}), **(spec.overrides or {})})
 
 
 def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | None = None) -> int | None:
@@ -86,7 +77,7 @@ class _Driver:
             assert row is not None
             self.spec = CampaignSpec.model_validate(row.spec)
             self.state = row.state
-        self.base = base_design(self.spec)
+        self.base = design_from_request(self.spec.design, self.spec.preset, self.spec.overrides)
         self.base_params = self.base.model_dump(mode="json")
         self.form = needs_form(self.spec)
         self.bed = self.base.machine.bed_width

@@ -12,7 +12,7 @@ import pytest
 from core.design import Design
 from core.export import export_files
 from core.fabrication import count_overlaps
-from core.knit import BODY, FABRIC, POCKET, REINFORCEMENT, WASTE, KnitPlanError, knit_plan
+from core.knit import BODY, FABRIC, POCKET, REINFORCEMENT, WASTE, KnitPlanError, knit_plan, section_names
 from core.pattern import strut_pattern
 from core.presets import PRESETS, preset
 
@@ -81,8 +81,9 @@ def test_pocket_centres_land_on_strut_ends_within_one_stitch(planned) -> None:
 
 
 def test_sections_fit_the_bed_and_the_data_limit(planned) -> None:
-    design, _, plan = planned
+    design, pattern, plan = planned
     m = design.machine
+    assert section_names(pattern, design) == [s.name for s in plan.sections]  # named without drawing
     for sec in plan.sections:
         assert sec.width <= m.usable_needles and sec.height <= m.courses_per_section
         assert set(np.unique(sec.map)) <= {WASTE, BODY, REINFORCEMENT, POCKET}

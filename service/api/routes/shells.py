@@ -116,6 +116,7 @@ def fields() -> dict[str, Any]:
 def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     """The flat pattern (strut ends, kinds, outlines, feet), the membrane triangles, and the form."""
     from core.cable_net import cable_net
+    from core.knit import section_names
     from core.pattern import strut_pattern
 
     shell = catalog.get_shell(session, shell_id)
@@ -127,17 +128,7 @@ def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     return {"flat": {"ends": pattern.ends.tolist(), "kind": pattern.kind.tolist(),
                      "outlines": pattern.outlines.tolist(), "feet": pattern.feet.tolist()},
             "triangles": net.triangles.tolist(), "form": shell["form"], "metrics": shell["metrics"],
-            "sections": _sections(design)}
-
-
-def _sections(design: Any) -> list[str]:
-    from core.knit import KnitPlanError, knit_plan
-    from core.pattern import strut_pattern
-
-    try:
-        return [s.name for s in knit_plan(strut_pattern(design), design).sections]
-    except KnitPlanError:
-        return []
+            "sections": section_names(pattern, design)}
 
 
 @router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
