@@ -116,12 +116,14 @@ def _symmetric_delaunay(pattern: StrutPattern) -> np.ndarray:
 def cable_net(pattern: StrutPattern, design: Design) -> CableNet:
     """The restricted Delaunay cable net on the strut ends."""
     pts = pattern.ends
+    n = len(pts)
     tri = _symmetric_delaunay(pattern)
-    e = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [0, 2]]]), axis=1)
-    e = np.unique(e, axis=0)
-    struts = np.c_[np.arange(0, len(pts), 2), np.arange(1, len(pts), 2)]
-    is_strut = np.isin(e[:, 0] * len(pts) + e[:, 1], struts[:, 0] * len(pts) + struts[:, 1])
-    e = e[~is_strut]
+    tri_sorted = np.sort(tri, axis=1)
+    keys = np.c_[tri_sorted[:, 0] * n + tri_sorted[:, 1], tri_sorted[:, 1] * n + tri_sorted[:, 2],
+                 tri_sorted[:, 0] * n + tri_sorted[:, 2]]
+    uniq = np.unique(keys)
+    e = np.c_[uniq // n, uniq % n]
+    e = e[~((e[:, 0] % 2 == 0) & (e[:, 1] == e[:, 0] + 1))]  # strut k joins ends 2k and 2k + 1
     ok = inside_membrane(pts, pattern)[e].all(axis=1) & ~_crosses_boundary(pts[e[:, 0]], pts[e[:, 1]], pattern)
     e = e[ok]
     vec = pts[e[:, 1]] - pts[e[:, 0]]
@@ -133,10 +135,6 @@ def cable_net(pattern: StrutPattern, design: Design) -> CableNet:
     cos = np.abs(np.einsum("ij,ij->i", vec, axis)) / length
     phi = np.arccos(np.clip(cos, 0.0, 1.0))
     ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
-    n = len(pts)
-    kept = set((e[:, 0] * n + e[:, 1]).tolist()) | set((struts[:, 0] * n + struts[:, 1]).tolist())
-    tri_sorted = np.sort(tri, axis=1)
-    keys = np.c_[tri_sorted[:, 0] * n + tri_sorted[:, 1], tri_sorted[:, 1] * n + tri_sorted[:, 2],
-                 tri_sorted[:, 0] * n + tri_sorted[:, 2]]
-    whole = np.array([all(int(k) in kept for k in row) for row in keys], dtype=bool)
+    kept = np.concatenate([e[:, 0] * n + e[:, 1], np.arange(0, n, 2) * n + np.arange(1, n, 2)])
+    whole = np.isin(keys, kept).all(axis=1)
     return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=tri[whole])

@@ -4,8 +4,10 @@ Starts from a point dynamic relaxation brought near equilibrium. Each step
 solves ``(K + mu diag|K|) dx = R``: with ``mu = 0`` it is Newton's method
 (quadratic convergence near a stable equilibrium); where the tangent is
 indefinite or the step would not lower the energy, ``mu`` grows and the step
-turns toward a scaled relaxation step (Levenberg-Marquardt damping). Steps are
-accepted when they lower the potential energy or the residual.
+turns toward a scaled relaxation step (Levenberg-Marquardt damping). Along each
+direction a backtracking line search (quadratic interpolation of the energy)
+looks for a point that lowers the potential energy enough (Armijo) or halves
+the residual before damping is raised.
 
 Active sets: slack cables drop out of the tangent (zero stiffness and force
 while shorter than their rest length); free nodes on the ground plane with a
@@ -29,7 +31,7 @@ from core.network import Network
 from core.types import BoolNx3, FloatArray, FloatNx3
 
 __all__ = [
-    "NewtonOutcome", "newton_polish", "active_mask", "residual_norms", "assemble", "zero_energy_modes",
+    "Factor", "NewtonOutcome", "newton_polish", "active_mask", "residual_norms", "assemble", "zero_energy_modes",
 ]
 
 GROUND_GAP = 1e-12
@@ -38,6 +40,8 @@ MU_MAX = 1e8
 """Largest damping factor before a polish is given up (dimensionless)."""
 STEP_CAP = 0.5
 """Largest nodal move of one step, in units of the median rest length."""
+LINE_SEARCH_STEPS = 6
+"""Backtracking trials along one Newton direction before the step is damped instead."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,10 @@ class NewtonOutcome:
     residual_abs: float
     residual_rel: float
     reason: str
+    energy_drop: float = 0.0
+    """Potential energy the accepted steps released, J (>= 0)."""
+    factor: Factor | None = None
+    """The tangent's structure and LDL^T solver as last used, for a stability check to reuse."""
 
 
 def active_mask(net: Network, x: FloatNx3, r: FloatNx3) -> BoolNx3:
@@ -75,33 +83,94 @@ def residual_norms(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, F
 
 
 @nb.njit(cache=True, nogil=True)
-def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cover - compiled
-    n = x.shape[0]
+def _pattern_kernel(ei, ej, dof):  # pragma: no cover - compiled
+    """Upper-triangle CSC structure of the tangent over the active dofs, and for every member
+    the data position of each of its 4 x 3 x 3 block entries (-1: lower triangle or held dof).
+
+    Column ``c`` (node a, axis p) holds the active dofs <= c of node a and of its neighbours,
+    sorted, so the diagonal closes each column."""
+    n = dof.shape[0] // 3
     m = ei.shape[0]
-    r = loads.copy()
-    energy = 0.0
+    deg = np.zeros(n + 1, np.int64)
+    for k in range(m):
+        deg[ei[k] + 1] += 1
+        deg[ej[k] + 1] += 1
     for a in range(n):
-        for c in range(3):
-            energy -= loads[a, c] * x[a, c]
+        deg[a + 1] += deg[a]
+    adj = np.empty(2 * m, np.int64)
+    fill = deg[:-1].copy()
+    for k in range(m):
+        adj[fill[ei[k]]] = ej[k]
+        fill[ei[k]] += 1
+        adj[fill[ej[k]]] = ei[k]
+        fill[ej[k]] += 1
     ndof = 0
     for q in range(dof.shape[0]):
         if dof[q] >= 0:
             ndof += 1
-    rows = np.empty(36 * m + ndof, np.int64)
-    cols = np.empty(36 * m + ndof, np.int64)
-    vals = np.empty(36 * m + ndof)
+    indptr = np.zeros(ndof + 1, np.int64)
+    cap = 0
+    for a in range(n):
+        cap += 3 * 3 * (deg[a + 1] - deg[a] + 1)
+    indices = np.empty(cap, np.int64)
+    mark = np.full(ndof, -1, np.int64)
     nnz = 0
-    # explicit diagonal: the sparsity pattern depends on the active dofs only, so one symbolic
-    # factorization serves every Newton step with the same contact set
-    for q in range(dof.shape[0]):
-        if dof[q] >= 0:
-            rows[nnz] = dof[q]
-            cols[nnz] = dof[q]
-            vals[nnz] = 0.0
-            nnz += 1
-    blk = np.empty((3, 3))
-    b = np.empty(3)
+    for a in range(n):
+        for p in range(3):
+            c = dof[3 * a + p]
+            if c < 0:
+                continue
+            start = nnz
+            for t in range(deg[a], deg[a + 1] + 1):
+                b = a if t == deg[a + 1] else adj[t]
+                for q in range(3):
+                    d = dof[3 * b + q]
+                    if d >= 0 and d <= c and mark[d] != c:
+                        mark[d] = c
+                        indices[nnz] = d
+                        nnz += 1
+            indices[start:nnz] = np.sort(indices[start:nnz])
+            indptr[c + 1] = nnz
+    indices = indices[:nnz]
+    pos = np.full((m, 4, 3, 3), -1, np.int64)
     for k in range(m):
+        i = ei[k]
+        j = ej[k]
+        for p in range(3):
+            for q in range(3):
+                for e in range(4):
+                    row = dof[3 * (i if e == 0 or e == 2 else j) + p]
+                    col = dof[3 * (i if e == 0 or e == 3 else j) + q]
+                    if row < 0 or col < 0 or row > col:
+                        continue
+                    lo = indptr[col]
+                    hi = indptr[col + 1]
+                    while lo < hi:  # binary search of row in the sorted column
+                        mid = (lo + hi) // 2
+                        if indices[mid] < row:
+                            lo = mid + 1
+                        else:
+                            hi = mid
+                    pos[k, e, p, q] = lo
+    return indptr, indices, pos
+
+
+@nb.njit(cache=True, nogil=True)
+def _fill_kernel(x, ei, ej, rest, ea, cable, loads, pos, nnz):  # pragma: no cover - compiled
+    """Residual, potential energy and the upper-triangle CSC data of the tangent at ``x``.
+
+    Member block ``(EA/L0 - T/L) b b^T + (T/L) I`` enters as +blk at (i, i) and (j, j) and -blk
+    at (i, j) and (j, i); a slack cable contributes nothing (its entries stay explicit zeros).
+    """
+    n = x.shape[0]
+    r = loads.copy()
+    data = np.zeros(nnz)
+    energy = 0.0
+    for a in range(n):
+        for c in range(3):
+            energy -= loads[a, c] * x[a, c]
+    b = np.empty(3)
+    for k in range(ei.shape[0]):
         i = ei[k]
         j = ej[k]
         d0 = x[j, 0] - x[i, 0]
@@ -111,12 +180,11 @@ def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cove
         kax = ea[k] / rest[k]
         ext = length - rest[k]
         if cable[k] and ext < 0.0:
-            kax = 0.0  # slack: zero force and stiffness, entries kept as explicit zeros
+            continue  # slack: zero force and stiffness
         t = kax * ext
         energy += 0.5 * kax * ext * ext
         if length <= 0.0:
-            length = 1.0
-            d0 = d1 = d2 = 0.0
+            continue
         b[0] = d0 / length
         b[1] = d1 / length
         b[2] = d2 / length
@@ -125,36 +193,22 @@ def _assemble_kernel(x, ei, ej, rest, ea, cable, loads, dof):  # pragma: no cove
             r[i, p] += t * b[p]
             r[j, p] -= t * b[p]
             for q in range(3):
-                blk[p, q] = (kax - g) * b[p] * b[q]
-            blk[p, p] += g
-        for p in range(3):
-            di = dof[3 * i + p]
-            dj = dof[3 * j + p]
-            for q in range(3):
-                qi = dof[3 * i + q]
-                qj = dof[3 * j + q]
-                v = blk[p, q]
-                if di >= 0 and qi >= 0:
-                    rows[nnz] = di
-                    cols[nnz] = qi
-                    vals[nnz] = v
-                    nnz += 1
-                if dj >= 0 and qj >= 0:
-                    rows[nnz] = dj
-                    cols[nnz] = qj
-                    vals[nnz] = v
-                    nnz += 1
-                if di >= 0 and qj >= 0:
-                    rows[nnz] = di
-                    cols[nnz] = qj
-                    vals[nnz] = -v
-                    nnz += 1
-                if dj >= 0 and qi >= 0:
-                    rows[nnz] = dj
-                    cols[nnz] = qi
-                    vals[nnz] = -v
-                    nnz += 1
-    return r, energy, rows[:nnz], cols[:nnz], vals[:nnz]
+                v = (kax - g) * b[p] * b[q]
+                if p == q:
+                    v += g
+                e0 = pos[k, 0, p, q]
+                if e0 >= 0:
+                    data[e0] += v
+                e1 = pos[k, 1, p, q]
+                if e1 >= 0:
+                    data[e1] += v
+                e2 = pos[k, 2, p, q]
+                if e2 >= 0:
+                    data[e2] -= v
+                e3 = pos[k, 3, p, q]
+                if e3 >= 0:
+                    data[e3] -= v
+    return r, energy, data
 
 
 @nb.njit(cache=True, nogil=True)
@@ -200,26 +254,20 @@ class Assembler:
         self.net = net
         self.dof = dof
         self.key = dof.tobytes()
-        n = int(dof.max(initial=-1)) + 1
-        self.n = n
-        _, _, rows, cols, _ = self._kernel(net.nodes)
-        self._upper = rows <= cols
-        keys = cols[self._upper] * max(n, 1) + rows[self._upper]
-        uniq, self._pos = np.unique(keys, return_inverse=True)
-        self._indices = (uniq % max(n, 1)).astype(np.int32)
-        self._indptr = np.searchsorted(uniq // max(n, 1), np.arange(n + 1)).astype(np.int32)
-        self._nnz = len(uniq)
+        self._ei = np.ascontiguousarray(net.edges[:, 0])
+        self._ej = np.ascontiguousarray(net.edges[:, 1])
+        indptr, indices, self._pos = _pattern_kernel(self._ei, self._ej, dof)
+        self.n = len(indptr) - 1
+        self._indptr = indptr.astype(np.int32)
+        self._indices = indices.astype(np.int32)
+        self._nnz = len(indices)
         self.diag_pos = self._indptr[1:] - 1  # the diagonal closes each column of an upper CSC
-
-    def _kernel(self, x: FloatNx3):  # type: ignore[no-untyped-def]
-        net = self.net
-        return _assemble_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable,
-                                net.loads, self.dof)
 
     def upper(self, x: FloatNx3) -> tuple[FloatNx3, float, FloatArray]:
         """Residual, energy and the upper-triangle CSC data at ``x``."""
-        r, energy, _, _, vals = self._kernel(x)
-        data = np.bincount(self._pos, weights=vals[self._upper], minlength=self._nnz).astype(np.float64)
+        net = self.net
+        r, energy, data = _fill_kernel(x, self._ei, self._ej, net.rest_length, net.ea, net.is_cable,
+                                       net.loads, self._pos, self._nnz)
         return r, float(energy), data
 
     def matrix(self, data: FloatArray) -> sp.csc_matrix:
@@ -286,6 +334,28 @@ class SymmetricSolver:
             self._ldl = None
         return _solve(asm.full(upper.data), rhs, None)
 
+    def factor_positive(self, upper: sp.csc_matrix, key: bytes) -> Any | None:
+        """Factor ``upper`` (reusing the symbolic factorization when ``key`` matches) and return
+        the LDL^T solver when every pivot is positive (the matrix is positive definite), else None."""
+        try:
+            if self._ldl is not None and key == self._key:
+                self._ldl.update(upper, upper=True)
+            else:
+                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
+            d = self._ldl.factors()[1]
+        except Exception:  # noqa: BLE001 - a zero pivot: not positive definite by this route
+            self._ldl = None
+            return None
+        return self._ldl if np.all(d > 0.0) else None
+
+
+@dataclass(frozen=True)
+class Factor:
+    """An assembler and the LDL^T solver that factored its matrix last."""
+
+    assembler: Assembler
+    solver: SymmetricSolver
+
 
 def _solve(k: sp.csc_matrix, rhs: FloatArray, border: FloatArray | None) -> FloatArray | None:
     nb_ = 0 if border is None else border.shape[1]
@@ -326,10 +396,12 @@ def newton_polish(
     asm: Assembler | None = None
     cap = STEP_CAP * float(np.median(net.rest_length))
     res, rel, r, energy = _state(net, x)
+    energy0 = energy
     damped = 0
     for it in range(max_iter + 1):
         if rel <= tol_rel:
-            return NewtonOutcome(x, True, it, res, rel, "converged")
+            factor = Factor(asm, linear) if asm is not None else None
+            return NewtonOutcome(x, True, it, res, rel, "converged", energy0 - energy, factor)
         if it == max_iter:
             break
         act = active_mask(net, x, r).reshape(-1)
@@ -361,20 +433,35 @@ def newton_polish(
                     step *= cap / longest
                 full = np.zeros(act.size)
                 full[act] = step
-                trial = x + full.reshape(-1, 3)
-                if net.ground:
-                    below = net.free[:, 2] & (trial[:, 2] < 0.0)
-                    trial[below, 2] = 0.0
-                t_res, t_rel, t_r, t_energy = _state(net, trial)
-                if np.isfinite(t_energy) and (t_energy < energy or t_res < 0.5 * res or t_rel <= tol_rel):
-                    accepted = True
+                direction = full.reshape(-1, 3)
+                slope = -float(step @ rhs)  # dE/d(alpha) at alpha = 0 (the residual is -grad E)
+                alpha = 1.0
+                for _ in range(LINE_SEARCH_STEPS):
+                    trial = x + alpha * direction
+                    if net.ground:
+                        below = net.free[:, 2] & (trial[:, 2] < 0.0)
+                        trial[below, 2] = 0.0
+                    t_res, t_rel, t_r, t_energy = _state(net, trial)
+                    if not np.isfinite(t_energy):
+                        alpha *= 0.1
+                        continue
+                    if t_energy <= energy + 1e-4 * alpha * slope or t_res < 0.5 * res or t_rel <= tol_rel:
+                        accepted = True
+                        break
+                    # minimum of the quadratic through E(0), E'(0) and E(alpha), kept in [0.1, 0.5] alpha
+                    curv = t_energy - energy - slope * alpha
+                    guess = -slope * alpha * alpha / (2.0 * curv) if curv > 0.0 else 0.5 * alpha
+                    alpha = min(max(guess, 0.1 * alpha), 0.5 * alpha)
+                if accepted:
                     x, res, rel, r, energy = trial, t_res, t_rel, t_r, t_energy
                     mu = 0.0 if mu < 1e-9 else mu * 0.1
                     break
             if max_damped_steps is not None and damped >= max_damped_steps:
-                return NewtonOutcome(x, False, it, res, rel, "Newton steps needed damping: too far out")
+                return NewtonOutcome(x, False, it, res, rel, "Newton steps needed damping: too far out",
+                                     energy0 - energy)
             damped += 1
             mu = max(mu * 10.0, 1e-6)
             if mu > MU_MAX:
-                return NewtonOutcome(x, False, it, res, rel, "no step lowers the energy or the residual")
-    return NewtonOutcome(x, False, max_iter, res, rel, "Newton iteration budget used")
+                return NewtonOutcome(x, False, it, res, rel, "no step lowers the energy or the residual",
+                                     energy0 - energy)
+    return NewtonOutcome(x, False, max_iter, res, rel, "Newton iteration budget used", energy0 - energy)

@@ -10,6 +10,7 @@ the flat membrane) are the physical lengths divided by the stretch.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -75,8 +76,12 @@ def petal_piece(design: Design) -> FloatArray:
     return np.array(corners, dtype=float)
 
 
+@functools.lru_cache(maxsize=16)
 def strut_pattern(design: Design) -> StrutPattern:
-    """Lay out every strut of the design on the flat membrane."""
+    """Lay out every strut of the design on the flat membrane.
+
+    Designs are frozen and hashable, so the layout is kept for the last few: validating a design
+    (which checks the layout) and evaluating it then lay it out once. Its arrays are read-only."""
     d = design
     ang = math.radians(d.cross_angle)
     wale_dir = np.array([math.cos(ang), math.sin(ang)])
@@ -116,12 +121,15 @@ def strut_pattern(design: Design) -> StrutPattern:
                     col.append(b)
                     if k == WALE and a == d.rows - 1 and d.feet == "outer_row":
                         feet.append(len(ends) - 1 if ds >= 0 else len(ends) - 2)
-    return StrutPattern(
+    arrays: dict[str, np.ndarray] = dict(
         ends=np.array(ends), kind=np.array(kind), drawn_length=np.array(drawn),
         physical_length=np.array(phys), petal=np.array(petal), row=np.array(row),
         column=np.array(col), feet=np.array(feet, dtype=np.int64), outlines=np.array(outlines),
         axes=np.array(axes),
     )
+    for arr in arrays.values():
+        arr.flags.writeable = False  # shared through the cache
+    return StrutPattern(**arrays)
 
 
 def inside_convex(points: FloatArray, poly: FloatArray, tol: float) -> np.ndarray:

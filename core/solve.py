@@ -3,7 +3,9 @@
 ``solve(network, options=...)`` runs kinetic-damping dynamic relaxation
 (:mod:`core.relax`) to a loose residual, then Newton with the tangent
 stiffness (:mod:`core.newton`) to the requested tolerance, falling back to
-more relaxation when a Newton polish fails; then the stability verdict
+more relaxation when a Newton polish fails (from the polish's state when its
+steps released energy: on large networks most of the way lies along soft modes
+that Newton crosses in a few steps and relaxation in thousands); then the stability verdict
 (:mod:`core.stability`). Every exit returns a :class:`SolveResult` whose
 status says how the solve ended and whose arrays are finite.
 """
@@ -19,17 +21,18 @@ import numpy as np
 
 from core.mechanics import member_state, unconstrained_modes
 from core.network import Network
-from core.newton import newton_polish, residual_norms
+from core.newton import Factor, newton_polish, residual_norms
 from core.relax import RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax
 from core.stability import load_work_on_modes, stability
 from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.1.0"
+SOLVER_VERSION = "1.2.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
-checks, the hub triangle in each knit piece."""
+checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
+a failed polish's state."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts."""
@@ -161,6 +164,7 @@ def _result(
     iterations: int,
     newton_iterations: int,
     rigid_free: bool,
+    factor: Factor | None = None,
 ) -> SolveResult:
     if not np.all(np.isfinite(x)):
         x = net.nodes.copy()
@@ -173,7 +177,7 @@ def _result(
     stable: bool | None = None
     lam: float | None = None
     if options.compute_stability and status in (Status.CONVERGED, Status.MAX_ITERATIONS):
-        st = stability(net, x, rigid_free)
+        st = stability(net, x, rigid_free, factor)
         lam = _finite_or(st.min_eigenvalue, 0.0)
         stable = bool(st.stable) and status is Status.CONVERGED
         if status is Status.MAX_ITERATIONS and st.singular:
@@ -211,8 +215,8 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
     t0 = time.perf_counter()
     n = net.n_nodes
 
-    def finish(x, status, why, it=0, nit=0, modes=False):  # type: ignore[no-untyped-def]
-        return _result(net, x, status, why, options, t0, it, nit, modes)
+    def finish(x, status, why, it=0, nit=0, modes=False, factor=None):  # type: ignore[no-untyped-def]
+        return _result(net, x, status, why, options, t0, it, nit, modes, factor)
 
     problems = options.problems(n)
     connected = np.zeros(n, dtype=bool)
@@ -287,8 +291,10 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
                     newton_steps,
                 )
             if out.converged:
-                return finish(out.x, Status.CONVERGED, "", steps, newton_steps, rigid_free)
+                return finish(out.x, Status.CONVERGED, "", steps, newton_steps, rigid_free, out.factor)
             why = f"Newton polish failed ({out.reason}), relaxation alone could not finish"
+            if out.energy_drop > 0.0:
+                state = RelaxState(out.x)  # relax on from where the Newton steps got to
             target = max(target * 0.1, options.tolerance)
         if steps >= options.max_iterations:
             return finish(state.x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)

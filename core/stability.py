@@ -11,16 +11,16 @@ Guest & Herder 2007 for prestress stability).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import qdldl
 import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from core.mechanics import residual, unconstrained_modes
 from core.network import Network
-from core.newton import active_mask, assemble, zero_energy_modes
+from core.newton import Assembler, Factor, SymmetricSolver, active_mask, zero_energy_modes
 from core.types import FloatArray, FloatNx3
 
 __all__ = ["Stability", "stability", "load_work_on_modes"]
@@ -55,27 +55,37 @@ def load_work_on_modes(net: Network, modes: FloatArray) -> float:
     return float(np.max(np.abs(modes.T @ f))) / norm
 
 
-def stability(net: Network, x: FloatNx3, rigid_free: bool = False) -> Stability:
+def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Factor | None = None) -> Stability:
     """Smallest eigenvalue of the tangent stiffness over the moving degrees of freedom.
 
     ``rigid_free``: the supports leave rigid-body motions free; those the tangent does not
-    resist are deflated.
+    resist are deflated. ``factor``: the structure and LDL^T solver of a Newton polish that
+    ended at ``x``, reused when the active dofs are the same (a numeric refactorization instead
+    of a fresh ordering and symbolic analysis).
     """
-    free_modes = unconstrained_modes(net, x) if rigid_free else None
     r, _, _ = residual(net, x)
     act = active_mask(net, x, r).reshape(-1)
     index = np.full(act.size, -1, dtype=np.int64)
     index[act] = np.arange(int(act.sum()))
-    _, _, k = assemble(net, x, index)
-    n = k.shape[0]
+    n = int(act.sum())
     if n == 0:
         return Stability(np.inf, 0.0, True)
-    scale = float(np.max(np.abs(k.diagonal()), initial=0.0)) or 1.0
+    reuse = factor is not None and factor.assembler.key == index.tobytes()
+    asm = factor.assembler if reuse and factor is not None else Assembler(net, index)
+    _, _, data = asm.upper(x)
+    scale = float(np.max(np.abs(data[asm.diag_pos]), initial=0.0)) or 1.0
+    free_modes = unconstrained_modes(net, x) if rigid_free else None
+    if free_modes is None:
+        # positive pivots: positive definite (Sylvester's law of inertia), and the smallest
+        # eigenvalue is the one nearest zero, which shift-invert Lanczos finds in a few solves
+        solver = factor.solver if reuse and factor is not None else SymmetricSolver()
+        ldl = solver.factor_positive(asm.matrix(data), asm.key)
+        if ldl is not None:
+            lam = _nearest_zero(ldl, asm, data, n)
+            if lam is not None:
+                return Stability(lam, scale, lam > ROUNDOFF * scale)
+    k = asm.full(data)
     modes = zero_energy_modes(k, None if free_modes is None else free_modes[act])
-    if modes is None:
-        lam = _ldl_min_eigenvalue(k)
-        if lam is not None:
-            return Stability(lam, scale, lam > ROUNDOFF * scale)
     if n <= DENSE_LIMIT:
         dense = k.toarray()
         if modes is not None:
@@ -91,27 +101,21 @@ def _start(n: int) -> FloatArray:
     return np.random.default_rng(0).standard_normal(n)
 
 
-def _ldl_min_eigenvalue(k: sp.csc_matrix) -> float | None:
-    """Smallest eigenvalue when an LDL^T factorization shows k positive definite, else None.
+EIG_TOL = 1e-8
+"""Relative accuracy of the smallest eigenvalue from shift-invert Lanczos."""
 
-    By Sylvester's law of inertia the signs of D count the signs of the eigenvalues; when all
-    are positive the smallest eigenvalue is the one nearest zero, which shift-invert Lanczos
-    finds in a few solves with the same factorization.
-    """
-    try:
-        ldl = qdldl.Solver(k)
-        d = ldl.factors()[1]
-    except Exception:  # noqa: BLE001 - a zero pivot: no verdict from this route
-        return None
-    if not np.all(d > 0.0):
-        return None
-    n = k.shape[0]
-    if n == 1:
-        return float(k.toarray()[0, 0])
+
+def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float | None:
+    """Eigenvalue nearest zero of the matrix ``ldl`` factors (shift-invert Lanczos, 8 vectors)."""
+    if n <= 16:  # Lanczos needs more room than this
+        return float(sla.eigvalsh(asm.full(data).toarray(), subset_by_index=[0, 0])[0])
+    upper = asm.matrix(data)
+    diag = data[asm.diag_pos]
+    a = spla.LinearOperator((n, n), matvec=lambda v: upper @ v + upper.T @ v - diag * v, dtype=np.float64)
     op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
     try:
-        vals = spla.eigsh(k, k=1, sigma=0.0, which="LM", OPinv=op, tol=1e-12, maxiter=10 * n,
-                          v0=_start(n))[0]
+        vals = spla.eigsh(a, k=1, sigma=0.0, which="LM", OPinv=op, tol=EIG_TOL, ncv=8,
+                          maxiter=10 * n, v0=_start(n))[0]
     except spla.ArpackNoConvergence:
         return None
     return float(vals[0])

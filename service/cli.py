@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -329,6 +330,17 @@ def serve(host: str = "127.0.0.1", port: int = 8000) -> None:
     uvicorn.run(create_app(), host=host, port=port, log_level="info")
 
 
+def _stop_before_start() -> threading.Event:
+    """SIGTERM or SIGINT during the imports and migrations of a start-up is a clean stop (exit 0),
+    not a death by signal: the loop's own handlers take over once it runs."""
+    import signal
+
+    early = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: early.set())
+    return early
+
+
 @app.command()
 def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
            max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:
@@ -338,9 +350,12 @@ def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
     # one process per core does the parallelism: BLAS threads inside each would oversubscribe
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    early = _stop_before_start()
     from service.settings import get_settings
     from workers.loop import run_worker, run_workers
 
+    if early.is_set():
+        return  # stopped while starting: nothing claimed
     if processes == 1:
         run_worker(get_settings(), max_idle_seconds=max_idle)
     else:
@@ -468,12 +483,15 @@ def sweep(
 @app.command()
 def driver(max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:
     """Run a campaign driver (a worker role): claims campaigns, asks RBFOpt for points, queues them."""
+    early = _stop_before_start()
     from service.migrate import upgrade
     from service.settings import get_settings
     from workers.campaign import run_drivers
 
     settings = get_settings()
     upgrade(settings.database_url)
+    if early.is_set():
+        return  # stopped while starting: nothing claimed
     run_drivers(settings, max_idle_seconds=max_idle)
 
 

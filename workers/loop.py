@@ -15,12 +15,9 @@ import time
 import traceback
 import uuid
 
-from sqlalchemy import select
 from sqlalchemy.engine import Engine
-from sqlalchemy.orm import Session
 
 from service.db import make_engine
-from service.models import Design
 from service.settings import Settings
 from workers import queue
 from workers.task import run_design
@@ -32,10 +29,11 @@ def owner_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
 
-def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings) -> bool:
+def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
+             params: dict | None = None) -> bool:
     """Evaluate one claimed job and store the result (or the failure); True when stored done."""
-    with Session(engine) as session:
-        params: dict = session.scalars(select(Design.params).where(Design.id == design_id)).one()
+    if params is None:
+        params = queue.params_of(engine, [design_id])[design_id]
     try:
         row = run_design(params)
     except Exception as exc:  # noqa: BLE001 - stored as the job's error
@@ -79,11 +77,12 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None) -> 
         idle_since = time.monotonic()
         with lock:
             held[:] = [j for j, _ in batch]
+        params = queue.params_of(engine, [d for _, d in batch])
         for k, (job_id, design_id) in enumerate(batch):
             if stop.is_set():
                 queue.release(engine, owner, [j for j, _ in batch[k:]])
                 break
-            done += work_job(engine, owner, job_id, design_id, settings)
+            done += work_job(engine, owner, job_id, design_id, settings, params[design_id])
             with lock:
                 held[:] = [j for j, _ in batch[k + 1:]]
     stop.set()

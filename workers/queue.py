@@ -15,7 +15,7 @@ import time
 from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import Engine, select, text
+from sqlalchemy import Engine, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -23,7 +23,7 @@ from core.solve import SOLVER_VERSION
 from service.models import Design, Job, JobStatus, Result
 
 __all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "fail",
-           "release"]
+           "params_of", "release"]
 
 
 def canonical(params: dict[str, Any]) -> str:
@@ -112,23 +112,40 @@ def heartbeat(engine: Engine, owner: str, job_ids: list[int], lease_seconds: flo
         )
 
 
+def _insert_once(engine: Engine, table: Any) -> Any:
+    """INSERT that leaves an existing row alone (the unique key decides), in the engine's dialect."""
+    if engine.dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        return pg_insert(table).on_conflict_do_nothing()
+    from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+    return sqlite_insert(table).on_conflict_do_nothing()
+
+
 def complete(engine: Engine, owner: str, job_id: int, design_id: int, row: dict[str, Any]) -> bool:
     """Store the result (once per design and solver version) and mark the job done, in one
-    transaction. False when the lease was lost (another worker owns the job now)."""
-    with Session(engine) as session, session.begin():
-        session.connection(execution_options={"immediate": True})
-        job = session.get(Job, job_id)
-        if job is None or job.lease_owner != owner or job.status != JobStatus.RUNNING:
+    transaction of two statements. False when the lease was lost (another worker owns the job now)."""
+    now = datetime.now(UTC)
+    with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        mine = conn.execute(
+            update(Job).where(Job.id == job_id, Job.lease_owner == owner, Job.status == JobStatus.RUNNING)
+            .values(status=JobStatus.DONE, finished_at=now, lease_owner=None, lease_expires=None)
+            .returning(Job.id)).first()
+        if mine is None:
             return False
-        exists = session.scalar(select(Result.id).where(Result.design_id == design_id,
-                                                        Result.solver_version == row["solver_version"]))
-        if exists is None:
-            session.add(Result(design_id=design_id, **row))
-        job.status = JobStatus.DONE
-        job.finished_at = datetime.now(UTC)
-        job.lease_owner = None
-        job.lease_expires = None
+        conn.execute(_insert_once(engine, Result.__table__),
+                     {"design_id": design_id, "created_at": now, **row})
     return True
+
+
+def params_of(engine: Engine, design_ids: list[int]) -> dict[int, dict[str, Any]]:
+    """Design parameters by design id, for a claimed batch in one query."""
+    if not design_ids:
+        return {}
+    with Session(engine) as session:
+        rows = session.execute(select(Design.id, Design.params).where(Design.id.in_(design_ids))).tuples().all()
+    return {int(i): dict(p) for i, p in rows}
 
 
 def fail(engine: Engine, owner: str, job_id: int, error: str, max_attempts: int) -> None:

@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 from core.objective import CampaignSpec
 from core.presets import PRESETS
 from core.search import local_evaluator, search
-from service.models import CampaignEvaluation, Job
+from service.models import CampaignEvaluation, Job, Worker
 from tests.service.processes import env_for, start, start_api, stop
 from tests.service.test_end_to_end import _key
 
@@ -32,6 +32,22 @@ def _wait(base: str, location: str, until, timeout: float = 300) -> dict:
             return st
         time.sleep(0.3)
     raise AssertionError(f"campaign did not get there in {timeout} s: {st}")
+
+
+def _drivers(url: str) -> int:
+    """Driver processes that ever announced themselves (one row each, on entering their loop)."""
+    engine = create_engine(url)
+    with Session(engine) as s:
+        n = s.scalar(select(func.count()).select_from(Worker).where(Worker.role == "driver")) or 0
+    engine.dispose()
+    return int(n)
+
+
+def _wait_driver_up(url: str, before: int, timeout: float = 60) -> None:
+    deadline = time.monotonic() + timeout
+    while _drivers(url) <= before:
+        assert time.monotonic() < deadline, "the driver never started its loop"
+        time.sleep(0.1)
 
 
 def _rows(url: str, cid: int) -> tuple[list[dict], list[int]]:
@@ -111,8 +127,10 @@ def test_killed_driver_resumes_without_losing_or_repeating(sqlite_url: str, tmp_
         second = start(["driver"], env, log)  # takes the campaign over once the dead driver's lease expires
         _wait(base, location, lambda s: s["evaluations"] >= killed_at + 4)
         assert stop(second) == 0  # SIGTERM: the campaign is handed back at once, its state saved
+        up = _drivers(sqlite_url)
         third = start(["driver"], env, log)
         st = _wait(base, location, lambda s: s["status"] in ("done", "failed"))
+        _wait_driver_up(sqlite_url, up)  # the campaign may have ended already: stop a driver that runs
         assert stop(third) == 0
         assert st["status"] == "done" and st["evaluations"] == body["budget"]
         points, per_design = _rows(sqlite_url, int(location.rsplit("/", 1)[1]))
