@@ -22,6 +22,8 @@ values (``dynamism_clipping``) keeps them from flattening the model.
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Mapping
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -29,14 +31,20 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from core.design import Design
 
 __all__ = [
-    "DEFAULT_VARIABLES", "FABRICATION_METRICS", "FAILED", "PENALTY", "CampaignSpec", "bounds_of", "needs_form",
-    "objective_metrics", "score",
+    "DEFAULT_VARIABLES", "FABRICATION_METRICS", "FAILED", "PENALTY", "CampaignSpec", "apply_point", "bounds_of",
+    "default_variables", "needs_form", "objective_metrics", "point_of", "score",
 ]
 
 PENALTY = 100.0
 FAILED = 1000.0
-DEFAULT_VARIABLES = ("row_spacing", "column_spacing", "column_offset", "stagger", "cross_angle")
-"""The paper's sliders: the pattern's geometric parameters (its strut lengths are tuples here)."""
+DEFAULT_VARIABLES = ("row_spacing", "column_spacing", "column_offset", "stagger", "cross_angle",
+                     "course_strut_length", "wale_strut_lengths[]")
+"""The paper's sliders: the pattern's geometric parameters, spacing, angle and strut lengths; ``[]``
+stands for every entry of the base design's tuple (``wale_strut_lengths[0]``, ``[1]``, ...)."""
+INDEXED = re.compile(r"^([a-z_]+)\[(\d+)\]$")
+"""A variable that is one entry of a tuple parameter: ``wale_strut_lengths[1]``."""
+TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0)}
+"""Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""
 FABRICATION_METRICS = frozenset({"n_struts", "n_feet", "petal_width", "max_pockets_per_course",
                                  "pocket_intersections", "n_knit_sections", "pocket_overlaps", "fabricable"})
 MAX_BUDGET = 2000
@@ -44,7 +52,13 @@ OPS = {">=": lambda a, b: a >= b, "<=": lambda a, b: a <= b, "==": lambda a, b: 
 
 
 def bounds_of(name: str) -> tuple[float, float, bool]:
-    """(low, high, is_integer) of a numeric design field, from its schema; KeyError if none."""
+    """(low, high, is_integer) of a numeric design field (or one entry of a tuple field, as
+    ``wale_strut_lengths[0]``), from its schema; KeyError if none."""
+    indexed = INDEXED.match(name)
+    if indexed:
+        if indexed.group(1) not in TUPLE_ENTRY_BOUNDS:
+            raise KeyError(name)
+        return (*TUPLE_ENTRY_BOUNDS[indexed.group(1)], False)
     field = Design.model_fields.get(name)
     if field is None or field.annotation not in (int, float):
         raise KeyError(name)
@@ -57,6 +71,63 @@ def bounds_of(name: str) -> tuple[float, float, bool]:
             if getattr(m, attr, None) is not None:
                 hi = float(getattr(m, attr))
     return lo, hi, field.annotation is int
+
+
+def default_variables(base: Mapping[str, Any]) -> list[str]:
+    """The default variables for a base design, the tuple entries spelled out."""
+    out: list[str] = []
+    for name in DEFAULT_VARIABLES:
+        if name.endswith("[]"):
+            field = name[:-2]
+            out += [f"{field}[{k}]" for k in range(len(_tuple_value(base, field)))]
+        else:
+            out.append(name)
+    return out
+
+
+def _tuple_value(base: Mapping[str, Any], field: str) -> tuple[Any, ...]:
+    value = base.get(field)
+    if value is None:
+        default = Design.model_fields[field].default
+        value = default if isinstance(default, tuple | list) else ()
+    return tuple(value)
+
+
+def apply_point(base: Mapping[str, Any], point: Mapping[str, Any]) -> dict[str, Any]:
+    """The base design's parameters with the variables of ``point`` set (tuple entries too);
+    ValueError naming the variable when an index is past the end of the base's tuple."""
+    out = dict(base)
+    for name, value in point.items():
+        indexed = INDEXED.match(name)
+        if indexed is None:
+            out[name] = value
+            continue
+        field, k = indexed.group(1), int(indexed.group(2))
+        entries = list(_tuple_value(out, field))
+        if k >= len(entries):
+            raise ValueError(f"{name}: the base design's {field} has {len(entries)} entries "
+                             f"(indices 0 to {len(entries) - 1})")
+        entries[k] = value
+        out[field] = tuple(entries)
+    return out
+
+
+def point_of(params: Mapping[str, Any], names: list[str]) -> dict[str, Any] | None:
+    """The values of the variables ``names`` in a design's parameters (None if one is missing)."""
+    out: dict[str, Any] = {}
+    for name in names:
+        indexed = INDEXED.match(name)
+        if indexed is None:
+            if name not in params:
+                return None
+            out[name] = params[name]
+            continue
+        entries = params.get(indexed.group(1))
+        k = int(indexed.group(2))
+        if not isinstance(entries, list | tuple) or k >= len(entries):
+            return None
+        out[name] = entries[k]
+    return out
 
 
 class CampaignSpec(BaseModel):
@@ -87,7 +158,8 @@ class CampaignSpec(BaseModel):
             try:
                 f_lo, f_hi, _ = bounds_of(name)
             except KeyError:
-                raise ValueError(f"{name}: not a numeric design parameter") from None
+                raise ValueError(f"{name}: not a numeric design parameter (or an entry of one, "
+                                 f"as wale_strut_lengths[0])") from None
             if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
                 raise ValueError(f"{name}: empty bounds [{lo}, {hi}] (low must be below high)")
             if lo < f_lo or hi > f_hi:
@@ -109,11 +181,25 @@ class CampaignSpec(BaseModel):
         objective_metrics(self.objective)  # raises ValueError naming the problem
         if (self.preset is None) == (self.design is None):
             raise ValueError("give a preset or a design (one of them)")
+        base = self.base_params()
+        for name in self.variables or {}:
+            indexed = INDEXED.match(name)
+            if indexed and int(indexed.group(2)) >= len(_tuple_value(base, indexed.group(1))):
+                raise ValueError(f"variables: {name} is past the end of the base design's {indexed.group(1)} "
+                                 f"({len(_tuple_value(base, indexed.group(1)))} entries)")
         return self
+
+    def base_params(self) -> dict[str, Any]:
+        """The base design's parameters as given (preset and overrides, or the design), unvalidated."""
+        from core.presets import PRESETS
+
+        if self.design is not None:
+            return dict(self.design)
+        return {**PRESETS.get(self.preset or "", {}), **(self.overrides or {})}
 
     def bounds(self) -> dict[str, tuple[float, float, bool]]:
         """Variable -> (low, high, is_integer), the defaults filled in with their schema bounds."""
-        names = self.variables or {n: bounds_of(n)[:2] for n in DEFAULT_VARIABLES}
+        names = self.variables or {n: bounds_of(n)[:2] for n in default_variables(self.base_params())}
         return {n: (float(lo), float(hi), bounds_of(n)[2]) for n, (lo, hi) in names.items()}
 
 

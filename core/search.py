@@ -186,7 +186,7 @@ def local_evaluator(spec: CampaignSpec, base: dict, record: list[tuple[Point, fl
 
     from core.design import Design
     from core.evaluate import Compute, evaluate
-    from core.objective import FAILED, needs_form, score
+    from core.objective import FAILED, apply_point, needs_form, score
 
     compute = Compute.FORM if needs_form(spec) else Compute.FABRICATION
 
@@ -194,7 +194,7 @@ def local_evaluator(spec: CampaignSpec, base: dict, record: list[tuple[Point, fl
         out = []
         for p in points:
             try:
-                design = Design(**{**base, **p})
+                design = Design(**apply_point(base, p))
             except (ValidationError, ValueError):
                 value, metrics = FAILED, None
             else:

@@ -26,7 +26,7 @@ from sqlalchemy.orm import Session
 
 from core.design import Design as DesignModel
 from core.evaluate import Compute, evaluate
-from core.objective import FAILED, CampaignSpec, needs_form, score
+from core.objective import FAILED, CampaignSpec, apply_point, needs_form, point_of, score
 from core.search import Point, search
 from core.solve import SOLVER_VERSION
 from service.catalog import design_from_request
@@ -47,6 +47,18 @@ class DriverStopping(Exception):
 
 
 STOP = threading.Event()
+
+
+def _raw_params(base: dict[str, Any], point: Point) -> dict[str, Any]:
+    """The parameters a point asks for, even when they make no valid design (stored as failed)."""
+    try:
+        return apply_point(base, point)
+    except ValueError:
+        return {**base, **point}
+
+
+def _same_design(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return queue.canonical(a) == queue.canonical(b)
 
 
 def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | None = None) -> int | None:
@@ -113,7 +125,7 @@ class _Driver:
     # ---------------------------------------------------------------- evaluation
     def params_of(self, point: Point) -> tuple[dict[str, Any] | None, str | None]:
         try:
-            return DesignModel(**{**self.base_params, **point}).model_dump(mode="json"), None
+            return DesignModel(**apply_point(self.base_params, point)).model_dump(mode="json"), None
         except (ValidationError, ValueError) as exc:
             first = exc.errors()[0]["msg"] if isinstance(exc, ValidationError) else str(exc)
             return None, first
@@ -126,7 +138,7 @@ class _Driver:
         with self.tx() as s:
             for k, p in enumerate(points):
                 params, error = self.params_of(p)
-                raw_params = params if params is not None else {**self.base_params, **p}
+                raw_params = params if params is not None else _raw_params(self.base_params, p)
                 design_id = queue.design_row_id(s, raw_params)
                 old = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
                                                                 CampaignEvaluation.design_id == design_id))
@@ -213,7 +225,6 @@ class _Driver:
         if not self.spec.seed_from_catalog or self.spec.method != "rbfopt":
             return []
         names = list(self.spec.bounds())
-        fixed = {k: v for k, v in self.base_params.items() if k not in names}
         out: list[tuple[Point, float]] = []
         with Session(self.engine) as s:
             rows = s.execute(select(Design.params, Result.metrics).join(Result, Result.design_id == Design.id)
@@ -222,9 +233,9 @@ class _Driver:
         for row in rows:
             params: dict[str, Any] = row[0]
             metrics: dict[str, Any] | None = row[1]
-            if any(params.get(k) != v for k, v in fixed.items()):
-                continue
-            point = {n: params[n] for n in names}
+            point = point_of(params, names)
+            if point is None or not _same_design(apply_point(self.base_params, point), params):
+                continue  # differs from the base in more than the variables
             if all(lo <= point[n] <= hi for n, (lo, hi, _) in lo_hi.items()):
                 out.append((point, score(self.spec, metrics, self.bed)[0]))
             if len(out) >= 100:

@@ -7,7 +7,8 @@ import math
 import pytest
 from pydantic import ValidationError
 
-from core.objective import FAILED, PENALTY, CampaignSpec, needs_form, score
+from core.design import Design
+from core.objective import FAILED, PENALTY, CampaignSpec, apply_point, needs_form, point_of, score
 from core.presets import PRESETS
 from core.search import local_evaluator, search
 
@@ -60,6 +61,30 @@ def test_bad_specs_name_the_field() -> None:
         assert expected in str(info.value), (kw, str(info.value))
 
 
+def test_tuple_entries_are_variables() -> None:
+    base = dict(PRESETS["pavilion-2019"])
+    params = apply_point(base, {"wale_strut_lengths[1]": 1.6, "row_spacing": 0.5})
+    assert tuple(params["wale_strut_lengths"]) == (base["wale_strut_lengths"][0], 1.6)
+    assert params["row_spacing"] == 0.5 and base["wale_strut_lengths"][1] != 1.6  # the base is untouched
+    assert Design(**params).wale_strut_lengths[1] == 1.6
+    stored = Design(**params).model_dump(mode="json")  # as the catalog holds it: lists
+    assert point_of(stored, ["wale_strut_lengths[1]", "row_spacing"]) == {"wale_strut_lengths[1]": 1.6,
+                                                                           "row_spacing": 0.5}
+    assert point_of(stored, ["wale_strut_lengths[5]"]) is None
+    with pytest.raises(ValueError, match=r"wale_strut_lengths\[2\].*2 entries"):
+        apply_point(base, {"wale_strut_lengths[2]": 1.0})
+    with pytest.raises(ValidationError, match=r"wale_strut_lengths\[2\] is past the end"):
+        spec(variables={"wale_strut_lengths[2]": (1.0, 1.5)})
+    with pytest.raises(ValidationError, match=r"rows\[0\]: not a numeric design parameter"):
+        spec(variables={"rows[0]": (1, 2)})
+    s = spec(variables={"wale_strut_lengths[0]": (1.3, 1.6), "course_strut_length": (0.7, 1.0)}, budget=6,
+             method="lhs", seed=2)
+    record: list = []
+    search(s, local_evaluator(s, PRESETS["pavilion-2019"], record))
+    assert all(1.3 <= p["wale_strut_lengths[0]"] <= 1.6 for p, _, _ in record)
+    assert all(m is None or m["n_struts"] == 90 for _, _, m in record)
+
+
 def test_fabrication_objectives_skip_form_finding() -> None:
     assert not needs_form(spec())
     assert not needs_form(spec(objective={"minimize": "pocket_intersections"}, constraints={"fabricable": True}))
@@ -69,8 +94,12 @@ def test_fabrication_objectives_skip_form_finding() -> None:
 
 def test_default_variables_are_the_pattern_sliders_with_schema_bounds() -> None:
     b = CampaignSpec(preset="pavilion-2019").bounds()
-    assert list(b) == ["row_spacing", "column_spacing", "column_offset", "stagger", "cross_angle"]
+    # spacing, angle and strut lengths (paper Sec. 2.2), one variable per wale strut length
+    assert list(b) == ["row_spacing", "column_spacing", "column_offset", "stagger", "cross_angle",
+                       "course_strut_length", "wale_strut_lengths[0]", "wale_strut_lengths[1]"]
+    assert len(PRESETS["pavilion-2019"]["wale_strut_lengths"]) == 2
     assert b["cross_angle"] == (-45.0, 45.0, False) and b["stagger"] == (0.0, 1.0, False)
+    assert b["wale_strut_lengths[1]"] == (0.005, 10.0, False)  # the design's own check on each entry
     assert CampaignSpec(preset="pavilion-2019", variables={"rows": (3, 6)}).bounds()["rows"][2] is True
 
 

@@ -157,7 +157,8 @@ def test_bad_campaigns_are_422_naming_the_field_and_cancel_works(migrated: str) 
         for change, field in (({"variables": {"colour": [0, 1]}}, "colour"),
                               ({"variables": {"stagger": [0.6, 0.2]}}, "empty bounds"),
                               ({"budget": 0}, "budget"), ({"budget": 501}, "at most 500"),
-                              ({"preset": "nope"}, "nope")):
+                              ({"preset": "nope"}, "nope"),
+                              ({"variables": {"wale_strut_lengths[7]": [0.1, 0.2]}}, "wale_strut_lengths[7] is past")):
             r = c.post("/api/v1/campaigns", json={**SPEC, **change})
             assert r.status_code == 422 and field in r.text, (change, r.text)
         assert c.post("/api/v1/campaigns", json=SPEC, headers={"X-API-Key": "wrong"}).status_code == 401
