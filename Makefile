@@ -10,7 +10,7 @@ DAT_STAMP := $(DAT_VENV)/.installed
 DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knitting-machine==0.0.22 \
 	knit-graphs==0.0.11 parglare==0.19.0
 
-.PHONY: run test lint bench clean dat-env chromium
+.PHONY: run test lint bench clean dat-env chromium dashboard
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,16 @@ $(DAT_STAMP):
 
 dat-env: $(DAT_STAMP)
 
+# the dashboard's plotting libraries (ECharts, plotly.js partial bundles), pinned by the lock file
+DASH_STAMP := service/dashboard/node_modules/.installed
+$(DASH_STAMP): service/dashboard/package.json service/dashboard/package-lock.json
+	command -v npm >/dev/null || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q npm \
+	  || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q npm))
+	cd service/dashboard && npm ci --no-audit --no-fund --loglevel=error
+	touch $(DASH_STAMP)
+
+dashboard: $(DASH_STAMP)
+
 # the dashboard tests drive Debian's chromium (Playwright downloads no browser here)
 chromium:
 	command -v chromium >/dev/null || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium \
@@ -34,18 +44,18 @@ $(VENV)/.bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
 
-run: $(STAMP) $(DAT_STAMP)
+run: $(STAMP) $(DAT_STAMP) $(DASH_STAMP)
 	$(VENV)/bin/knitshell run
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks
 	$(VENV)/bin/mypy
 
-test: lint $(DAT_STAMP) chromium
+test: lint $(DAT_STAMP) $(DASH_STAMP) chromium
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
 
 clean:
-	rm -rf $(VENV) $(DAT_VENV) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(DAT_VENV) service/dashboard/node_modules .pytest_cache .mypy_cache .ruff_cache .hypothesis

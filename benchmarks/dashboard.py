@@ -50,11 +50,11 @@ def main() -> None:
                     page.wait_for_function("window.knitshell && window.knitshell.ready", timeout=120_000)
                     first.append(time.perf_counter() - t)
                     before = page.evaluate("window.knitshell.renders")
-                    box = page.locator("#parcoords .axis-brush").first.bounding_box()
-                    x = box["x"] + box["width"] / 2
-                    page.mouse.move(x, box["y"] + (0.2 + 0.05 * k) * box["height"])
+                    axis = page.evaluate("window.knitshell.parcoordsAxis(0)")
+                    height = axis["bottom"] - axis["top"]
+                    page.mouse.move(axis["x"], axis["top"] + (0.2 + 0.05 * k) * height)
                     page.mouse.down()
-                    page.mouse.move(x, box["y"] + 0.6 * box["height"], steps=5)
+                    page.mouse.move(axis["x"], axis["top"] + 0.6 * height, steps=5)
                     t = time.perf_counter()
                     page.mouse.up()
                     page.wait_for_function(f"window.knitshell.renders > {before}", timeout=120_000)

@@ -3,7 +3,7 @@
 "use strict";
 
 const SAMPLE = 3000;      // scatter points (WebGL)
-const LINES = 2000;       // parallel-coordinate lines (the WebGL set-up, not the lines, dominates the draw)
+const LINES = 2000;       // parallel-coordinate lines (a 2D canvas draws them in about 0.2 s)
 const PAGE = 50;
 const UNITS = {apex_height: "m", footprint_diameter: "m", min_opening_height: "m", petal_width: "m",
   curvature_wale: "1/m", curvature_course: "1/m", min_stiffness_eigenvalue: "N/m", max_strut_compression: "N",
@@ -46,6 +46,24 @@ function writeHash() {
   for (const [k, [lo, hi]] of Object.entries(state.filters)) p.set("f." + k, `${lo}:${hi}`);
   history.replaceState(null, "", "#" + p.toString());
 }
+
+// ------------------------------------------------------------------ plotting bundles
+// Two partial plotly.js bundles, loaded when first needed and while the data is fetched: gl2d
+// (parcoords, scatter, scattergl) for the explorer and the runs, gl3d (scatter3d, mesh3d, scatter)
+// for the shell page and compare. Each plot is always drawn by the same bundle's Plotly.
+const bundles = {};
+function script(src, global) {
+  if (!bundles[src]) bundles[src] = new Promise((resolve, reject) => {
+    const s = document.createElement("script");
+    s.src = src;
+    s.onload = () => { performance.mark(src); resolve(window[global]); };  // load fires right after it ran
+    s.onerror = () => reject(new Error(`${src} did not load (the dashboard's npm packages: make dashboard)`));
+    document.head.append(s);
+  });
+  return bundles[src];
+}
+const plotly = (name) => script(`/vendor/plotly-${name}.min.js`, "Plotly");
+const echartsLib = () => script("/vendor/echarts.min.js", "echarts");
 
 // ------------------------------------------------------------------ API
 function key() { return document.getElementById("api-key").value || sessionStorage.getItem("knitshell-key") || ""; }
@@ -92,11 +110,11 @@ function drawCurve(c) {
   const v = c.history || [];
   let best = Infinity;
   const bsf = v.map((x) => (best = Math.min(best, x)));
-  Plotly.react("campaign-curve", [
+  plotly("gl2d").then((P) => P.react("campaign-curve", [
     {y: v, mode: "markers", marker: {size: 4, opacity: 0.4}, name: "evaluation"},
     {y: bsf, mode: "lines", line: {shape: "hv", width: 2}, name: "best so far"}],
     {title: {text: `campaign ${c.id} (${c.method})`, font: {size: 12}}, margin: {t: 30, l: 50, r: 10, b: 30},
-      showlegend: false}, {displayModeBar: false});
+      showlegend: false}, {displayModeBar: false}));
 }
 async function cancelCampaign(id) {
   if (!key()) { alert("Cancelling needs an API key (top right)."); return; }
@@ -122,33 +140,58 @@ function renderDimPicker() {
     sel.onchange = () => { state[id] = sel.value; writeHash(); refreshScatter(); };
   }
 }
-async function refreshParcoords() {
+// parallel coordinates: Apache ECharts on a 2D canvas, one series per feasibility; dragging along
+// an axis selects a range (ECharts' axis area select), which becomes a server-side filter
+const PC = {left: 40, right: 100, top: 40, bottom: 30};
+let pc = null;
+let pcRestoring = false;
+function onAxisSelect() {
+  if (pcRestoring) return;
+  const next = {};
+  state.dims.forEach((d, k) => {
+    const iv = pc.getModel().getComponent("parallelAxis", k)?.activeIntervals;
+    if (iv && iv.length) next[d] = [Number(iv[0][0].toPrecision(6)), Number(iv[0][1].toPrecision(6))];
+  });
+  state.filters = next; writeHash();
+  clearTimeout(refreshTimer); refreshTimer = setTimeout(refreshFiltered, 150);
+}
+window.knitshell.parcoordsAxis = (k) => {  // page coordinates of axis k (for tests and benchmarks)
+  const r = document.getElementById("parcoords").getBoundingClientRect(), n = state.dims.length;
+  return {x: r.left + window.scrollX + PC.left + (n > 1 ? k * (r.width - PC.left - PC.right) / (n - 1) : 0),
+    top: r.top + window.scrollY + PC.top, bottom: r.bottom + window.scrollY - PC.bottom};
+};
+async function refreshParcoords(after = Promise.resolve()) {
   const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: LINES});
   if (state.feasible) p.set("feasible", "true");
-  const s = await api("/api/v1/shells/sample?" + p);
+  const [s] = await Promise.all([api("/api/v1/shells/sample?" + p), after]);
   document.getElementById("sample-note").textContent = s.sampled ?
     `${s.total} shells: the axes show a sample of ${s.columns.id.length} (1 in ${s.step}); filters apply to all` :
     `${s.total} shells`;
-  const dims = state.dims.map((d) => ({label: d, values: s.columns[d].map((v) => v ?? NaN),
-    constraintrange: state.filters[d]}));
-  const gd = document.getElementById("parcoords");
-  await Plotly.react(gd, [{type: "parcoords", dimensions: dims,
-    line: {color: s.columns.feasible.map((f) => (f ? 1 : 0)), colorscale: [[0, "#d62728"], [1, "#1f77b4"]], cmin: 0, cmax: 1}}],
-    {margin: {t: 40, l: 60, r: 60, b: 20}});
-  if (!gd._knitshellBound) {
-    gd._knitshellBound = true;
-    gd.on("plotly_restyle", () => {
-      const next = {};
-      gd.data[0].dimensions.forEach((d) => {
-        if (d.constraintrange && d.constraintrange.length) {
-          const r = Array.isArray(d.constraintrange[0]) ? d.constraintrange[0] : d.constraintrange;
-          next[d.label] = [Number(r[0].toPrecision(6)), Number(r[1].toPrecision(6))];
-        }
-      });
-      state.filters = next; writeHash();
-      clearTimeout(refreshTimer); refreshTimer = setTimeout(refreshFiltered, 150);
-    });
+  const echarts = await echartsLib();
+  if (!pc) {
+    pc = echarts.init(document.getElementById("parcoords"));
+    pc.on("axisareaselected", onAxisSelect);
+    window.addEventListener("resize", () => pc.resize());
   }
+  const rows = (want) => {
+    const out = [];
+    s.columns.id.forEach((_, i) => { if (Boolean(s.columns.feasible[i]) === want) out.push(state.dims.map((d) => s.columns[d][i] ?? "-")); });
+    return out;
+  };
+  pc.setOption({animation: false,
+    parallel: {...PC, parallelAxisDefault: {scale: true, nameLocation: "end", nameGap: 12, nameTextStyle: {fontSize: 11},
+      areaSelectStyle: {width: 18}}},
+    parallelAxis: state.dims.map((d, k) => ({id: "ax-" + d, dim: k, name: d + (UNITS[d] ? ` (${UNITS[d]})` : "")})),
+    legend: {top: 0, right: 0, data: ["feasible", "not feasible"]},
+    series: [  // feasible drawn last, on top
+      {type: "parallel", name: "not feasible", data: rows(false), lineStyle: {color: "#d62728", width: 1, opacity: 0.3}},
+      {type: "parallel", name: "feasible", data: rows(true), lineStyle: {color: "#1f77b4", width: 1, opacity: 0.45}},
+    ]}, {notMerge: true});
+  pcRestoring = true;  // the URL's ranges drawn back onto their axes
+  for (const d of state.dims) {
+    if (state.filters[d]) pc.dispatchAction({type: "axisAreaSelect", parallelAxisId: "ax-" + d, intervals: [state.filters[d]]});
+  }
+  pcRestoring = false;
 }
 async function refreshScatter() {
   const p = filterParams(); p.set("fields", [state.x, state.y, "feasible"].join(",")); p.set("limit", SAMPLE);
@@ -158,6 +201,7 @@ async function refreshScatter() {
   const ok = s.columns.feasible.map(Boolean);
   const pick = (col, want) => s.columns[col].filter((_, i) => ok[i] === want);
   const pf = front.items.slice().sort((a, b) => a[state.x] - b[state.x]);
+  const Plotly = await plotly("gl2d");
   await Plotly.react("scatter", [
     {type: "scattergl", mode: "markers", x: pick(state.x, true), y: pick(state.y, true), name: "feasible",
       marker: {size: 5, color: "#1f77b4"}, customdata: s.columns.id.filter((_, i) => ok[i])},
@@ -210,7 +254,10 @@ async function refreshFiltered() {
 }
 async function refreshExplorer() {
   performance.mark("explorer-start");
-  await Promise.all([refreshParcoords().then(() => performance.mark("parcoords")), refreshFiltered()]);
+  // the scatter is drawn first: its WebGL work then runs in the GPU process while the parallel
+  // coordinates are laid out here (the two overlap on two cores)
+  const filtered = refreshFiltered();
+  await Promise.all([refreshParcoords(filtered).then(() => performance.mark("parcoords")), filtered]);
   performance.mark("explorer-ready");
   window.knitshell.ready = true;
 }
@@ -244,7 +291,8 @@ function form3dTraces(g) {
 }
 async function renderShell() {
   const id = state.shell;
-  const [shell, g] = await Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`)]);
+  const [shell, g, Plotly] = await Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`),
+    plotly("gl3d")]);
   const m = shell.metrics || {};
   document.getElementById("shell-title").textContent =
     `Shell ${id}: ${m.feasible ? "feasible" : "not feasible"}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m`;
@@ -292,7 +340,8 @@ async function renderShell() {
 async function renderCompare() {
   const grid = document.getElementById("compare-grid"); grid.replaceChildren();
   if (!state.compare.length) { grid.append(el("p", {textContent: "Tick up to four shells in the table to compare them."})); return; }
-  const shells = await Promise.all(state.compare.map((id) => Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`)])));
+  const [Plotly, ...shells] = await Promise.all([plotly("gl3d"), ...state.compare.map((id) =>
+    Promise.all([api(`/api/v1/shells/${id}`), api(`/api/v1/shells/${id}/geometry`)]))]);
   shells.forEach(([shell, g], k) => {
     const plot = el("div", {className: "plot", id: `cmp-${k}`});
     const t = el("table");
@@ -317,8 +366,9 @@ async function start() {
   document.getElementById("api-key").value = sessionStorage.getItem("knitshell-key") || "";
   document.getElementById("api-key").onchange = (e) => sessionStorage.setItem("knitshell-key", e.target.value);
   state = readHash();
-  fields = await api("/api/v1/fields");
-  renderDimPicker();
+  plotly(state.view === "explore" ? "gl2d" : "gl3d");  // starts the downloads; the data is fetched meanwhile
+  if (state.view === "explore") echartsLib();
+  const picker = api("/api/v1/fields").then((f) => { fields = f; renderDimPicker(); });
   document.getElementById("feasible-only").checked = state.feasible;
   document.getElementById("feasible-only").onchange = (e) => { state.feasible = e.target.checked; writeHash(); refreshExplorer(); };
   document.getElementById("clear-filters").onclick = () => { state.filters = {}; writeHash(); refreshExplorer(); };
@@ -350,6 +400,6 @@ async function start() {
   };
   window.addEventListener("hashchange", () => { const s = readHash(); if (s.shell !== state.shell || s.view !== state.view) { state = s; show(); } });
   refreshRuns(); setInterval(refreshRuns, 3000);
-  await show();
+  await Promise.all([picker, show()]);
 }
 start();

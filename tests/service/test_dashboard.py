@@ -61,16 +61,15 @@ def test_brushing_filters_the_table_exactly_as_the_api(site, browser) -> None:
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(base + "/")
     page.wait_for_function("window.knitshell && window.knitshell.ready", timeout=60_000)
-    assert page.locator("#parcoords .parcoords").count() == 1  # plotly drew the parallel coordinates
+    assert page.locator("#parcoords canvas").count() >= 1  # ECharts drew the parallel coordinates
+    assert page.locator("#scatter .gl-canvas").count() >= 1  # plotly's WebGL scatter
     before = page.evaluate("window.knitshell.renders")
     # brush the first axis (apex_height) with the mouse, from 30 % to 70 % of its height
-    axis = page.locator("#parcoords .axis-brush").first
-    box = axis.bounding_box()
-    assert box is not None
-    x = box["x"] + box["width"] / 2
-    page.mouse.move(x, box["y"] + 0.3 * box["height"])
+    axis = page.evaluate("window.knitshell.parcoordsAxis(0)")
+    height = axis["bottom"] - axis["top"]
+    page.mouse.move(axis["x"], axis["top"] + 0.3 * height)
     page.mouse.down()
-    page.mouse.move(x, box["y"] + 0.7 * box["height"], steps=8)
+    page.mouse.move(axis["x"], axis["top"] + 0.7 * height, steps=8)
     page.mouse.up()
     page.wait_for_function(f"window.knitshell.renders > {before}", timeout=30_000)
     filters = _filters_from_hash(page.url)
@@ -147,3 +146,25 @@ def test_compare_and_writes_ask_for_the_key(site, browser) -> None:
     page.click("#sweep-form button")
     assert "API key" in page.locator("#sweep-form .form-msg").inner_text()
     page.screenshot(path=str(ARTIFACTS / "compare-and-runs.png"), full_page=True)
+
+
+def test_plotting_libraries_come_from_the_installed_packages(site) -> None:
+    import json
+
+    from service.api.routes.dashboard import PAGE, plotly_js
+
+    base, _ = site
+    pins = json.loads((PAGE / "package.json").read_text())["dependencies"]
+    full = plotly_js().stat().st_size
+    for name in ("gl2d", "gl3d"):
+        r = httpx.get(f"{base}/vendor/plotly-{name}.min.js")
+        assert r.status_code == 200 and "javascript" in r.headers["content-type"]
+        # the pinned partial bundle, as its banner says
+        assert f"plotly.js ({name} - minified) v{pins[f'plotly.js-{name}-dist-min']}" in r.text[:400]
+        assert len(r.content) < full / 2
+    r = httpx.get(f"{base}/vendor/echarts.min.js")
+    assert r.status_code == 200 and len(r.content) > 500_000
+    assert pins["echarts"] == json.loads((PAGE / "node_modules/echarts/package.json").read_text())["version"]
+    assert httpx.get(f"{base}/vendor/plotly-gl9d.min.js").status_code == 404
+    page = httpx.get(base + "/").text + httpx.get(base + "/static/app.js").text
+    assert "http://" not in page and "https://" not in page  # nothing from the internet
