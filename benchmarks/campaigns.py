@@ -1,8 +1,8 @@
 """Campaign benchmark: RBFOpt against random search and Latin-hypercube search, same budget.
 
 Two problems on the pavilion: ``paper`` (the seed's criterion, pocket intersections plus width
-over the bed, on the five layout parameters the paper's sliders moved; fabrication only, no
-form-finding; target 0) and ``apex`` (maximize the apex height subject to openings of at least
+over the bed, on the eight parameters the paper's sliders moved: spacing, angle, strut lengths;
+fabrication only, no form-finding; target 0) and ``apex`` (maximize the apex height subject to openings of at least
 2.5 m and feasibility, on the stretches and the foot contraction; every evaluation form-finds;
 target: 99 % of the best height any run found). Each method runs with 10 seeds and a budget of
 300, through ``core.search`` with evaluations in this process (the queue adds nothing the
@@ -30,9 +30,12 @@ from core.search import local_evaluator, search
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = {
+    # the paper's sliders: spacing, angle and the strut lengths (Sec. 2.2); without the lengths no
+    # layout of this model has 0 intersections (the best of 4,096 Sobol points has 48)
     "paper": {"preset": "pavilion-2019", "objective": "paper",
-              "variables": {"row_spacing": [0.45, 0.62], "column_spacing": [0.22, 0.34], "column_offset": [0, 1],
-                            "stagger": [0, 1], "cross_angle": [-20, 20]}},
+              "variables": {"row_spacing": [0.45, 0.62], "column_spacing": [0.20, 0.36], "column_offset": [0, 1],
+                            "stagger": [0, 1], "cross_angle": [-20, 20], "course_strut_length": [0.5, 1.1],
+                            "wale_strut_lengths[0]": [1.1, 1.9], "wale_strut_lengths[1]": [1.1, 1.9]}},
     "apex": {"preset": "pavilion-2019", "objective": {"maximize": "apex_height"},
              "constraints": {"min_opening_height": [">=", 2.5], "feasible": True},
              "variables": {"wale_stretch": [1.9, 2.4], "course_stretch": [1.7, 2.4],
