@@ -63,7 +63,7 @@ def main() -> None:
     for scale in scales:
         net, lift, label = pavilion_network(scale)
         t0 = time.perf_counter()
-        ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=60,
+        ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=900,
                                                max_iterations=10**9, compute_stability=False))
         ref_s = time.perf_counter() - t0
         print(f"\n== {label}: {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "

@@ -213,14 +213,15 @@ def _conditions(filters: dict[str, Any]) -> tuple[list[Any], list[tuple[str, str
 def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
                 cursor: str | None, fields: list[str] | None) -> dict[str, Any]:
     """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags,
-    ``sweep=ID`` for one sweep's shells."""
+    ``sweep=ID`` for one sweep's shells; ``fields`` names metrics, design parameters or ``params``."""
     conds, errors = _conditions(filters)
     if sort != "id" and sort not in METRIC_COLUMNS:
         errors.append(("sort", f"sort by id or a metric: {', '.join(sorted(METRIC_COLUMNS))}"))
     if fields:
-        bad = [f for f in fields if f not in METRIC_COLUMNS and f not in ("params", "id")]
+        bad = [f for f in fields if f not in METRIC_COLUMNS and f not in NUMERIC_FIELDS and f not in ("params", "id")]
         if bad:
-            errors.append(("fields", f"unknown fields {bad}"))
+            errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                     f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}; or params, id"))
     if errors:
         raise CatalogError(errors)
     key_col = Result.id if sort == "id" else getattr(Result, sort)
@@ -249,6 +250,9 @@ def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: 
                 item[name] = getattr(res, name)
         if not fields or "params" in fields:
             item["params"] = params
+        for name in fields or ():
+            if name in NUMERIC_FIELDS:  # one design parameter, from the stored design
+                item[name] = params.get(name)
         items.append(item)
     next_cursor = None
     if len(rows) > limit:

@@ -127,6 +127,15 @@ def test_sample_thins_by_id_and_reads_parameters(site) -> None:
                                                              "min_apex_height": 0.3}).json()
     assert not full["sampled"] and all(v >= 0.3 for v in full["columns"]["apex_height"])
     assert httpx.get(base + "/api/v1/shells/sample", params={"fields": "colour"}).status_code == 422
+    # the table's fields may name design parameters too, read from each shell's stored design
+    items = httpx.get(base + "/api/v1/shells", params={"fields": "apex_height,upward_bias", "limit": 5,
+                                                       "sort": "apex_height", "order": "desc"}).json()["items"]
+    for item in items:
+        assert set(item) == {"id", "apex_height", "upward_bias"}
+        shell = httpx.get(f"{base}/api/v1/shells/{item['id']}").json()
+        assert item["upward_bias"] == shell["design"]["upward_bias"]
+    bad = httpx.get(base + "/api/v1/shells", params={"fields": "apex_height,colour"})
+    assert bad.status_code == 422 and "colour" in bad.text and "upward_bias" in bad.text
 
 
 def test_compare_and_writes_ask_for_the_key(site, browser) -> None:
