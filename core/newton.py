@@ -320,33 +320,36 @@ class SymmetricSolver:
         self._key: bytes | None = None
         self._ldl: Any = None
 
+    def _factor(self, upper: sp.csc_matrix, key: bytes) -> Any:
+        """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's.
+        Raises (qdldl's error) on a zero pivot, leaving no factorization behind."""
+        try:
+            if self._ldl is not None and key == self._key:
+                self._ldl.update(upper, upper=True)
+            else:
+                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
+        except Exception:
+            self._ldl = None
+            raise
+        return self._ldl
+
     def solve(self, upper: sp.csc_matrix, rhs: FloatArray, key: bytes, asm: Assembler) -> FloatArray | None:
         """Solve with the upper-triangle matrix ``upper`` (pattern identified by ``key``)."""
         try:
-            if self._ldl is not None and key == self._key:
-                self._ldl.update(upper, upper=True)
-            else:
-                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
-            sol = self._ldl.solve(rhs)
+            sol = self._factor(upper, key).solve(rhs)
             if np.all(np.isfinite(sol)):
                 return np.asarray(sol)
         except Exception:  # noqa: BLE001 - zero pivot: fall back to pivoting LU
-            self._ldl = None
+            pass
         return _solve(asm.full(upper.data), rhs, None)
 
     def factor_positive(self, upper: sp.csc_matrix, key: bytes) -> Any | None:
-        """Factor ``upper`` (reusing the symbolic factorization when ``key`` matches) and return
-        the LDL^T solver when every pivot is positive (the matrix is positive definite), else None."""
+        """The LDL^T solver of ``upper`` when every pivot is positive (positive definite), else None."""
         try:
-            if self._ldl is not None and key == self._key:
-                self._ldl.update(upper, upper=True)
-            else:
-                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
-            d = self._ldl.factors()[1]
+            ldl = self._factor(upper, key)
         except Exception:  # noqa: BLE001 - a zero pivot: not positive definite by this route
-            self._ldl = None
             return None
-        return self._ldl if np.all(d > 0.0) else None
+        return ldl if np.all(ldl.factors()[1] > 0.0) else None
 
 
 @dataclass(frozen=True)

@@ -105,8 +105,8 @@ def apply_point(base: Mapping[str, Any], point: Mapping[str, Any]) -> dict[str, 
         field, k = indexed.group(1), int(indexed.group(2))
         entries = list(_tuple_value(out, field))
         if k >= len(entries):
-            raise ValueError(f"{name}: the base design's {field} has {len(entries)} entries "
-                             f"(indices 0 to {len(entries) - 1})")
+            raise ValueError(f"{name} is past the end of the base design's {field} ({len(entries)} entries, "
+                             f"indices 0 to {len(entries) - 1})")
         entries[k] = value
         out[field] = tuple(entries)
     return out
@@ -181,12 +181,10 @@ class CampaignSpec(BaseModel):
         objective_metrics(self.objective)  # raises ValueError naming the problem
         if (self.preset is None) == (self.design is None):
             raise ValueError("give a preset or a design (one of them)")
-        base = self.base_params()
-        for name in self.variables or {}:
-            indexed = INDEXED.match(name)
-            if indexed and int(indexed.group(2)) >= len(_tuple_value(base, indexed.group(1))):
-                raise ValueError(f"variables: {name} is past the end of the base design's {indexed.group(1)} "
-                                 f"({len(_tuple_value(base, indexed.group(1)))} entries)")
+        try:  # every tuple entry a variable names exists in the base design
+            apply_point(self.base_params(), {name: lo for name, (lo, _) in (self.variables or {}).items()})
+        except ValueError as exc:
+            raise ValueError(f"variables: {exc}") from None
         return self
 
     def base_params(self) -> dict[str, Any]:

@@ -65,20 +65,21 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Facto
     """
     r, _, _ = residual(net, x)
     act = active_mask(net, x, r).reshape(-1)
-    index = np.full(act.size, -1, dtype=np.int64)
-    index[act] = np.arange(int(act.sum()))
     n = int(act.sum())
+    index = np.full(act.size, -1, dtype=np.int64)
+    index[act] = np.arange(n)
     if n == 0:
         return Stability(np.inf, 0.0, True)
-    reuse = factor is not None and factor.assembler.key == index.tobytes()
-    asm = factor.assembler if reuse and factor is not None else Assembler(net, index)
+    if factor is not None and factor.assembler.key == index.tobytes():
+        asm, solver = factor.assembler, factor.solver
+    else:
+        asm, solver = Assembler(net, index), SymmetricSolver()
     _, _, data = asm.upper(x)
     scale = float(np.max(np.abs(data[asm.diag_pos]), initial=0.0)) or 1.0
     free_modes = unconstrained_modes(net, x) if rigid_free else None
     if free_modes is None:
         # positive pivots: positive definite (Sylvester's law of inertia), and the smallest
         # eigenvalue is the one nearest zero, which shift-invert Lanczos finds in a few solves
-        solver = factor.solver if reuse and factor is not None else SymmetricSolver()
         ldl = solver.factor_positive(asm.matrix(data), asm.key)
         if ldl is not None:
             lam = _nearest_zero(ldl, asm, data, n)

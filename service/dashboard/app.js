@@ -160,10 +160,10 @@ window.knitshell.parcoordsAxis = (k) => {  // page coordinates of axis k (for te
   return {x: r.left + window.scrollX + PC.left + (n > 1 ? k * (r.width - PC.left - PC.right) / (n - 1) : 0),
     top: r.top + window.scrollY + PC.top, bottom: r.bottom + window.scrollY - PC.bottom};
 };
-async function refreshParcoords(after = Promise.resolve()) {
+async function refreshParcoords() {
   const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: LINES});
   if (state.feasible) p.set("feasible", "true");
-  const [s] = await Promise.all([api("/api/v1/shells/sample?" + p), after]);
+  const s = await api("/api/v1/shells/sample?" + p);
   document.getElementById("sample-note").textContent = s.sampled ?
     `${s.total} shells: the axes show a sample of ${s.columns.id.length} (1 in ${s.step}); filters apply to all` :
     `${s.total} shells`;
@@ -254,10 +254,7 @@ async function refreshFiltered() {
 }
 async function refreshExplorer() {
   performance.mark("explorer-start");
-  // the scatter is drawn first: its WebGL work then runs in the GPU process while the parallel
-  // coordinates are laid out here (the two overlap on two cores)
-  const filtered = refreshFiltered();
-  await Promise.all([refreshParcoords(filtered).then(() => performance.mark("parcoords")), filtered]);
+  await Promise.all([refreshParcoords().then(() => performance.mark("parcoords")), refreshFiltered()]);
   performance.mark("explorer-ready");
   window.knitshell.ready = true;
 }

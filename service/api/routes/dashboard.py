@@ -42,11 +42,6 @@ def index() -> FileResponse:
     return FileResponse(PAGE / "index.html", media_type="text/html")
 
 
-@router.get("/vendor/plotly.min.js")
-def plotly_bundle() -> FileResponse:
-    return FileResponse(plotly_js(), media_type="text/javascript", headers=CACHE)
-
-
 @router.get("/vendor/plotly-{name}.min.js")
 def plotly_partial(name: str) -> FileResponse:
     if name not in BUNDLES:
