@@ -10,6 +10,12 @@ search sees: tests/service/test_campaigns.py checks the points are the same).
 
 ``python -m benchmarks.campaigns [--seeds 10] [--budget 300] [--processes 2]`` writes
 ``benchmarks/results/campaigns.json`` and ``docs/campaigns.png`` and prints the table.
+
+``python -m benchmarks.campaigns --density 131072`` measures instead how rare the ``paper``
+target is: the criterion at that many scrambled Sobol points of the problem's box (seeded), the
+fraction that reaches 0, the lowest value above 0, and what that fraction means for random search
+(expected evaluations to the first hit, 1/p; median, ln 2/p). Writes
+``benchmarks/results/campaigns-density.json``.
 """
 
 from __future__ import annotations
@@ -59,6 +65,55 @@ def run_one(task: tuple[str, str, int, int]) -> dict:
             "stopped": result.stopped, "seconds": time.perf_counter() - start}
 
 
+def _density_chunk(task: tuple[int, int, int]) -> list[float]:
+    """The ``paper`` criterion at points [lo, hi) of the seeded scrambled Sobol sequence of its box."""
+    from scipy.stats import qmc
+
+    lo, hi, seed = task
+    box = PROBLEMS["paper"]["variables"]
+    spec = CampaignSpec.model_validate({**PROBLEMS["paper"], "method": "random", "seed": seed})
+    sobol = qmc.Sobol(len(box), seed=seed)
+    if lo:
+        sobol.fast_forward(lo)
+    unit = sobol.random(hi - lo)
+    low, high = (np.array([b[k] for b in box.values()], dtype=float) for k in (0, 1))
+    points = [dict(zip(box, map(float, row), strict=True)) for row in qmc.scale(unit, low, high)]
+    return local_evaluator(spec, PRESETS["pavilion-2019"])(points)
+
+
+def density(n: int, seed: int, processes: int) -> dict:
+    """How rare the paper's target is in its box: the fraction of Sobol points scoring 0."""
+    from core.objective import FAILED
+
+    step = 4096
+    tasks = [(lo, min(lo + step, n), seed) for lo in range(0, n, step)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=processes) as pool:
+        values = np.concatenate([np.asarray(v) for v in pool.map(_density_chunk, tasks)])
+    valid = values < FAILED
+    hits = int(np.sum(values <= 1e-12))
+    positive = values[valid & (values > 1e-12)]
+    p = hits / n
+    out = {
+        "points": n, "seed": seed, "seconds": time.perf_counter() - t0, "box": PROBLEMS["paper"]["variables"],
+        "valid_designs": int(valid.sum()), "zero": hits, "fraction_zero": p,
+        "lowest_above_zero": float(positive.min()) if positive.size else None,
+        "valid_value_quantiles": dict(zip(("min", "1%", "5%", "25%", "50%"),
+                                          np.percentile(values[valid], [0, 1, 5, 25, 50]).tolist(), strict=True)),
+        "random_search_evaluations_expected": (1 / p) if p else None,
+        "random_search_evaluations_median": (math.log(2) / p) if p else None,
+        "random_search_hit_probability_in_300": 1 - (1 - p) ** 300,
+    }
+    out_dir = ROOT / "benchmarks" / "results"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "campaigns-density.json").write_text(json.dumps(out, indent=1))
+    print(f"paper criterion at {n} Sobol points ({out['seconds']:.0f} s): {out['valid_designs']} valid designs, "
+          f"{hits} reach 0 (p = {p:.2e}); lowest value above 0: {out['lowest_above_zero']}; "
+          f"random search: {out['random_search_evaluations_median'] or math.inf:.0f} evaluations to the first "
+          f"zero (median), P(hit within 300) = {out['random_search_hit_probability_in_300']:.2%}")
+    return out
+
+
 def best_so_far(values: list[float], budget: int) -> np.ndarray:
     v = np.minimum.accumulate(np.asarray(values, dtype=float))
     if len(v) < budget:  # a run that stopped at its target keeps its best
@@ -80,7 +135,13 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--problems", default="paper,apex")
     ap.add_argument("--from-json", action="store_true", help="summarize the runs of the last results file again")
+    ap.add_argument("--density", type=int, default=0, metavar="N",
+                    help="instead: the fraction of N Sobol points of the paper problem's box that reach 0")
+    ap.add_argument("--density-seed", type=int, default=1)
     args = ap.parse_args()
+    if args.density:
+        density(args.density, args.density_seed, args.processes)
+        return
     problems = args.problems.split(",")
     out = ROOT / "benchmarks" / "results"
     if args.from_json:

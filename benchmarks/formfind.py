@@ -7,6 +7,13 @@ definition, measured on every solver's output) and the geometric error against a
 solved by knitshell to 1e-13. Writes benchmarks/results/formfind.json and formfind.png.
 Networks (benchmarks/networks.py): the pavilion-2019 preset's shell (180 nodes), a refinement with
 about 10x the nodes, and a synthetic 100x petal shell; ground contact off, since no peer has one.
+
+    python -m benchmarks.formfind --scaling [--sizes 1,10,100]
+
+measures instead where the cost of a larger network goes: the relaxation steps (and seconds) the
+engine's dynamic relaxation needs from the start to each decade of residual, and the relaxation
+and Newton steps of a full solve to 1e-9, with the growth exponents against the node count.
+Writes benchmarks/results/formfind-scaling.json.
 """
 
 from __future__ import annotations
@@ -51,13 +58,71 @@ def cold_start_seconds() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+SCALING_DECADES = [1e-1, 1e-2, 1e-3, 1e-4]
+SCALING_MAX_STEPS = 200_000
+
+
+def scaling(scales: list[int]) -> dict:
+    """Relaxation steps to each residual decade, and a full solve's step counts, per network size."""
+    from core.relax import RELAX_CONVERGED, RelaxState, relax
+
+    solve(pavilion_network(1)[0], options=SolverOptions())  # warm the compiled kernels
+    sizes = []
+    for scale in scales:
+        net, lift, label = pavilion_network(scale)
+        state = RelaxState(net.nodes + np.where(net.free, lift, 0.0))
+        steps, t0, decades = 0, time.perf_counter(), []
+        for tol in SCALING_DECADES:
+            code = -1
+            while code != RELAX_CONVERGED and steps < SCALING_MAX_STEPS:
+                it, code, _, _ = relax(net, state, tol_rel=tol, max_iter=2000, limit=1e3 * net.size())
+                steps += it
+            decades.append(dict(tolerance=tol, reached=code == RELAX_CONVERGED, steps=steps,
+                                seconds=time.perf_counter() - t0, apex_m=float(state.x[:, 2].max())))
+        seconds = []
+        for _ in range(3 if scale < 100 else 1):  # median of 3 where a solve is short
+            t0 = time.perf_counter()
+            res = solve(net, options=SolverOptions(tolerance=1e-9, perturbation=lift, max_seconds=300,
+                                                   max_iterations=10**9, compute_stability=False))
+            seconds.append(time.perf_counter() - t0)
+        full = dict(status=res.status.value, seconds=statistics.median(seconds), relaxation_steps=res.iterations,
+                    newton_steps=res.newton_iterations, apex_m=float(res.nodes[:, 2].max()))
+        sizes.append(dict(scale=scale, label=label, nodes=net.n_nodes, members=net.n_members,
+                          relaxation_to=decades, solve_1e9=full))
+        print(f"== {label}: {net.n_nodes} nodes")
+        for d in decades:
+            print(f"  relaxation to {d['tolerance']:.0e}: {d['steps']:7d} steps {d['seconds']:8.2f} s "
+                  f"apex {d['apex_m']:.3f} m{'' if d['reached'] else ' (not reached)'}")
+        print(f"  solve to 1e-9: {full['status']} {full['seconds']:.2f} s, {full['relaxation_steps']} relaxation "
+              f"+ {full['newton_steps']} Newton steps, apex {full['apex_m']:.3f} m")
+    exponents = {}
+    if len(sizes) > 1:
+        n = np.log([s["nodes"] for s in sizes])
+        for key, values in (("solve_seconds", [s["solve_1e9"]["seconds"] for s in sizes]),
+                            ("relaxation_steps_to_1e-3", [s["relaxation_to"][2]["steps"] for s in sizes]),
+                            ("newton_steps", [max(1, s["solve_1e9"]["newton_steps"]) for s in sizes])):
+            exponents[key] = float(np.polyfit(n, np.log(values), 1)[0])
+        print("growth exponents against the node count (1 = linear): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in exponents.items()))
+    payload = dict(solver_version=SOLVER_VERSION, machine=platform.platform(), sizes=sizes, exponents=exponents)
+    OUT.mkdir(exist_ok=True)
+    (OUT / "formfind-scaling.json").write_text(json.dumps(payload, indent=1))
+    print(f"wrote {OUT / 'formfind-scaling.json'}")
+    return payload
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--sizes", default="1,10",
                         help="network scales, comma-separated: 1 is the 180-node pavilion-sized "
                              "network, 10 and 100 are 10x and 100x larger")
+    parser.add_argument("--scaling", action="store_true",
+                        help="instead: relaxation steps per residual decade and step counts per size")
     args = parser.parse_args()
     scales = [int(s) for s in args.sizes.split(",")]
+    if args.scaling:
+        scaling(scales)
+        return
     solve(pavilion_network(1)[0], options=SolverOptions())  # warm the compiled kernels
     rows = []
     for scale in scales:
