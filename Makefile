@@ -12,7 +12,11 @@ DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knit
 
 .PHONY: run test lint bench clean dat-env chromium dashboard
 
-$(STAMP): pyproject.toml
+# a .venv without its interpreter (a half-copied checkout) is made again and reinstalled
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml $(PY)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
