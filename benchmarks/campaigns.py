@@ -65,31 +65,23 @@ def run_one(task: tuple[str, str, int, int]) -> dict:
             "stopped": result.stopped, "seconds": time.perf_counter() - start}
 
 
-def _density_chunk(task: tuple[int, int, int]) -> list[float]:
-    """The ``paper`` criterion at points [lo, hi) of the seeded scrambled Sobol sequence of its box."""
-    from scipy.stats import qmc
-
-    lo, hi, seed = task
-    box = PROBLEMS["paper"]["variables"]
-    spec = CampaignSpec.model_validate({**PROBLEMS["paper"], "method": "random", "seed": seed})
-    sobol = qmc.Sobol(len(box), seed=seed)
-    if lo:
-        sobol.fast_forward(lo)
-    unit = sobol.random(hi - lo)
-    low, high = (np.array([b[k] for b in box.values()], dtype=float) for k in (0, 1))
-    points = [dict(zip(box, map(float, row), strict=True)) for row in qmc.scale(unit, low, high)]
+def _density_chunk(points: list[dict]) -> list[float]:
+    """The ``paper`` criterion at ``points``."""
+    spec = CampaignSpec.model_validate({**PROBLEMS["paper"], "method": "random"})
     return local_evaluator(spec, PRESETS["pavilion-2019"])(points)
 
 
 def density(n: int, seed: int, processes: int) -> dict:
     """How rare the paper's target is in its box: the fraction of Sobol points scoring 0."""
     from core.objective import FAILED
+    from core.sampling import sample
 
-    step = 4096
-    tasks = [(lo, min(lo + step, n), seed) for lo in range(0, n, step)]
+    box = {k: (lo, hi) for k, (lo, hi) in PROBLEMS["paper"]["variables"].items()}
+    points = sample(box, method="sobol", n=n, seed=seed)
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=processes) as pool:
-        values = np.concatenate([np.asarray(v) for v in pool.map(_density_chunk, tasks)])
+        chunks = pool.map(_density_chunk, [points[k:k + 4096] for k in range(0, n, 4096)])
+        values = np.concatenate([np.asarray(v) for v in chunks])
     valid = values < FAILED
     hits = int(np.sum(values <= 1e-12))
     positive = values[valid & (values > 1e-12)]
