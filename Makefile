@@ -6,11 +6,11 @@ STAMP := $(VENV)/.installed
 
 DAT_VENV := .venv-dat
 DAT_STAMP := $(DAT_VENV)/.installed
-# knitout-to-dat-python works only with these exact versions (service/datconvert.py): its own venv
+# knitout-to-dat-python works only with these exact versions (service/export/datconvert.py): its own venv
 DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knitting-machine==0.0.22 \
 	knit-graphs==0.0.11 parglare==0.19.0
 
-.PHONY: run test lint bench clean dat-env chromium dashboard
+.PHONY: run test check lint bench clean dat-env chromium dashboard
 
 # a .venv without its interpreter (a half-copied checkout) is made again and reinstalled
 $(PY):
@@ -53,7 +53,13 @@ run: $(STAMP) $(DAT_STAMP) $(DASH_STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks
 	$(VENV)/bin/mypy
+	$(VENV)/bin/lint-imports
 
+# the contributor's loop: lint, types, import contracts, unit tests (no server, no database server)
+check: lint
+	$(PY) -m pytest -q tests/unit
+
+# everything: unit, integration (SQLite and PostgreSQL, real processes) and e2e (chromium, compose, DAT)
 test: lint $(DAT_STAMP) $(DASH_STAMP) chromium
 	$(PY) -m pytest -q
 
@@ -61,4 +67,5 @@ bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
 
 clean:
-	rm -rf $(VENV) $(DAT_VENV) service/dashboard/node_modules .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(DAT_VENV) service/dashboard/node_modules .pytest_cache .mypy_cache .ruff_cache .hypothesis \
+	  .import_linter_cache

@@ -18,9 +18,9 @@ import json
 
 import numpy as np
 
-from core.design import Design
-from core.evaluate import Compute, evaluate
-from core.presets import PAVILION
+from core.shell.design import Design
+from core.shell.evaluation import Compute, evaluate
+from core.shell.presets import PAVILION
 
 RANGES = {
     "row_spacing": (0.45, 0.62), "column_spacing": (0.22, 0.34), "column_offset": (0.0, 1.0),

@@ -5,7 +5,7 @@ over the bed, on the eight parameters the paper's sliders moved: spacing, angle,
 fabrication only, no form-finding; target 0) and ``apex`` (maximize the apex height subject to openings of at least
 2.5 m and feasibility, on the stretches and the foot contraction; every evaluation form-finds;
 target: 99 % of the best height any run found). Each method runs with 10 seeds and a budget of
-300, through ``core.search`` with evaluations in this process (the queue adds nothing the
+300, through ``core.explore.optimizer`` with evaluations in this process (the queue adds nothing the
 search sees: tests/service/test_campaigns.py checks the points are the same).
 
 ``python -m benchmarks.campaigns [--seeds 10] [--budget 300] [--processes 2]`` writes
@@ -30,9 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from core.objective import CampaignSpec
-from core.presets import PRESETS
-from core.search import local_evaluator, search
+from benchmarks.report import publish, table
+from core.explore.objective import CampaignSpec
+from core.explore.optimizer import local_evaluator, search
+from core.shell.presets import PRESETS
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = {
@@ -73,8 +74,8 @@ def _density_chunk(points: list[dict]) -> list[float]:
 
 def density(n: int, seed: int, processes: int) -> dict:
     """How rare the paper's target is in its box: the fraction of Sobol points scoring 0."""
-    from core.objective import FAILED
-    from core.sampling import sample
+    from core.explore.objective import FAILED
+    from core.explore.sampling import sample
 
     box = {k: (lo, hi) for k, (lo, hi) in PROBLEMS["paper"]["variables"].items()}
     points = sample(box, method="sobol", n=n, seed=seed)
@@ -103,6 +104,12 @@ def density(n: int, seed: int, processes: int) -> dict:
           f"{hits} reach 0 (p = {p:.2e}); lowest value above 0: {out['lowest_above_zero']}; "
           f"random search: {out['random_search_evaluations_median'] or math.inf:.0f} evaluations to the first "
           f"zero (median), P(hit within 300) = {out['random_search_hit_probability_in_300']:.2%}")
+    publish("campaigns-density", f"python -m benchmarks.campaigns --density {n} --density-seed {seed}",
+            table(["Sobol points", "valid designs", "score 0", "p", "lowest above 0",
+                   "random search: median evaluations to a 0", "P(0 within 300)"],
+                  [[n, out["valid_designs"], hits, f"{p:.2e}", out["lowest_above_zero"],
+                    f"{out['random_search_evaluations_median'] or math.inf:.0f}",
+                    f"{out['random_search_hit_probability_in_300']:.2%}"]]))
     return out
 
 
@@ -146,62 +153,78 @@ def main() -> None:
         with ProcessPoolExecutor(max_workers=args.processes) as pool:
             runs = list(pool.map(run_one, tasks))
         wall = time.perf_counter() - t0
-    summary: dict = {"budget": args.budget, "seeds": args.seeds, "wall_seconds": wall, "problems": {}}
-    for p in problems:
-        mine = [r for r in runs if r["problem"] == p]
-        target = 0.0 if p == "paper" else -0.99 * -min(r["best"] for r in mine)
-        rows = {}
-        # a second yardstick: the level random search reaches (median over seeds) with the budget
-        level = float(np.median([min(r["values"]) for r in mine if r["method"] == "random"]))
-        for m in METHODS:
-            rs = [r for r in mine if r["method"] == m]
-            hits = [reach(r["values"], target) for r in rs]
-            to_level = [reach(r["values"], level) for r in rs]
-            curves = np.array([best_so_far(r["values"], args.budget) for r in rs])
-            reached = [h for h in hits if h is not None]
-            rows[m] = {
-                "reached": f"{len(reached)}/{len(rs)}",
-                "evaluations_to_target_median": float(np.median([h if h else math.inf for h in hits])),
-                "evaluations_to_target": hits,
-                "evaluations_to_random_level": to_level,
-                "evaluations_to_random_level_median": float(np.median([h if h else math.inf for h in to_level])),
-                "best_after_100_median": float(np.median(curves[:, min(99, args.budget - 1)])),
-                "best_after_300_median": float(np.median(curves[:, -1])),
-                "best_after_300_spread": [float(curves[:, -1].min()), float(curves[:, -1].max())],
-                "seconds_per_run_median": float(np.median([r["seconds"] for r in rs])),
-                "curves_median": np.median(curves, axis=0).tolist(),
-                "curves_q25": np.quantile(curves, 0.25, axis=0).tolist(),
-                "curves_q75": np.quantile(curves, 0.75, axis=0).tolist(),
-            }
-        mine_med = rows["rbfopt"]["evaluations_to_target_median"]
-        ratio = {m: (rows[m]["evaluations_to_target_median"] / mine_med if math.isfinite(mine_med) else None)
-                 for m in ("random", "lhs")}
-        lvl = rows["rbfopt"]["evaluations_to_random_level_median"]
-        level_ratio = {m: rows[m]["evaluations_to_random_level_median"] / lvl for m in ("random", "lhs")}
-        summary["problems"][p] = {"target": target, "random_level": level, "methods": rows,
-                                  "median_evaluations_ratio_vs_rbfopt": ratio,
-                                  "median_evaluations_to_random_level_ratio_vs_rbfopt": level_ratio}
+    summary: dict = {"budget": args.budget, "seeds": args.seeds, "wall_seconds": wall,
+                     "problems": {p: _summarize(p, [r for r in runs if r["problem"] == p], args.budget)
+                                  for p in problems}}
     out.mkdir(parents=True, exist_ok=True)
     (out / "campaigns.json").write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
     _plot(summary, problems, args.budget, ROOT / "docs" / "campaigns.png")
     print(f"{len(runs)} runs in {wall:.0f} s (budget {args.budget}, {args.seeds} seeds)")
-    print("| problem | method | reached target | median evaluations to target | median evaluations to random's "
-          "level | best after 100 (median) | best after 300 (median, range) | s per run |")
-    print("|---|---|---|---|---|---|---|---|")
+    text = _print_table(summary, problems)
+    publish("campaigns", f"python -m benchmarks.campaigns --seeds {args.seeds} --budget {args.budget} "
+            f"--problems {args.problems}", f"{len(runs)} runs in {wall:.0f} s.\n\n{text}")
+
+
+def _summarize(p: str, mine: list[dict], budget: int) -> dict:
+    """One problem's runs: per method, evaluations to the target and to random search's level,
+    best-so-far curves; the ratios against RBFOpt."""
+    target = 0.0 if p == "paper" else -0.99 * -min(r["best"] for r in mine)
+    rows = {}
+    # a second yardstick: the level random search reaches (median over seeds) with the budget
+    level = float(np.median([min(r["values"]) for r in mine if r["method"] == "random"]))
+    for m in METHODS:
+        rs = [r for r in mine if r["method"] == m]
+        hits = [reach(r["values"], target) for r in rs]
+        to_level = [reach(r["values"], level) for r in rs]
+        curves = np.array([best_so_far(r["values"], budget) for r in rs])
+        reached = [h for h in hits if h is not None]
+        rows[m] = {
+            "reached": f"{len(reached)}/{len(rs)}",
+            "evaluations_to_target_median": float(np.median([h if h else math.inf for h in hits])),
+            "evaluations_to_target": hits,
+            "evaluations_to_random_level": to_level,
+            "evaluations_to_random_level_median": float(np.median([h if h else math.inf for h in to_level])),
+            "best_after_100_median": float(np.median(curves[:, min(99, budget - 1)])),
+            "best_after_300_median": float(np.median(curves[:, -1])),
+            "best_after_300_spread": [float(curves[:, -1].min()), float(curves[:, -1].max())],
+            "seconds_per_run_median": float(np.median([r["seconds"] for r in rs])),
+            "curves_median": np.median(curves, axis=0).tolist(),
+            "curves_q25": np.quantile(curves, 0.25, axis=0).tolist(),
+            "curves_q75": np.quantile(curves, 0.75, axis=0).tolist(),
+        }
+    mine_med = rows["rbfopt"]["evaluations_to_target_median"]
+    ratio = {m: (rows[m]["evaluations_to_target_median"] / mine_med if math.isfinite(mine_med) else None)
+             for m in ("random", "lhs")}
+    lvl = rows["rbfopt"]["evaluations_to_random_level_median"]
+    level_ratio = {m: rows[m]["evaluations_to_random_level_median"] / lvl for m in ("random", "lhs")}
+    return {"target": target, "random_level": level, "methods": rows,
+            "median_evaluations_ratio_vs_rbfopt": ratio,
+            "median_evaluations_to_random_level_ratio_vs_rbfopt": level_ratio}
+
+
+def _print_table(summary: dict, problems: list[str]) -> str:
+    """The summary as a markdown table: printed, and returned for the benchmark page."""
+    header = ["problem", "method", "reached target", "median evaluations to target",
+              "median evaluations to random's level", "best after 100 (median)", "best after 300 (median, range)",
+              "s per run"]
+    rows = []
     for p in problems:
         s = summary["problems"][p]
         for m in METHODS:
             r = s["methods"][m]
-            print(f"| {p} (target {s['target']:.4g}) | {m} | {r['reached']} | "
-                  f"{r['evaluations_to_target_median']:.0f} | {r['evaluations_to_random_level_median']:.0f} | "
-                  f"{r['best_after_100_median']:.4g} | {r['best_after_300_median']:.4g} "
-                  f"({r['best_after_300_spread'][0]:.4g} .. {r['best_after_300_spread'][1]:.4g}) | "
-                  f"{r['seconds_per_run_median']:.1f} |")
+            rows.append([f"{p} (target {s['target']:.4g})", m, r["reached"], f"{r['evaluations_to_target_median']:.0f}",
+                         f"{r['evaluations_to_random_level_median']:.0f}", f"{r['best_after_100_median']:.4g}",
+                         f"{r['best_after_300_median']:.4g} ({r['best_after_300_spread'][0]:.4g} .. "
+                         f"{r['best_after_300_spread'][1]:.4g})", f"{r['seconds_per_run_median']:.1f}"])
         ratios = s["median_evaluations_ratio_vs_rbfopt"]
         shown = ", ".join("-" if ratios[m] is None else f"{ratios[m]:.2f}x" for m in ("random", "lhs"))
         lr = s["median_evaluations_to_random_level_ratio_vs_rbfopt"]
-        print(f"| {p} | random / rbfopt, lhs / rbfopt (median evaluations to target) | {shown} | "
-              f"to random's level {s['random_level']:.4g}: {lr['random']:.2f}x, {lr['lhs']:.2f}x | | | | |")
+        rows.append([p, "random / rbfopt, lhs / rbfopt (median evaluations to target)", shown,
+                     f"to random's level {s['random_level']:.4g}: {lr['random']:.2f}x, {lr['lhs']:.2f}x", "", "", "",
+                     ""])
+    text = table(header, rows)
+    print(text)
+    return text
 
 
 def _plot(summary: dict, problems: list[str], budget: int, path: Path) -> None:

@@ -24,12 +24,13 @@ import psycopg
 from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
-from core.solve import SOLVER_VERSION
-from service import catalog
-from service.db import make_engine
-from service.migrate import upgrade
-from service.models import Design, Result
-from workers import queue
+from benchmarks.report import publish, table
+from core.engine.solver import SOLVER_VERSION
+from service import store
+from service.store import queue
+from service.store.db import make_engine
+from service.store.migrate import upgrade
+from service.store.models import Design, Result
 
 OUT = Path(__file__).resolve().parent / "results"
 PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
@@ -62,14 +63,14 @@ def timed(fn, repeats: int = 7) -> float:
 def measure(engine) -> dict:
     filters = {"feasible": "true", "min_apex_height": "2.5", "max_petal_width": "1.25"}
     with Session(engine) as s:
-        first = catalog.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50, cursor=None,
+        first = store.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50, cursor=None,
                                     fields=None)
         cursor = first["next_cursor"]
-        q1 = timed(lambda: catalog.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50,
+        q1 = timed(lambda: store.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50,
                                                cursor=None, fields=None))
-        q2 = timed(lambda: catalog.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50,
+        q2 = timed(lambda: store.list_shells(s, filters=filters, sort="apex_height", order="desc", limit=50,
                                                cursor=cursor, fields=None))
-        par = timed(lambda: catalog.pareto(s, "apex_height:max,petal_width:min", {"feasible": "true"}), repeats=3)
+        par = timed(lambda: store.pareto(s, "apex_height:max,petal_width:min", {"feasible": "true"}), repeats=3)
 
     def job() -> None:
         with Session(engine) as s:
@@ -119,6 +120,11 @@ def main() -> None:
     OUT.mkdir(exist_ok=True)
     (OUT / "catalog.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {OUT / 'catalog.json'}")
+    publish("catalog", f"python -m benchmarks.catalog --sizes {args.sizes}",
+            table(["database", "shells", "dashboard query (ms)", "next page (ms)", "Pareto (ms)",
+                   "job round trip (ms)"],
+                  [[r["backend"], r["shells"], f"{r['query_ms']:.1f}", f"{r['next_page_ms']:.1f}",
+                    f"{r['pareto_ms']:.1f}", f"{r['job_roundtrip_ms']:.1f}"] for r in rows]))
 
 
 if __name__ == "__main__":

@@ -16,9 +16,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from service.migrate import upgrade
-from tests.service.processes import env_for, start_api, stop
-from tests.service.seed import seed_catalog
+from benchmarks.report import publish, table
+from service.store.migrate import upgrade
+from tests.support.processes import env_for, start_api, stop
+from tests.support.seed import seed_catalog
 
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -74,6 +75,11 @@ def main() -> None:
     runs_change = ", ".join(f"{v:.2f}" for v in change)
     print(f"{args.shells} shells: first render {out['first_render_median_s']:.2f} s (runs {runs_first}), "
           f"filter change {out['filter_change_median_s']:.2f} s (runs {runs_change}); target 2 s")
+    publish("dashboard", f"python -m benchmarks.dashboard --shells {args.shells} --repeat {args.repeat}",
+            table(["shells", "first render, median (s)", "runs (s)", "filter change, median (s)", "runs (s)",
+                   "target (s)"],
+                  [[args.shells, f"{out['first_render_median_s']:.2f}", runs_first,
+                    f"{out['filter_change_median_s']:.2f}", runs_change, "2"]]))
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@
 
 For each network size and tolerance it reports time, the achieved relative residual (one shared
 definition, measured on every solver's output) and the geometric error against a reference
-solved by knitshell to 1e-13. Writes benchmarks/results/formfind.json and formfind.png.
+solved by knitshell to 1e-13. Writes benchmarks/results/formfind.json and docs/formfind.png.
 Networks (benchmarks/networks.py): the pavilion-2019 preset's shell (180 nodes), a refinement with
 about 10x the nodes, and a synthetic 100x petal shell; ground contact off, since no peer has one.
 
@@ -31,8 +31,9 @@ import numpy as np
 
 from benchmarks.networks import pavilion_network
 from benchmarks.peers import PEERS
-from core.newton import residual_norms
-from core.solve import SOLVER_VERSION, SolverOptions, solve
+from benchmarks.report import PAGE, publish, table
+from core.engine.solver import SOLVER_VERSION, SolverOptions, solve
+from core.engine.tangent import residual_norms
 
 OUT = Path(__file__).resolve().parent / "results"
 TOLERANCES = [1e-3, 1e-6, 1e-9, 1e-12]
@@ -50,7 +51,7 @@ PLAN = {
 def cold_start_seconds() -> float:
     code = (
         "import time; t = time.perf_counter();"
-        "from benchmarks.networks import pavilion_network; from core.solve import solve, SolverOptions;"
+        "from benchmarks.networks import pavilion_network; from core.engine.solver import solve, SolverOptions;"
         "net, lift, _ = pavilion_network(1); solve(net, options=SolverOptions(perturbation=lift));"
         "print(time.perf_counter() - t)"
     )
@@ -64,7 +65,7 @@ SCALING_MAX_STEPS = 200_000
 
 def scaling(scales: list[int]) -> dict:
     """Relaxation steps to each residual decade, and a full solve's step counts, per network size."""
-    from core.relax import RELAX_CONVERGED, RelaxState, relax
+    from core.engine.relax import RELAX_CONVERGED, RelaxState, relax
 
     solve(pavilion_network(1)[0], options=SolverOptions())  # warm the compiled kernels
     sizes = []
@@ -108,6 +109,14 @@ def scaling(scales: list[int]) -> dict:
     OUT.mkdir(exist_ok=True)
     (OUT / "formfind-scaling.json").write_text(json.dumps(payload, indent=1))
     print(f"wrote {OUT / 'formfind-scaling.json'}")
+    body = [[s["nodes"], " / ".join(str(d["steps"]) for d in s["relaxation_to"][1:]),
+             f"{s['solve_1e9']['seconds']:.3g} s",
+             f"{s['solve_1e9']['relaxation_steps']} + {s['solve_1e9']['newton_steps']}"]
+            for s in sizes]
+    publish("formfind-scaling", f"python -m benchmarks.formfind --scaling --sizes {','.join(map(str, scales))}",
+            table(["nodes", "relaxation steps to 1e-2 / 1e-3 / 1e-4", "solve to 1e-9", "relaxation + Newton steps"],
+                  body) + "\n\nGrowth exponents against the node count (1 = linear): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in exponents.items()))
     return payload
 
 
@@ -126,48 +135,8 @@ def main() -> None:
     solve(pavilion_network(1)[0], options=SolverOptions())  # warm the compiled kernels
     rows = []
     for scale in scales:
-        net, lift, label = pavilion_network(scale)
-        t0 = time.perf_counter()
-        ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=900,
-                                               max_iterations=10**9, compute_stability=False))
-        ref_s = time.perf_counter() - t0
-        print(f"\n== {label}: {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "
-              f"rel {ref.residual_rel:.1e} in {ref_s:.2f} s")
-        for name, (peer_scales, budget) in PLAN.items():
-            if scale not in peer_scales:
-                continue
-            tols = TOLERANCES if name != "musclepy" else [1e-3]
-            for tol in tols:
-                repeats = 5 if (name == "knitshell" and scale == 1) else 1
-                times = []
-                try:
-                    for _ in range(repeats):
-                        t0 = time.perf_counter()
-                        x, status = PEERS[name](net, lift, tol, budget)
-                        times.append(time.perf_counter() - t0)
-                except Exception as exc:  # a peer's failure is a result, not a crash
-                    rows.append(dict(scale=scale, nodes=net.n_nodes, members=net.n_members, solver=name,
-                                     tolerance=tol, status=f"error: {exc!r}"[:200]))
-                    print(f"  {name:18s} tol {tol:.0e}: error {exc!r}"[:160])
-                    continue
-                _, rel, _, _ = residual_norms(net, x)
-                err = float(np.max(np.linalg.norm(x - ref.nodes, axis=1)))
-                row = dict(scale=scale, nodes=net.n_nodes, members=net.n_members, solver=name,
-                           tolerance=tol, status=status, seconds=statistics.median(times),
-                           residual_rel=rel, geometric_error_m=err, repeats=repeats)
-                rows.append(row)
-                print(f"  {name:18s} tol {tol:.0e}: {status:15s} {row['seconds'] * 1e3:10.2f} ms  "
-                      f"rel {rel:.1e}  error {err:.1e} m")
-    ratios = []
-    for row in rows:
-        if row["solver"] == "knitshell" or "seconds" not in row:
-            continue
-        mine = [r for r in rows if r["solver"] == "knitshell" and r["scale"] == row["scale"]
-                and r["tolerance"] == row["tolerance"] and "seconds" in r]
-        if mine:
-            ratios.append(dict(scale=row["scale"], peer=row["solver"], tolerance=row["tolerance"],
-                               peer_over_knitshell=row["seconds"] / mine[0]["seconds"],
-                               peer_status=row["status"], peer_residual_rel=row["residual_rel"]))
+        rows += _measure(scale)
+    ratios = _ratios(rows)
     print("\n== time ratio peer / knitshell (same network, same tolerance)")
     for r in ratios:
         print(f"  scale {r['scale']:3d} {r['peer']:18s} "
@@ -180,8 +149,74 @@ def main() -> None:
     payload = dict(solver_version=SOLVER_VERSION, machine=platform.platform(),
                    python=platform.python_version(), cold_start_s=cold, rows=rows, ratios=ratios)
     (OUT / "formfind.json").write_text(json.dumps(payload, indent=1))
-    plot(rows, OUT / "formfind.png")
-    print(f"wrote {OUT / 'formfind.json'} and {OUT / 'formfind.png'}")
+    plot(rows, PAGE.parent / "formfind.png")
+    print(f"wrote {OUT / 'formfind.json'} and {PAGE.parent / 'formfind.png'}")
+    _publish(rows, ratios, cold, scales)
+
+
+def _publish(rows: list[dict], ratios: list[dict], cold: float, scales: list[int]) -> None:
+    ratio = {(r["scale"], r["peer"], r["tolerance"]): r["peer_over_knitshell"] for r in ratios}
+    body = [[r["nodes"], r["solver"], f"{r['tolerance']:.0e}", r["status"],
+             f"{r['seconds'] * 1e3:.1f}" if "seconds" in r else "-",
+             f"{r['residual_rel']:.1e}" if "seconds" in r else "-",
+             f"{r['geometric_error_m']:.1e}" if "seconds" in r else "-",
+             f"{ratio[(r['scale'], r['solver'], r['tolerance'])]:.1f}x"
+             if (r["scale"], r["solver"], r["tolerance"]) in ratio else ""] for r in rows]
+    publish("formfind", f"python -m benchmarks.formfind --sizes {','.join(map(str, scales))}",
+            f"Solver version {SOLVER_VERSION}; cold process, first solve of the 180-node network: {cold:.2f} s.\n\n"
+            + table(["nodes", "solver", "tolerance", "status", "time (ms)", "achieved rel. residual",
+                     "max node error vs reference (m)", "peer time / knitshell"], body))
+
+
+def _measure(scale: int) -> list[dict]:
+    """Every planned solver at every tolerance on the network of one scale, against a reference."""
+    net, lift, label = pavilion_network(scale)
+    t0 = time.perf_counter()
+    ref = solve(net, options=SolverOptions(tolerance=1e-13, perturbation=lift, max_seconds=900,
+                                           max_iterations=10**9, compute_stability=False))
+    ref_s = time.perf_counter() - t0
+    print(f"\n== {label}: {net.n_nodes} nodes, {net.n_members} members: reference {ref.status.value} "
+          f"rel {ref.residual_rel:.1e} in {ref_s:.2f} s")
+    rows = []
+    for name, (peer_scales, budget) in PLAN.items():
+        if scale not in peer_scales:
+            continue
+        for tol in TOLERANCES if name != "musclepy" else [1e-3]:
+            repeats = 5 if (name == "knitshell" and scale == 1) else 1
+            base = dict(scale=scale, nodes=net.n_nodes, members=net.n_members, solver=name, tolerance=tol)
+            times = []
+            try:
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    x, status = PEERS[name](net, lift, tol, budget)
+                    times.append(time.perf_counter() - t0)
+            except Exception as exc:  # a peer's failure is a result, not a crash
+                rows.append(dict(base, status=f"error: {exc!r}"[:200]))
+                print(f"  {name:18s} tol {tol:.0e}: error {exc!r}"[:160])
+                continue
+            _, rel, _, _ = residual_norms(net, x)
+            err = float(np.max(np.linalg.norm(x - ref.nodes, axis=1)))
+            row = dict(base, status=status, seconds=statistics.median(times), residual_rel=rel,
+                       geometric_error_m=err, repeats=repeats)
+            rows.append(row)
+            print(f"  {name:18s} tol {tol:.0e}: {status:15s} {row['seconds'] * 1e3:10.2f} ms  "
+                  f"rel {rel:.1e}  error {err:.1e} m")
+    return rows
+
+
+def _ratios(rows: list[dict]) -> list[dict]:
+    """Each peer's time over knitshell's on the same network at the same tolerance."""
+    ratios = []
+    for row in rows:
+        if row["solver"] == "knitshell" or "seconds" not in row:
+            continue
+        mine = [r for r in rows if r["solver"] == "knitshell" and r["scale"] == row["scale"]
+                and r["tolerance"] == row["tolerance"] and "seconds" in r]
+        if mine:
+            ratios.append(dict(scale=row["scale"], peer=row["solver"], tolerance=row["tolerance"],
+                               peer_over_knitshell=row["seconds"] / mine[0]["seconds"],
+                               peer_status=row["status"], peer_residual_rel=row["residual_rel"]))
+    return ratios
 
 
 def plot(rows: list[dict], path: Path) -> None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import Delaunay
 
-from core.network import Network, build_network
+from core.engine.network import Network, build_network
 
 
 def petal_shell(scale: int = 1, *, n_petals: int = 3, stretch: float = 1.8,
@@ -75,11 +75,11 @@ def pavilion_network(scale: int = 1) -> tuple[Network, np.ndarray, str]:
     (the design model caps rows and columns below 100x). Ground contact off: no peer has one."""
     import dataclasses
 
-    from core.cable_net import cable_net
-    from core.design import Design
-    from core.pattern import strut_pattern
-    from core.presets import PRESETS
-    from core.shell import shell_network
+    from core.shell.cable_net import cable_net
+    from core.shell.design import Design
+    from core.shell.pattern import strut_pattern
+    from core.shell.presets import PRESETS
+    from core.shell.shell import shell_network
 
     if scale == 100:
         net, lift = petal_shell(100)

@@ -13,9 +13,9 @@ import time
 import numpy as np
 import scipy.optimize as so
 
-from core.mechanics import residual
-from core.network import Network
-from core.solve import SolverOptions, solve
+from core.engine.mechanics import residual
+from core.engine.network import Network
+from core.engine.solver import SolverOptions, solve
 
 
 def knitshell(net: Network, lift: np.ndarray, tol: float, budget: float) -> tuple[np.ndarray, str]:

@@ -22,10 +22,11 @@ import psycopg
 from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
-from service.auth import create_key
-from service.migrate import upgrade
-from service.models import Job
-from tests.service.processes import env_for, start, start_api, stop
+from benchmarks.report import PAGE, publish, table
+from service.store.auth import create_key
+from service.store.migrate import upgrade
+from service.store.models import Job
+from tests.support.processes import env_for, start, start_api, stop
 
 OUT = Path(__file__).resolve().parent / "results"
 PG_ADMIN = "postgresql://postgres@127.0.0.1:5432/test"
@@ -117,8 +118,13 @@ def main() -> None:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(OUT / "throughput.png", dpi=110)
-    print(f"wrote {OUT / 'throughput.json'} and {OUT / 'throughput.png'}")
+    fig.savefig(PAGE.parent / "throughput.png", dpi=110)
+    print(f"wrote {OUT / 'throughput.json'} and {PAGE.parent / 'throughput.png'}")
+    publish("throughput", f"python -m benchmarks.throughput --n {args.n} --workers {args.workers}",
+            table(["database", "workers", "designs/s (steady)", "first result (s)", "designs", "total (s)",
+                   "submit (s)"],
+                  [[r["backend"], r["workers"], f"{r['designs_per_s']:.1f}", f"{r['first_result_s']:.1f}", r["n"],
+                    f"{r['total_s']:.1f}", f"{r['submit_s']:.2f}"] for r in rows]))
 
 
 if __name__ == "__main__":

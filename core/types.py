@@ -1,7 +1,7 @@
 """Array shape aliases shared by every stage of the pipeline.
 
 The aliases document the expected shape in their name; numpy does not check
-shapes statically, so the front doors (``core.network.build_network``) do.
+shapes statically, so the front doors (``core.engine.network.build_network``) do.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The campaign driver: a worker role that runs a campaign's search (``core.search``) and turns
+"""The campaign driver: a worker role that runs a campaign's search (``core.explore.optimizer``) and turns
 its points into jobs of the shared queue, so any worker on any host evaluates them.
 
 A driver claims a campaign under a lease (queued, or running with an expired lease: a killed
@@ -17,6 +17,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
+from enum import StrEnum
 from typing import Any
 
 from pydantic import ValidationError
@@ -24,18 +25,41 @@ from sqlalchemy import func, or_, select, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
-from core.design import Design as DesignModel
-from core.evaluate import Compute, evaluate
-from core.objective import FAILED, CampaignSpec, apply_point, needs_form, point_of, score
-from core.search import Point, search
-from core.solve import SOLVER_VERSION
-from service.catalog import design_from_request
-from service.models import Campaign, CampaignEvaluation, Design, Job, JobStatus, Result
-from service.settings import Settings
-from workers import queue
+from core.engine.solver import SOLVER_VERSION
+from core.explore.objective import FAILED, CampaignSpec, apply_point, needs_form, point_of, score
+from core.explore.optimizer import Point, search
+from core.shell.design import Design as DesignModel
+from core.shell.evaluation import Compute, evaluate
+from service.store import queue
+from service.store.models import (
+    Campaign,
+    CampaignEvaluation,
+    CampaignStatus,
+    Design,
+    EvaluationStatus,
+    Job,
+    JobStatus,
+    Result,
+    WorkerRole,
+)
+from service.store.requests import design_from_request
+from service.store.settings import Settings
 from workers.loop import owner_id, work_job
 
 __all__ = ["CampaignCancelled", "claim_campaign", "drive", "run_drivers"]
+
+
+class DriveOutcome(StrEnum):
+    """How one ``drive`` ended: the campaign's final status, or released (the driver was stopped
+    and handed it back) or missing (the row is gone)."""
+
+    QUEUED = CampaignStatus.QUEUED.value
+    RUNNING = CampaignStatus.RUNNING.value
+    DONE = CampaignStatus.DONE.value
+    FAILED = CampaignStatus.FAILED.value
+    CANCELLED = CampaignStatus.CANCELLED.value
+    RELEASED = "released"
+    MISSING = "missing"
 
 
 class CampaignCancelled(Exception):
@@ -67,8 +91,9 @@ def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | 
     with Session(engine) as session, session.begin():
         session.connection(execution_options={"immediate": True})
         q = select(Campaign.id).where(
-            or_(Campaign.status == "queued",
-                (Campaign.status == "running") & or_(Campaign.driver_expires.is_(None), Campaign.driver_expires < now)))
+            or_(Campaign.status == CampaignStatus.QUEUED,
+                (Campaign.status == CampaignStatus.RUNNING)
+                & or_(Campaign.driver_expires.is_(None), Campaign.driver_expires < now)))
         if campaign_id is not None:
             q = q.where(Campaign.id == campaign_id)
         if engine.dialect.name == "postgresql":
@@ -77,7 +102,8 @@ def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | 
         if found is None:
             return None
         session.execute(update(Campaign).where(Campaign.id == found).values(
-            status="running", driver_owner=owner, driver_expires=now + lease, updated_at=datetime.now(UTC)))
+            status=CampaignStatus.RUNNING, driver_owner=owner, driver_expires=now + lease,
+            updated_at=datetime.now(UTC)))
         return int(found)
 
 
@@ -109,12 +135,12 @@ class _Driver:
             raise DriverStopping
         with self.tx() as s:
             row = s.get(Campaign, self.cid)
-            if row is None or row.status == "cancelled" or row.driver_owner != self.owner:
+            if row is None or row.status == CampaignStatus.CANCELLED or row.driver_owner != self.owner:
                 raise CampaignCancelled(f"campaign {self.cid} was cancelled or taken over")
             row.driver_expires = time.time() + self.settings.lease_seconds
             row.updated_at = datetime.now(UTC)
         if time.monotonic() - self.last_seen > self.settings.heartbeat_seconds:
-            queue.seen(self.engine, self.owner, "driver")
+            queue.seen(self.engine, self.owner, WorkerRole.DRIVER)
             self.last_seen = time.monotonic()
 
     def save_state(self, state: bytes) -> None:
@@ -143,7 +169,7 @@ class _Driver:
                 old = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
                                                                 CampaignEvaluation.design_id == design_id))
                 if old is not None:
-                    if old.status != "pending":
+                    if old.status != EvaluationStatus.PENDING:
                         values[k] = old.value
                     else:
                         pending[k] = (design_id, p, int(old.job_id or 0))
@@ -156,11 +182,11 @@ class _Driver:
                 elif not self.form:
                     metrics = evaluate(DesignModel(**params), compute=Compute.FABRICATION).metrics
                     value, raw = score(self.spec, metrics, self.bed)
-                    self._record(s, design_id, None, p, value, raw, "done")
+                    self._record(s, design_id, None, p, value, raw, EvaluationStatus.DONE)
                     values[k] = value
                 else:
                     job = queue.enqueue(s, params, campaign_id=self.cid, priority=1)
-                    self._record(s, design_id, job.id, p, FAILED, None, "pending")
+                    self._record(s, design_id, job.id, p, FAILED, None, EvaluationStatus.PENDING)
                     pending[k] = (design_id, p, job.id)
         while pending:
             finished = self._collect(pending)
@@ -179,14 +205,14 @@ class _Driver:
         s.add(CampaignEvaluation(campaign_id=self.cid, seq=seq, design_id=design_id, job_id=job_id, point=point,
                                  value=value, raw=raw, status=status))
         s.flush()
-        if status != "pending":
+        if status != EvaluationStatus.PENDING:
             self._progress(s, value, design_id)
 
     def _progress(self, s: Session, value: float, design_id: int) -> None:
         row = s.get(Campaign, self.cid)
         assert row is not None
         row.evaluations = (s.scalar(select(func.count()).select_from(CampaignEvaluation).where(
-            CampaignEvaluation.campaign_id == self.cid, CampaignEvaluation.status != "pending")) or 0)
+            CampaignEvaluation.campaign_id == self.cid, CampaignEvaluation.status != EvaluationStatus.PENDING)) or 0)
         if row.best_value is None or value < row.best_value:
             row.best_value, row.best_design_id = value, design_id
 
@@ -199,9 +225,9 @@ class _Driver:
                     metrics = s.scalar(select(Result.metrics).where(Result.design_id == design_id,
                                                                     Result.solver_version == SOLVER_VERSION))
                     value, raw = score(self.spec, metrics, self.bed)
-                    state = "done"
+                    state = EvaluationStatus.DONE
                 elif status in (JobStatus.FAILED, JobStatus.CANCELLED):
-                    value, raw, state = FAILED, None, "failed"
+                    value, raw, state = FAILED, None, EvaluationStatus.FAILED
                 else:
                     continue
                 ev = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
@@ -249,35 +275,35 @@ class _Driver:
         with self.tx() as s:
             row = s.get(Campaign, self.cid)
             assert row is not None
-            if row.status == "running" and row.driver_owner == self.owner:
-                row.status = "done"
+            if row.status == CampaignStatus.RUNNING and row.driver_owner == self.owner:
+                row.status = CampaignStatus.DONE
                 row.message = f"stopped: {result.stopped}; best value {result.best_value:.6g}"
                 row.finished_at = datetime.now(UTC)
                 row.driver_owner = None
 
 
-def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> str:
+def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> DriveOutcome:
     """Run one claimed campaign to its end; returns its final status."""
     try:
         _Driver(engine, campaign_id, owner, settings).run()
     except CampaignCancelled:
-        return "cancelled"
+        return DriveOutcome.CANCELLED
     except DriverStopping:
         with Session(engine) as s, s.begin():
             s.execute(update(Campaign).where(Campaign.id == campaign_id, Campaign.driver_owner == owner)
                       .values(driver_owner=None, driver_expires=None))
-        return "released"
+        return DriveOutcome.RELEASED
     except Exception as exc:  # noqa: BLE001 - stored with the campaign
         with Session(engine) as s, s.begin():
             s.connection(execution_options={"immediate": True})
             row = s.get(Campaign, campaign_id)
-            if row is not None and row.status == "running":
-                row.status, row.message = "failed", f"{type(exc).__name__}: {exc}"[:4000]
+            if row is not None and row.status == CampaignStatus.RUNNING:
+                row.status, row.message = CampaignStatus.FAILED, f"{type(exc).__name__}: {exc}"[:4000]
                 row.finished_at = datetime.now(UTC)
-        return "failed"
+        return DriveOutcome.FAILED
     with Session(engine) as s:
         row = s.get(Campaign, campaign_id)
-        return row.status if row is not None else "missing"
+        return DriveOutcome(row.status) if row is not None else DriveOutcome.MISSING
 
 
 def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
@@ -285,7 +311,7 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
     """Drive campaigns until stopped or idle; returns how many ended."""
     import signal
 
-    from service.db import make_engine
+    from service.store.db import make_engine
 
     stop = STOP
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -297,7 +323,7 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
     announced = -1e9
     while not stop.is_set():
         if time.monotonic() - announced > settings.heartbeat_seconds:  # an idle driver is seen too
-            queue.seen(engine, owner, "driver")
+            queue.seen(engine, owner, WorkerRole.DRIVER)
             announced = time.monotonic()
         cid = claim_campaign(engine, owner, settings.lease_seconds, campaign_id)
         if cid is None:

@@ -17,9 +17,9 @@ import uuid
 
 from sqlalchemy.engine import Engine
 
-from service.db import make_engine
-from service.settings import Settings
-from workers import queue
+from service.store import queue
+from service.store.db import make_engine
+from service.store.settings import Settings
 from workers.task import run_design
 
 __all__ = ["owner_id", "run_worker", "run_workers", "work_job"]

@@ -5,11 +5,11 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from core.design import Design
-from core.evaluate import evaluate
-from core.formpack import pack_form
-from core.solve import SOLVER_VERSION
-from service.models import METRIC_COLUMNS
+from core.engine.formpack import pack_form
+from core.engine.solver import SOLVER_VERSION
+from core.shell.design import Design
+from core.shell.evaluation import evaluate
+from service.store.models import METRIC_COLUMNS
 
 __all__ = ["run_design"]
 

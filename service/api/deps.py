@@ -9,9 +9,9 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Path, Request
 from sqlalchemy.orm import Session
 
-from service.auth import check_key
-from service.catalog import CatalogError
-from service.settings import Settings
+from service.store.auth import check_key
+from service.store.requests import CatalogError
+from service.store.settings import Settings
 
 
 def get_session(request: Request) -> Iterator[Session]:

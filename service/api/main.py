@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+from importlib.metadata import version
+
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 from service.api.routes import campaigns, dashboard, jobs, shells
-from service.db import make_engine, make_sessionmaker
-from service.settings import Settings, get_settings
+from service.store.db import make_engine, make_sessionmaker
+from service.store.settings import Settings, get_settings
 
 __all__ = ["create_app"]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
-    app = FastAPI(title="knitshell", version="0.1.0",
+    app = FastAPI(title="knitshell", version=version("knitshell"),
                   description="Batch design-space exploration of knit membrane tensegrity shells.")
     engine = make_engine(settings.database_url)
     app.state.settings = settings

@@ -6,16 +6,17 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Response
 
-from core.objective import CampaignSpec
-from service import campaigns
+from core.explore.objective import CampaignSpec
 from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
 from service.api.routes.jobs import ERRORS, LOCATION
-from service.catalog import CatalogError
+from service.api.schemas import CampaignOut
+from service.store import campaigns
+from service.store.requests import CatalogError
 
 router = APIRouter(prefix="/api/v1", tags=["campaigns"])
 
 
-@router.post("/campaigns", status_code=202, dependencies=[WriteKey],
+@router.post("/campaigns", response_model=CampaignOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsDep,
                     response: Response) -> dict[str, Any]:
@@ -31,7 +32,8 @@ def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsD
     return campaigns.campaign_status(session, row.id) or {}
 
 
-@router.get("/campaigns/{campaign_id}", dependencies=[ReadKey], responses={404: {"description": "unknown campaign"}})
+@router.get("/campaigns/{campaign_id}", response_model=CampaignOut,
+            dependencies=[ReadKey], responses={404: {"description": "unknown campaign"}})
 def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
     status = campaigns.campaign_status(session, campaign_id)
     if status is None:
@@ -42,7 +44,7 @@ def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
 @router.get("/campaigns/{campaign_id}/history.png", dependencies=[ReadKey],
             responses={200: {"content": {"image/png": {}}}, 404: {"description": "unknown campaign"}})
 def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
-    from core.plots import convergence_png
+    from core.explore.plots import convergence_png
 
     status = campaigns.campaign_status(session, campaign_id)
     if status is None:
@@ -52,7 +54,8 @@ def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
     return Response(png, media_type="image/png")
 
 
-@router.delete("/campaigns/{campaign_id}", dependencies=[WriteKey], responses={404: {"description": "unknown"}})
+@router.delete("/campaigns/{campaign_id}", response_model=CampaignOut, response_model_exclude_unset=True,
+               dependencies=[WriteKey], responses={404: {"description": "unknown"}})
 def delete_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
     """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled."""
     if not campaigns.cancel_campaign(session, campaign_id):

@@ -7,8 +7,9 @@ from typing import Any, Literal
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel, ConfigDict, Field
 
-from service import catalog
+from service import store
 from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
+from service.api.schemas import JobOut, SweepOut
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
 
@@ -31,45 +32,47 @@ class SweepIn(JobIn):
     seed: int = Field(default=0, ge=0, le=2**32 - 1)
 
 
-@router.post("/jobs", status_code=202, dependencies=[WriteKey],
+@router.post("/jobs", response_model=JobOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_job(body: JobIn, session: SessionDep, response: Response) -> dict[str, Any]:
     try:
-        design = catalog.design_from_request(body.design, body.preset, body.overrides)
-    except catalog.CatalogError as exc:
+        design = store.design_from_request(body.design, body.preset, body.overrides)
+    except store.CatalogError as exc:
         raise unprocessable(exc, "body") from None
-    job = catalog.submit_design(session, design)
+    job = store.submit_design(session, design)
     session.commit()
     response.headers["Location"] = f"/api/v1/jobs/{job.id}"
-    return catalog.job_status(session, job.id) or {}
+    return store.job_status(session, job.id) or {}
 
 
-@router.get("/jobs/{job_id}", dependencies=[ReadKey], responses={404: {"description": "unknown job"}})
+@router.get("/jobs/{job_id}", response_model=JobOut,
+            dependencies=[ReadKey], responses={404: {"description": "unknown job"}})
 def read_job(job_id: RowId, session: SessionDep) -> dict[str, Any]:
-    status = catalog.job_status(session, job_id)
+    status = store.job_status(session, job_id)
     if status is None:
         raise HTTPException(status_code=404, detail=f"no job {job_id}")
     return status
 
 
-@router.post("/sweeps", status_code=202, dependencies=[WriteKey],
+@router.post("/sweeps", response_model=SweepOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, response: Response) -> dict[str, Any]:
     try:
-        base = catalog.design_from_request(body.design, body.preset, body.overrides)
-        sweep = catalog.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
+        base = store.design_from_request(body.design, body.preset, body.overrides)
+        sweep = store.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
                                      settings.max_sweep_points)
-    except catalog.CatalogError as exc:
+    except store.CatalogError as exc:
         session.rollback()
         raise unprocessable(exc, "body") from None
     session.commit()
     response.headers["Location"] = f"/api/v1/sweeps/{sweep.id}"
-    return catalog.sweep_progress(session, sweep.id) or {}
+    return store.sweep_progress(session, sweep.id) or {}
 
 
-@router.get("/sweeps/{sweep_id}", dependencies=[ReadKey], responses={404: {"description": "unknown sweep"}})
+@router.get("/sweeps/{sweep_id}", response_model=SweepOut,
+            dependencies=[ReadKey], responses={404: {"description": "unknown sweep"}})
 def read_sweep(sweep_id: RowId, session: SessionDep) -> dict[str, Any]:
-    progress = catalog.sweep_progress(session, sweep_id)
+    progress = store.sweep_progress(session, sweep_id)
     if progress is None:
         raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")
     return progress

@@ -10,13 +10,14 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import PlainTextResponse, Response
 from sqlalchemy import text
 
-from service import catalog
+from service import store
 from service.api.deps import ReadKey, RowId, SessionDep, unprocessable
+from service.api.schemas import FieldsOut, GeometryOut, HealthOut, ParetoOut, RunsOut, SampleOut, ShellOut, ShellPage
 
 router = APIRouter(tags=["shells"])
 
 
-@router.get("/api/v1/shells", dependencies=[ReadKey],
+@router.get("/api/v1/shells", response_model=ShellPage, response_model_exclude_unset=True, dependencies=[ReadKey],
             responses={422: {"description": "unknown filter, sort or cursor"}})
 def list_shells(
     request: Request,
@@ -31,9 +32,9 @@ def list_shells(
     reserved = {"sort", "order", "limit", "cursor", "fields"}
     filters = {k: v for k, v in request.query_params.items() if k not in reserved}
     try:
-        return catalog.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
+        return store.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
                                    fields=[f for f in fields.split(",") if f] if fields else None)
-    except catalog.CatalogError as exc:
+    except store.CatalogError as exc:
         raise unprocessable(exc, "query") from None
 
 
@@ -41,13 +42,14 @@ def _filters(request: Request, reserved: set[str]) -> dict[str, str]:
     return {k: v for k, v in request.query_params.items() if k not in reserved}
 
 
-@router.get("/api/v1/shells/pareto", dependencies=[ReadKey], responses={422: {"description": "bad objectives"}})
+@router.get("/api/v1/shells/pareto", response_model=ParetoOut,
+            dependencies=[ReadKey], responses={422: {"description": "bad objectives"}})
 def pareto(request: Request, session: SessionDep,
            objectives: str = Query(description="2 or 3 of metric:max|min, comma-separated")) -> dict[str, Any]:
     """The non-dominated shells for the objectives, among the shells the other filters select."""
     try:
-        return catalog.pareto(session, objectives, _filters(request, {"objectives"}))
-    except catalog.CatalogError as exc:
+        return store.pareto(session, objectives, _filters(request, {"objectives"}))
+    except store.CatalogError as exc:
         raise unprocessable(exc, "query") from None
 
 
@@ -56,8 +58,8 @@ def pareto(request: Request, session: SessionDep,
 def export_csv(request: Request, session: SessionDep) -> PlainTextResponse:
     """The (filtered) catalog in Design Explorer's CSV format (``in:`` and ``out:`` columns)."""
     try:
-        header, rows = catalog.export_rows(session, _filters(request, set()))
-    except catalog.CatalogError as exc:
+        header, rows = store.export_rows(session, _filters(request, set()))
+    except store.CatalogError as exc:
         raise unprocessable(exc, "query") from None
     buf = io.StringIO()
     writer = csv.writer(buf)
@@ -76,8 +78,8 @@ def export_parquet(request: Request, session: SessionDep) -> Response:
     import pyarrow.parquet as pq
 
     try:
-        header, rows = catalog.export_rows(session, _filters(request, set()))
-    except catalog.CatalogError as exc:
+        header, rows = store.export_rows(session, _filters(request, set()))
+    except store.CatalogError as exc:
         raise unprocessable(exc, "query") from None
     names = [h.split(":", 1)[-1] for h in header]
     table = pa.table({n: [r[k] for r in rows] for k, n in enumerate(names)})
@@ -87,42 +89,43 @@ def export_parquet(request: Request, session: SessionDep) -> Response:
                     headers={"Content-Disposition": 'attachment; filename="catalog.parquet"'})
 
 
-@router.get("/api/v1/shells/sample", dependencies=[ReadKey], responses={422: {"description": "unknown filter"}})
+@router.get("/api/v1/shells/sample", response_model=SampleOut,
+            dependencies=[ReadKey], responses={422: {"description": "unknown filter"}})
 def sample_shells(request: Request, session: SessionDep,
                   fields: str = Query(description="comma-separated numeric metrics"),
                   limit: int = Query(default=2000, ge=1, le=20000)) -> dict[str, Any]:
     """The filtered catalog thinned to at most ``limit`` shells (every ``step``-th id), as columns."""
     try:
-        return catalog.sample_shells(session, _filters(request, {"fields", "limit"}),
+        return store.sample_shells(session, _filters(request, {"fields", "limit"}),
                               [f for f in fields.split(",") if f], limit)
-    except catalog.CatalogError as exc:
+    except store.CatalogError as exc:
         raise unprocessable(exc, "query") from None
 
 
-@router.get("/api/v1/runs", dependencies=[ReadKey])
+@router.get("/api/v1/runs", response_model=RunsOut, response_model_exclude_unset=True, dependencies=[ReadKey])
 def runs(session: SessionDep) -> dict[str, Any]:
     """The latest sweeps and campaigns with their progress."""
-    return catalog.list_runs(session)
+    return store.list_runs(session)
 
 
-@router.get("/api/v1/fields")
+@router.get("/api/v1/fields", response_model=FieldsOut)
 def fields() -> dict[str, Any]:
     """Metric columns (with kind) and numeric design parameters the filters accept."""
-    return catalog.fields_info()
+    return store.fields_info()
 
 
-@router.get("/api/v1/shells/{shell_id}/geometry", dependencies=[ReadKey],
+@router.get("/api/v1/shells/{shell_id}/geometry", response_model=GeometryOut, dependencies=[ReadKey],
             responses={404: {"description": "unknown shell"}})
 def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     """The flat pattern (strut ends, kinds, outlines, feet), the membrane triangles, and the form."""
-    from core.cable_net import cable_net
-    from core.knit import section_names
-    from core.pattern import strut_pattern
+    from core.knit.plan import section_names
+    from core.shell.cable_net import cable_net
+    from core.shell.pattern import strut_pattern
 
-    shell = catalog.get_shell(session, shell_id)
+    shell = store.get_shell(session, shell_id)
     if shell is None or shell["design"] is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
-    design = catalog.design_from_request(shell["design"], None, None)
+    design = store.design_from_request(shell["design"], None, None)
     pattern = strut_pattern(design)
     net = cable_net(pattern, design)
     return {"flat": {"ends": pattern.ends.tolist(), "kind": pattern.kind.tolist(),
@@ -131,9 +134,10 @@ def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
             "sections": section_names(pattern, design)}
 
 
-@router.get("/api/v1/shells/{shell_id}", dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
+@router.get("/api/v1/shells/{shell_id}", response_model=ShellOut,
+            dependencies=[ReadKey], responses={404: {"description": "unknown shell"}})
 def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
-    shell = catalog.get_shell(session, shell_id)
+    shell = store.get_shell(session, shell_id)
     if shell is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
     return shell
@@ -160,17 +164,17 @@ def export_shell(
 ) -> Response:
     """The shell's export: the bundle (zip) or one format. The knitout check's outcome (warnings
     included) is in the manifest and in the ``X-Knitout-Check`` header."""
-    from core.knit import KnitPlanError
-    from service.exporting import export_shell as run_export
-    from service.exporting import zip_bundle
+    from core.knit.plan import KnitPlanError
+    from service.export.bundle import export_shell as run_export
+    from service.export.bundle import zip_bundle
 
-    shell = catalog.get_shell(session, shell_id)
+    shell = store.get_shell(session, shell_id)
     if shell is None or shell["design"] is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
-    design = catalog.design_from_request(shell["design"], None, None)
-    from core.export import FORMATS
+    design = store.design_from_request(shell["design"], None, None)
+    from core.knit.export import FORMATS
 
-    formats = (set(FORMATS) | ({"dat"} if dat else set())) if format == "zip" else {format}
+    formats: set[str] = (set(FORMATS) | ({"dat"} if dat else set())) if format == "zip" else {format}
     if format in ("knitout", "dat"):
         formats = {format, "manifest"}  # the check's and the converter's verdicts travel in the manifest
     try:
@@ -179,7 +183,7 @@ def export_shell(
     except KnitPlanError as exc:
         raise HTTPException(status_code=409, detail=str(exc)) from None
     except ValueError as exc:
-        raise unprocessable(catalog.CatalogError([("section", str(exc))]), "query") from None
+        raise unprocessable(store.CatalogError([("section", str(exc))]), "query") from None
     check = result.validation.get("status", "not run")
     headers = {"X-Knitout-Check": check}
     files = result.files
@@ -196,7 +200,7 @@ def export_shell(
     return Response(blob, media_type=EXPORT_MEDIA[format], headers=headers)
 
 
-@router.get("/health")
+@router.get("/health", response_model=HealthOut)
 def health(session: SessionDep) -> dict[str, Any]:
     session.execute(text("SELECT 1"))
-    return catalog.health(session)
+    return store.health(session)

@@ -1,0 +1,285 @@
+"""Stage 0: the network of struts and cables, validated and assembled once.
+
+A :class:`Network` holds plain arrays, built once by :func:`build_network`
+(which validates every rule and names the node or member that breaks it) and
+read by every solver. :class:`NetworkSpec` is the JSON front door used by the
+command line and the API.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from core.types import GRAVITY, BoolM, BoolNx3, FloatM, FloatNx3, IntMx2
+
+__all__ = [
+    "MemberSpec",
+    "Network",
+    "NetworkError",
+    "NetworkSpec",
+    "SupportSpec",
+    "LoadSpec",
+    "build_network",
+    "network_from_spec",
+]
+
+
+FORCE_FLOOR_STRAIN = 1e-6
+"""Strain of the softest member whose force is the smallest relative-residual denominator."""
+
+
+class NetworkError(ValueError):
+    """A network breaks a rule; ``field`` names the offending item (``members[3].rest_length``)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+        self.message = message
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """Nodes (m), members and supports of a strut-and-cable network, as arrays.
+
+    Attributes
+    ----------
+    nodes : (N, 3) initial coordinates, m.
+    edges : (M, 2) member end node indices.
+    is_cable : (M,) True for tension-only cables, False for struts.
+    rest_length : (M,) unstressed lengths, m (> 0).
+    ea : (M,) axial stiffness, N (force per unit strain); spring stiffness ea/rest_length.
+    fixed : (N, 3) True where the coordinate is held by a support.
+    loads : (N, 3) external nodal forces including self-weight, N.
+    ground : one-sided contact z >= 0 for free nodes.
+    """
+
+    nodes: FloatNx3
+    edges: IntMx2
+    is_cable: BoolM
+    rest_length: FloatM
+    ea: FloatM
+    fixed: BoolNx3
+    loads: FloatNx3
+    ground: bool
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.nodes.shape[0])
+
+    @property
+    def n_members(self) -> int:
+        return int(self.edges.shape[0])
+
+    @property
+    def free(self) -> BoolNx3:
+        return ~self.fixed
+
+    def force_floor(self) -> float:
+        """Smallest force scale (N) for relative residuals: a strain of 1e-6 in the softest member.
+
+        Keeps the relative residual meaningful when every member force is at round-off level
+        (a stress-free state), where dividing by the largest force would divide noise by noise.
+        """
+        return FORCE_FLOOR_STRAIN * float(self.ea.min())
+
+    def size(self) -> float:
+        """Characteristic length (m): the diagonal of the bounding box, or the longest rest length."""
+        span = float(np.linalg.norm(self.nodes.max(axis=0) - self.nodes.min(axis=0)))
+        return max(span, float(self.rest_length.max(initial=0.0)), 1e-300)
+
+    def renumbered(self, permutation: np.ndarray) -> Network:
+        """The same network with node ``k`` moved to position ``permutation[k]``."""
+        perm = np.asarray(permutation, dtype=np.int64)
+        inverse = np.empty_like(perm)
+        inverse[perm] = np.arange(perm.size)
+        return Network(
+            nodes=self.nodes[inverse],
+            edges=perm[self.edges],
+            is_cable=self.is_cable,
+            rest_length=self.rest_length,
+            ea=self.ea,
+            fixed=self.fixed[inverse],
+            loads=self.loads[inverse],
+            ground=self.ground,
+        )
+
+    def scaled(self, length: float = 1.0, force: float = 1.0) -> Network:
+        """The same network in other units: lengths times ``length``, forces times ``force``."""
+        return Network(
+            nodes=self.nodes * length,
+            edges=self.edges,
+            is_cable=self.is_cable,
+            rest_length=self.rest_length * length,
+            ea=self.ea * force,
+            fixed=self.fixed,
+            loads=self.loads * force,
+            ground=self.ground,
+        )
+
+
+def _finite(name: str, values: np.ndarray) -> None:
+    bad = np.argwhere(~np.isfinite(values))
+    if bad.size:
+        index = bad[0][0]
+        raise NetworkError(f"{name}[{index}]", "must be finite (got NaN or infinity)")
+
+
+def build_network(
+    *,
+    nodes: object,
+    edges: object,
+    is_cable: object,
+    rest_length: object,
+    ea: object,
+    fixed: object | None = None,
+    loads: object | None = None,
+    member_mass: object | None = None,
+    gravity: float = GRAVITY,
+    ground: bool = False,
+) -> Network:
+    """Validate the inputs and assemble a :class:`Network`.
+
+    ``member_mass`` (kg per member) adds self-weight: half of each member's
+    weight to each of its end nodes, along -z.
+
+    Raises
+    ------
+    NetworkError
+        Naming the node or member and the rule it breaks.
+    """
+    x = np.array(nodes, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] == 0:
+        raise NetworkError("nodes", "must be a non-empty list of [x, y, z] triples")
+    _finite("nodes", x)
+    n = x.shape[0]
+    e = _members(edges, n)
+    m = e.shape[0]
+    rest, stiff = _per_member("rest_length", rest_length, m), _per_member("ea", ea, m)
+    _positive("rest_length", rest, strict=True)
+    _positive("ea", stiff, strict=True)
+    cable = np.array(is_cable, dtype=bool).reshape(-1)
+    if cable.size == 1:
+        cable = np.full(m, bool(cable[0]))
+    if cable.size != m:
+        raise NetworkError("kind", f"needs one kind per member ({m}), got {cable.size}")
+
+    fix = np.zeros((n, 3), dtype=bool) if fixed is None else np.array(fixed, dtype=bool)
+    if fix.shape != (n, 3):
+        raise NetworkError("supports", f"fixed mask must have shape ({n}, 3)")
+    f = np.zeros((n, 3)) if loads is None else np.array(loads, dtype=np.float64)
+    if f.shape != (n, 3):
+        raise NetworkError("loads", f"must have shape ({n}, 3)")
+    _finite("loads", f)
+    if member_mass is not None:
+        weight = 0.5 * gravity * _positive("mass", _per_member("mass", member_mass, m), strict=False)
+        f = f.copy()
+        np.subtract.at(f[:, 2], e[:, 0], weight)
+        np.subtract.at(f[:, 2], e[:, 1], weight)
+    return Network(nodes=x, edges=e, is_cable=cable, rest_length=rest, ea=stiff, fixed=fix, loads=f,
+                   ground=bool(ground))
+
+
+def _members(edges: object, n: int) -> IntMx2:
+    """Member end nodes, checked: at least one member, indices in range, no member from a node to itself."""
+    e = np.array(edges, dtype=np.int64)
+    e = e.reshape(-1, 2) if e.size else np.zeros((0, 2), np.int64)
+    if e.shape[0] == 0:
+        raise NetworkError("members", "a network needs at least one member")
+    wrong = np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1) | (e[:, 0] == e[:, 1]))
+    if wrong.size:  # report the first offending member, as a loop over them would
+        k = int(wrong[0])
+        i, j = int(e[k, 0]), int(e[k, 1])
+        if not (0 <= i < n):
+            raise NetworkError(f"members[{k}].i", f"node index {i} is out of range 0..{n - 1}")
+        if not (0 <= j < n):
+            raise NetworkError(f"members[{k}].j", f"node index {j} is out of range 0..{n - 1}")
+        raise NetworkError(f"members[{k}]", f"joins node {i} to itself")
+    return e
+
+
+def _per_member(name: str, values: object, m: int) -> FloatM:
+    """One float per member (a single value is broadcast)."""
+    arr = np.array(values, dtype=np.float64).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(m, arr[0])
+    if arr.size != m:
+        raise NetworkError(name, f"needs one value per member ({m}), got {arr.size}")
+    return arr
+
+
+def _positive(name: str, arr: FloatM, *, strict: bool) -> FloatM:
+    """``arr`` when every value is finite and > 0 (``strict``) or >= 0; else the first member that is not."""
+    bad = np.argwhere(~np.isfinite(arr) | ((arr <= 0.0) if strict else (arr < 0.0)))
+    if bad.size:
+        k = int(bad[0][0])
+        bound = ">" if strict else ">="
+        raise NetworkError(f"members[{k}].{name}", f"must be a finite number {bound} 0 (got {arr[k]})")
+    return arr
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class MemberSpec(_Strict):
+    i: int = Field(ge=0, description="first end node index")
+    j: int = Field(ge=0, description="second end node index")
+    kind: Literal["strut", "cable"]
+    rest_length: float = Field(gt=0, allow_inf_nan=False, description="unstressed length, m")
+    ea: float = Field(gt=0, allow_inf_nan=False, description="axial stiffness, N")
+    mass: float = Field(default=0.0, ge=0, allow_inf_nan=False, description="member mass, kg")
+
+
+class SupportSpec(_Strict):
+    node: int = Field(ge=0)
+    fix: tuple[bool, bool, bool] = (True, True, True)
+
+
+class LoadSpec(_Strict):
+    node: int = Field(ge=0)
+    force: tuple[float, float, float] = Field(description="nodal force, N")
+
+
+class NetworkSpec(_Strict):
+    """The JSON form of a network (``knitshell formfind FILE.json``)."""
+
+    nodes: list[tuple[float, float, float]] = Field(min_length=1, description="coordinates, m")
+    members: list[MemberSpec] = Field(min_length=1)
+    supports: list[SupportSpec] = Field(default_factory=list)
+    loads: list[LoadSpec] = Field(default_factory=list)
+    ground: bool = False
+    self_weight: bool = False
+    gravity: float = Field(default=GRAVITY, ge=0, allow_inf_nan=False, description="m/s^2")
+
+
+def network_from_spec(spec: NetworkSpec) -> Network:
+    """Assemble the arrays of a validated :class:`NetworkSpec`."""
+    n = len(spec.nodes)
+    fixed = np.zeros((n, 3), dtype=bool)
+    for k, s in enumerate(spec.supports):
+        if s.node >= n:
+            raise NetworkError(f"supports[{k}].node", f"node index {s.node} is out of range 0..{n - 1}")
+        fixed[s.node] |= np.array(s.fix, dtype=bool)
+    loads = np.zeros((n, 3))
+    for k, ld in enumerate(spec.loads):
+        if ld.node >= n:
+            raise NetworkError(f"loads[{k}].node", f"node index {ld.node} is out of range 0..{n - 1}")
+        loads[ld.node] += np.array(ld.force)
+    if not np.all(np.isfinite(loads)):
+        raise NetworkError("loads", "must be finite")
+    return build_network(
+        nodes=spec.nodes,
+        edges=[(mb.i, mb.j) for mb in spec.members],
+        is_cable=[mb.kind == "cable" for mb in spec.members],
+        rest_length=[mb.rest_length for mb in spec.members],
+        ea=[mb.ea for mb in spec.members],
+        fixed=fixed,
+        loads=loads,
+        member_mass=[mb.mass for mb in spec.members] if spec.self_weight else None,
+        gravity=spec.gravity,
+        ground=spec.ground,
+    )

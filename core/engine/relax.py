@@ -1,0 +1,214 @@
+"""Kinetic-damping dynamic relaxation (Barnes 1999), compiled with numba.
+
+The kernel integrates fictitious masses with unit time step and resets the
+velocities at every kinetic-energy peak. Each degree of freedom has its own
+mass, the Gershgorin bound that keeps the explicit scheme stable:
+``m_ia = (dt^2 / 2) * sum over members of the row sum of |K_e|`` for axis a,
+with ``K_e = (EA/L0) b b^T + (T/L)(I - b b^T)`` bounded using |T| (so a
+compressed strut raises the mass rather than lowering it). Per-axis masses
+let a node move freely across a stiff strut while staying stable along it,
+which is what a strut-in-membrane network with stiffness ratios of 1e3 and
+more needs. Masses are recomputed every step.
+
+The kernel returns plain arrays and a status code; :mod:`core.engine.solver` builds
+the result. Codes: 0 converged, 1 iteration budget used, 2 diverged.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from core.engine.network import Network
+from core.types import FloatNx3
+
+__all__ = ["relax", "RELAX_CONVERGED", "RELAX_BUDGET", "RELAX_DIVERGED"]
+
+RELAX_CONVERGED = 0
+RELAX_BUDGET = 1
+RELAX_DIVERGED = 2
+
+MASS_SAFETY = 1.0
+"""Factor on the Gershgorin mass bound (dimensionless, >= 1 keeps the scheme stable)."""
+
+
+@nb.njit(cache=True, nogil=True)
+def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
+    x, v, ke_prev, ei, ej, rest, ea, cable, free, loads, ground, tol_rel, max_iter, limit, x0, floor
+):  # pragma: no cover - compiled
+    n = x.shape[0]
+    m = ei.shape[0]
+    r = np.empty((n, 3))
+    s = np.empty((n, 3))
+    res = 0.0
+    tmax = 0.0
+    fmax = floor
+    for a in range(n):
+        for c in range(3):
+            fa = abs(loads[a, c])
+            if fa > fmax:
+                fmax = fa
+    it = 0
+    code = 1
+    while True:
+        # forces and nodal stiffness sums at the current positions
+        for a in range(n):
+            for c in range(3):
+                s[a, c] = 0.0
+                r[a, c] = loads[a, c]
+        tmax = 0.0
+        for k in range(m):
+            i = ei[k]
+            j = ej[k]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            kax = ea[k] / rest[k]
+            t = kax * (length - rest[k])
+            if cable[k] and t < 0.0:
+                t = 0.0  # slack; its axial stiffness stays in the mass, so a node held
+                # only by slack cables moves no faster than when they are taut
+            at = abs(t)
+            if at > tmax:
+                tmax = at
+            if length > 0.0:
+                inv = 1.0 / length  # one division; the rest are products
+                q = t * inv
+                ux = abs(dx) * inv
+                uy = abs(dy) * inv
+                uz = abs(dz) * inv
+            else:
+                q = 0.0
+                ux = uy = uz = 1.0
+            # Gershgorin row sums of |(EA/L0 - T/L) b b^T + (T/L) I|, per axis
+            coef = abs(kax - q) * (ux + uy + uz)
+            aq = abs(q)
+            sx = coef * ux + aq
+            sy = coef * uy + aq
+            sz = coef * uz + aq
+            s[i, 0] += sx
+            s[i, 1] += sy
+            s[i, 2] += sz
+            s[j, 0] += sx
+            s[j, 1] += sy
+            s[j, 2] += sz
+            r[i, 0] += q * dx
+            r[i, 1] += q * dy
+            r[i, 2] += q * dz
+            r[j, 0] -= q * dx
+            r[j, 1] -= q * dy
+            r[j, 2] -= q * dz
+        # residual over free, unsupported directions (ground reactions excluded)
+        res = 0.0
+        smax = 0.0
+        for a in range(n):
+            for c in range(3):
+                if s[a, c] > smax:
+                    smax = s[a, c]
+            for c in range(3):
+                if not free[a, c]:
+                    continue
+                ra = r[a, c]
+                if c == 2 and ground and x[a, 2] <= 0.0 and ra < 0.0:
+                    continue
+                if not np.isfinite(ra):
+                    return it, 2, np.inf, tmax
+                if abs(ra) > res:
+                    res = abs(ra)
+        scale = tmax if tmax > fmax else fmax
+        if res <= tol_rel * scale and ke_prev[0] >= 0.0:
+            code = 0
+            break
+        if it >= max_iter:
+            code = 1
+            break
+        it += 1
+        # integrate: v(t+1/2) = v(t-1/2) + R/m (half step right after a reset)
+        mfloor = 1e-9 * smax if smax > 0.0 else 1.0
+        ke = 0.0
+        momentum = ke_prev[0] < 0.0  # first step with a given initial velocity
+        half = 0.5 if ke_prev[0] == 0.0 else 1.0
+        for a in range(n):
+            for c in range(3):
+                ma = 0.5 * MASS_SAFETY * s[a, c]
+                if ma < mfloor:
+                    ma = mfloor
+                if free[a, c]:
+                    v[a, c] += half * r[a, c] / ma
+                    ke += ma * v[a, c] * v[a, c]
+        if ke < ke_prev[0] and not momentum:
+            # energy peak passed: step back to it (x* = x(t) - v(t-1/2)/2) and stop
+            for a in range(n):
+                for c in range(3):
+                    ma = 0.5 * MASS_SAFETY * s[a, c]
+                    if ma < mfloor:
+                        ma = mfloor
+                    if free[a, c]:
+                        vprev = v[a, c] - r[a, c] / ma
+                        x[a, c] -= 0.5 * vprev
+                        v[a, c] = 0.0
+            ke_prev[0] = 0.0
+        else:
+            ke_prev[0] = ke
+            for a in range(n):
+                for c in range(3):
+                    if free[a, c]:
+                        x[a, c] += v[a, c]
+        if ground:
+            for a in range(n):
+                if free[a, 2] and x[a, 2] < 0.0:
+                    x[a, 2] = 0.0
+                    if v[a, 2] < 0.0:
+                        v[a, 2] = 0.0
+        if it % 64 == 0:
+            for a in range(n):
+                for c in range(3):
+                    xv = x[a, c]
+                    if not np.isfinite(xv) or abs(xv - x0[a, c]) > limit:
+                        return it, 2, res, tmax
+    return it, code, res, tmax
+
+
+class RelaxState:
+    """Positions and velocities carried between chunks of relaxation."""
+
+    def __init__(self, x: FloatNx3, v: FloatNx3 | None = None) -> None:
+        self.x = np.ascontiguousarray(x, dtype=np.float64).copy()
+        self.v = np.zeros_like(self.x) if v is None else np.array(v, dtype=np.float64)
+        self.ke = np.zeros(1)
+        if v is not None:
+            self.ke[0] = -1.0  # keep the given momentum through the first step
+        self.x0 = self.x.copy()
+        self.members: tuple[np.ndarray, ...] | None = None
+
+
+def member_arrays(net: Network) -> tuple[np.ndarray, ...]:
+    """(ends i, ends j, rest length, EA, cable) with the members sorted by their end nodes: the
+    kernel then walks the node arrays nearly in order (1.6x faster steps at 18,000 nodes)."""
+    ei, ej = net.edges[:, 0], net.edges[:, 1]
+    order = np.lexsort((np.maximum(ei, ej), np.minimum(ei, ej)))
+    return tuple(np.ascontiguousarray(a[order]) for a in (ei, ej, net.rest_length, net.ea, net.is_cable))
+
+
+def relax(
+    net: Network, state: RelaxState, *, tol_rel: float, max_iter: int, limit: float
+) -> tuple[int, int, float, float]:
+    """Run at most ``max_iter`` steps; returns (iterations, code, residual_abs, max_abs_force)."""
+    if state.members is None:
+        state.members = member_arrays(net)
+    it, code, res, tmax = _relax_kernel(  # type: ignore[call-arg]
+        state.x,
+        state.v,
+        state.ke,
+        *state.members,
+        net.free,
+        net.loads,
+        net.ground,
+        float(tol_rel),
+        int(max_iter),
+        float(limit),
+        state.x0,
+        net.force_floor(),
+    )
+    return int(it), int(code), float(res), float(tmax)

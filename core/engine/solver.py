@@ -1,0 +1,326 @@
+"""The form-finding front door: one function, one result type on every path.
+
+``solve(network, options=...)`` runs kinetic-damping dynamic relaxation
+(:mod:`core.engine.relax`) to a loose residual, then Newton with the tangent
+stiffness (:mod:`core.engine.newton`) to the requested tolerance, falling back to
+more relaxation when a Newton polish fails (from the polish's state when its
+steps released energy: on large networks most of the way lies along soft modes
+that Newton crosses in a few steps and relaxation in thousands); then the stability verdict
+(:mod:`core.engine.stability`). Every exit returns a :class:`SolveResult` whose
+status says how the solve ended and whose arrays are finite.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, Protocol
+
+import numpy as np
+
+from core.engine.linsolve import Factor
+from core.engine.mechanics import member_state, unconstrained_modes
+from core.engine.network import Network
+from core.engine.newton import newton_polish
+from core.engine.relax import RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax
+from core.engine.stability import load_work_on_modes, stability
+from core.engine.tangent import residual_norms
+from core.types import FloatM, FloatNx3
+
+__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
+
+SOLVER_VERSION = "1.2.0"
+"""Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
+results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
+checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
+a failed polish's state."""
+
+CHUNK_STEPS = 2000
+"""Relaxation steps between checks of the wall clock and Newton attempts."""
+LOAD_WORK_TOL = 1e-8
+"""Relative work rate of the loads on a free rigid motion above which the network is a mechanism."""
+
+
+class Status(StrEnum):
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    DIVERGED = "diverged"
+    MECHANISM = "mechanism"
+    INVALID_INPUT = "invalid_input"
+
+
+MESSAGES = {
+    Status.CONVERGED: "equilibrium found: relative residual {rel:.2e} <= tolerance {tol:.0e}",
+    Status.MAX_ITERATIONS: "did not converge: {why}; relative residual {rel:.2e} > tolerance {tol:.0e}",
+    Status.DIVERGED: "diverged: {why}",
+    Status.MECHANISM: "mechanism: {why}",
+    Status.INVALID_INPUT: "invalid input: {why}",
+}
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """How hard and how long to solve.
+
+    tolerance : target relative residual: largest free-DOF imbalance over the largest member force
+        or load (at least the force of a 1e-6 strain in the softest member, see Network.force_floor).
+    max_iterations : relaxation steps at most (Newton steps are counted apart).
+    max_seconds : wall-clock bound, s.
+    newton : polish with Newton once relaxation reaches ``newton_start``; a polish that has not
+        converged within ``max_newton_iterations`` hands back to relaxation, which tries again
+        from a ten times smaller residual.
+    perturbation : initial displacement added to the nodes (N, 3) or to every node (3,), m;
+        the seed's upward bias is ``(0, 0, dz)`` here or a shaped field.
+    initial_velocity : initial nodal velocity (N, 3) or (3,), m per relaxation step.
+    compute_stability : compute the smallest tangent-stiffness eigenvalue.
+    divergence_factor : a node moving farther than this times the network size has diverged.
+    """
+
+    tolerance: float = 1e-9
+    max_iterations: int = 200_000
+    max_seconds: float = 60.0
+    newton: bool = True
+    newton_start: float = 1e-3
+    max_newton_iterations: int = 15
+    perturbation: Any = None
+    initial_velocity: Any = None
+    compute_stability: bool = True
+    divergence_factor: float = 1e3
+
+    def problems(self, n_nodes: int) -> list[str]:
+        out = []
+        if not (np.isfinite(self.tolerance) and 0.0 < self.tolerance < 1.0):
+            out.append(f"solver.tolerance must be in (0, 1), got {self.tolerance}")
+        if self.max_iterations < 0:
+            out.append(f"solver.max_iterations must be >= 0, got {self.max_iterations}")
+        if not self.max_seconds > 0:
+            out.append(f"solver.max_seconds must be > 0, got {self.max_seconds}")
+        for name in ("perturbation", "initial_velocity"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape not in ((3,), (n_nodes, 3)):
+                out.append(f"solver.{name} must have shape (3,) or ({n_nodes}, 3), got {arr.shape}")
+            elif not np.all(np.isfinite(arr)):
+                out.append(f"solver.{name} must be finite")
+        return out
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """How a solve ended, and the state it ended in (always finite)."""
+
+    status: Status
+    message: str
+    nodes: FloatNx3
+    forces: FloatM
+    lengths: FloatM
+    iterations: int
+    newton_iterations: int
+    residual_abs: float
+    residual_rel: float
+    solve_ms: float
+    stable: bool | None
+    min_stiffness_eigenvalue: float | None
+    solver_version: str = SOLVER_VERSION
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status is Status.CONVERGED
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result JSON of ``knitshell formfind --json``."""
+        return {
+            "status": self.status.value,
+            "message": self.message,
+            "iterations": self.iterations,
+            "newton_iterations": self.newton_iterations,
+            "residual_abs": self.residual_abs,
+            "residual_rel": self.residual_rel,
+            "solve_ms": self.solve_ms,
+            "stable": self.stable,
+            "min_stiffness_eigenvalue": self.min_stiffness_eigenvalue,
+            "solver_version": self.solver_version,
+            "nodes": self.nodes.tolist(),
+            "members": [
+                {"force": float(f), "length": float(L)}
+                for f, L in zip(self.forces, self.lengths, strict=True)
+            ],
+        }
+
+
+def _finite_or(value: float, fallback: float) -> float:
+    return float(value) if np.isfinite(value) else fallback
+
+
+def _result(
+    net: Network,
+    x: FloatNx3,
+    status: Status,
+    why: str,
+    options: SolverOptions,
+    t0: float,
+    iterations: int,
+    newton_iterations: int,
+    rigid_free: bool,
+    factor: Factor | None = None,
+) -> SolveResult:
+    if not np.all(np.isfinite(x)):
+        x = net.nodes.copy()
+    res, rel, _, _ = residual_norms(net, x)
+    _, lengths, forces = member_state(net, x)
+    res = _finite_or(res, float(np.finfo(float).max))
+    rel = _finite_or(rel, float(np.finfo(float).max))
+    if status is Status.CONVERGED and not rel <= options.tolerance:
+        status, why = Status.MAX_ITERATIONS, "the final state does not meet the tolerance"
+    stable: bool | None = None
+    lam: float | None = None
+    if options.compute_stability and status in (Status.CONVERGED, Status.MAX_ITERATIONS):
+        st = stability(net, x, rigid_free, factor)
+        lam = _finite_or(st.min_eigenvalue, 0.0)
+        stable = bool(st.stable) and status is Status.CONVERGED
+        if status is Status.MAX_ITERATIONS and st.singular:
+            status = Status.MECHANISM
+            why = f"the tangent stiffness is singular (smallest eigenvalue {lam:.3e} N/m) and {why}"
+    message = MESSAGES[status].format(rel=rel, tol=options.tolerance, why=why)
+    return SolveResult(
+        status=status,
+        message=message,
+        nodes=np.asarray(x, dtype=np.float64),
+        forces=np.asarray(forces, dtype=np.float64),
+        lengths=np.asarray(lengths, dtype=np.float64),
+        iterations=int(iterations),
+        newton_iterations=int(newton_iterations),
+        residual_abs=res,
+        residual_rel=rel,
+        solve_ms=(time.perf_counter() - t0) * 1e3,
+        stable=stable,
+        min_stiffness_eigenvalue=lam,
+    )
+
+
+def _mode_name(mode: np.ndarray, n: int) -> str:
+    m = mode.reshape(n, 3)
+    trans = m.mean(axis=0)
+    if np.linalg.norm(trans) > 0.5 * np.sqrt(np.mean(np.sum(m * m, axis=1))):
+        axis = "xyz"[int(np.argmax(np.abs(trans)))]
+        return f"translation along {axis}"
+    return "a rigid rotation"
+
+
+class _Finish(Protocol):
+    def __call__(self, x: FloatNx3, status: Status, why: str, it: int = 0, nit: int = 0, modes: bool = False,
+                 factor: Factor | None = None) -> SolveResult: ...
+
+
+def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
+    """Bring ``net`` to static equilibrium. Never raises for a valid :class:`Network`."""
+    opts = options or SolverOptions()
+    t0 = time.perf_counter()
+
+    def finish(x: FloatNx3, status: Status, why: str, it: int = 0, nit: int = 0, modes: bool = False,
+               factor: Factor | None = None) -> SolveResult:
+        return _result(net, x, status, why, opts, t0, it, nit, modes, factor)
+
+    problems = _input_problems(net, opts)
+    if problems:
+        return finish(net.nodes, Status.INVALID_INPUT, problems)
+    modes = unconstrained_modes(net)
+    if modes.shape[1] and load_work_on_modes(net, modes) > LOAD_WORK_TOL:
+        works = np.abs(modes.T @ net.loads.reshape(-1))
+        name = _mode_name(modes[:, int(np.argmax(works))], net.n_nodes)
+        return finish(
+            net.nodes,
+            Status.MECHANISM,
+            f"the supports leave {modes.shape[1]} rigid-body motion(s) free "
+            f"({name}) and the loads push the network along it",
+        )
+    return _relax_and_polish(net, opts, bool(modes.shape[1]), finish, t0)
+
+
+def _input_problems(net: Network, options: SolverOptions) -> str:
+    """What makes the options or the network unsolvable, as one message ("" when nothing)."""
+    problems = options.problems(net.n_nodes)
+    connected = np.zeros(net.n_nodes, dtype=bool)
+    connected[net.edges.reshape(-1)] = True
+    loose = np.flatnonzero(~connected & net.free.any(axis=1))
+    if loose.size:
+        problems.append(f"node {int(loose[0])} is free but joined to no member")
+    return "; ".join(problems)
+
+
+def _start(net: Network, options: SolverOptions) -> RelaxState:
+    """The relaxation's start: the given nodes, perturbed, lifted onto the ground, with a velocity."""
+    x = net.nodes.copy()
+    if options.perturbation is not None:
+        x = x + np.where(net.free, np.broadcast_to(np.asarray(options.perturbation, float), x.shape), 0.0)
+    if net.ground:
+        x[:, 2] = np.where(net.free[:, 2], np.maximum(x[:, 2], 0.0), x[:, 2])
+    v = None
+    if options.initial_velocity is not None:
+        v = np.where(net.free, np.broadcast_to(np.asarray(options.initial_velocity, float), x.shape), 0.0)
+    return RelaxState(x, v)
+
+
+def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, finish: _Finish,
+                      t0: float) -> SolveResult:
+    """Relax in chunks to the Newton start, polish; after a failed polish relax on to a tighter
+    start. Ends converged, diverged, or out of steps or time."""
+    state = _start(net, options)
+    x0 = state.x.copy()
+    limit = options.divergence_factor * net.size()
+    target = max(options.newton_start, options.tolerance) if options.newton else options.tolerance
+    steps = 0
+    newton_steps = 0
+    why = "relaxation step budget used"
+    while True:
+        budget = min(CHUNK_STEPS, options.max_iterations - steps)
+        backup = state.x.copy()
+        it, code, _, _ = relax(net, state, tol_rel=target, max_iter=budget, limit=limit)
+        steps += it
+        if code == RELAX_DIVERGED:
+            bad = not np.all(np.isfinite(state.x))
+            return finish(
+                backup if bad else state.x,
+                Status.DIVERGED,
+                "forces became non-finite" if bad else
+                f"a node moved more than {options.divergence_factor:g} times the network size "
+                f"({limit:.3g} m) after {steps} steps: the loads cannot be resisted",
+                steps,
+                newton_steps,
+            )
+        if code == RELAX_CONVERGED:
+            if target <= options.tolerance:
+                return finish(state.x, Status.CONVERGED, "", steps, newton_steps, rigid_free)
+            out = newton_polish(
+                net,
+                state.x,
+                tol_rel=options.tolerance,
+                max_iter=options.max_newton_iterations,
+                rigid_free=rigid_free,
+                max_damped_steps=None if target <= options.tolerance * 10 else 2,
+            )
+            newton_steps += out.iterations
+            if out.converged and float(np.max(np.abs(out.x - x0))) > limit:
+                return finish(
+                    state.x,
+                    Status.DIVERGED,
+                    f"the only equilibrium near the start lies more than {options.divergence_factor:g} "
+                    f"times the network size ({limit:.3g} m) away: the loads cannot be resisted",
+                    steps,
+                    newton_steps,
+                )
+            if out.converged:
+                return finish(out.x, Status.CONVERGED, "", steps, newton_steps, rigid_free, out.factor)
+            why = f"Newton polish failed ({out.reason}), relaxation alone could not finish"
+            if out.energy_drop > 0.0:
+                state = RelaxState(out.x)  # relax on from where the Newton steps got to
+            target = max(target * 0.1, options.tolerance)
+        if steps >= options.max_iterations:
+            return finish(state.x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)
+        if time.perf_counter() - t0 > options.max_seconds:
+            why = f"time limit of {options.max_seconds:g} s reached after {steps} steps"
+            return finish(state.x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)

@@ -1,0 +1,161 @@
+"""Stability verdict: the smallest eigenvalue of the reduced tangent stiffness.
+
+The tangent stiffness is reduced to the degrees of freedom that move (supports
+and ground contacts held). Rigid-body motions that no support removes are
+deflated (shifted to a large eigenvalue) so a free-standing tensegrity is
+judged on its deformations only. A form is ``stable`` when the smallest
+eigenvalue is positive beyond round-off (Connelly & Whiteley 1996; Schenk,
+Guest & Herder 2007 for prestress stability).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from core.engine.linsolve import Factor, SymmetricSolver, zero_energy_modes
+from core.engine.mechanics import residual, unconstrained_modes
+from core.engine.network import Network
+from core.engine.tangent import Assembler, active_mask
+from core.types import FloatArray, FloatNx3
+
+__all__ = ["Stability", "stability", "load_work_on_modes"]
+
+DENSE_LIMIT = 2500
+"""Largest reduced system (degrees of freedom) solved with a dense eigensolver."""
+ROUNDOFF = 1e-10
+"""Eigenvalues within this fraction of the largest stiffness count as zero."""
+
+
+@dataclass(frozen=True)
+class Stability:
+    min_eigenvalue: float
+    """Smallest eigenvalue of the reduced tangent stiffness, N/m."""
+    scale: float
+    """Largest diagonal entry of the reduced tangent stiffness, N/m."""
+    stable: bool
+
+    @property
+    def singular(self) -> bool:
+        return abs(self.min_eigenvalue) <= ROUNDOFF * self.scale
+
+
+def load_work_on_modes(net: Network, modes: FloatArray) -> float:
+    """Largest work rate of the loads on a unit free rigid motion, relative to the load size."""
+    if modes.shape[1] == 0:
+        return 0.0
+    f = net.loads.reshape(-1)
+    norm = float(np.linalg.norm(f))
+    if norm == 0.0:
+        return 0.0
+    return float(np.max(np.abs(modes.T @ f))) / norm
+
+
+def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Factor | None = None) -> Stability:
+    """Smallest eigenvalue of the tangent stiffness over the moving degrees of freedom.
+
+    ``rigid_free``: the supports leave rigid-body motions free; those the tangent does not
+    resist are deflated. ``factor``: the structure and LDL^T solver of a Newton polish that
+    ended at ``x``, reused when the active dofs are the same (a numeric refactorization instead
+    of a fresh ordering and symbolic analysis).
+    """
+    r, _, _ = residual(net, x)
+    act = active_mask(net, x, r).reshape(-1)
+    n = int(act.sum())
+    index = np.full(act.size, -1, dtype=np.int64)
+    index[act] = np.arange(n)
+    if n == 0:
+        return Stability(np.inf, 0.0, True)
+    if factor is not None and factor.assembler.key == index.tobytes():
+        asm, solver = factor.assembler, factor.solver
+    else:
+        asm, solver = Assembler(net, index), SymmetricSolver()
+    _, _, data = asm.upper(x)
+    scale = float(np.max(np.abs(data[asm.diag_pos]), initial=0.0)) or 1.0
+    free_modes = unconstrained_modes(net, x) if rigid_free else None
+    if free_modes is None:
+        # positive pivots: positive definite (Sylvester's law of inertia), and the smallest
+        # eigenvalue is the one nearest zero, which shift-invert Lanczos finds in a few solves
+        ldl = solver.factor_positive(asm.matrix(data), asm.key)
+        if ldl is not None:
+            lam = _nearest_zero(ldl, asm, data, n)
+            if lam is not None:
+                return Stability(lam, scale, lam > ROUNDOFF * scale)
+    k = asm.full(data)
+    modes = zero_energy_modes(k, None if free_modes is None else free_modes[act])
+    if n <= DENSE_LIMIT:
+        dense = k.toarray()
+        if modes is not None:
+            dense = dense + 2.0 * scale * (modes @ modes.T)
+        lam = float(sla.eigvalsh(dense, subset_by_index=[0, 0])[0])
+    else:
+        lam = _sparse_min_eigenvalue(k, modes, scale, n)
+    return Stability(lam, scale, lam > ROUNDOFF * scale)
+
+
+def _start(n: int) -> FloatArray:
+    """A fixed Lanczos start vector: the same input gives the same digits."""
+    return np.random.default_rng(0).standard_normal(n)
+
+
+EIG_TOL = 1e-8
+"""Relative accuracy of the smallest eigenvalue from shift-invert Lanczos."""
+
+
+def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float | None:
+    """Eigenvalue nearest zero of the matrix ``ldl`` factors (shift-invert Lanczos, 8 vectors)."""
+    if n <= 16:  # Lanczos needs more room than this
+        return float(sla.eigvalsh(asm.full(data).toarray(), subset_by_index=[0, 0])[0])
+    upper = asm.matrix(data)
+    diag = data[asm.diag_pos]
+    a = spla.LinearOperator((n, n), matvec=lambda v: upper @ v + upper.T @ v - diag * v, dtype=np.float64)
+    op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
+    try:
+        vals = spla.eigsh(a, k=1, sigma=0.0, which="LM", OPinv=op, tol=EIG_TOL, ncv=8,
+                          maxiter=10 * n, v0=_start(n))[0]
+    except spla.ArpackNoConvergence:
+        return None
+    return float(vals[0])
+
+
+def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: float, n: int) -> float:
+    if modes is not None:
+        shift = 2.0 * scale
+
+        def matvec(v: FloatArray) -> FloatArray:
+            return k @ v + shift * (modes @ (modes.T @ v))
+
+        op = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
+        return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
+    # shift-invert at a small negative shift finds the eigenvalue nearest zero;
+    # a positive-definite check (symmetric LU pivots) tells whether that is the smallest
+    sigma = -1e-9 * scale
+    try:
+        near = float(np.min(spla.eigsh(k, k=1, sigma=sigma, which="LM", tol=1e-10, v0=_start(n))[0]))
+    except (RuntimeError, spla.ArpackNoConvergence):
+        near = np.nan
+    if np.isfinite(near) and near > 0.0 and _positive_pivots(k):
+        return near
+    try:
+        return float(spla.eigsh(k, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
+    except spla.ArpackNoConvergence as exc:
+        vals = exc.eigenvalues
+        return float(np.min(vals)) if len(vals) else (near if np.isfinite(near) else -0.0)
+
+
+def _positive_pivots(k: sp.csc_matrix) -> bool:
+    """True when an LDL^T-like factorization with diagonal pivots has all pivots positive."""
+    try:
+        lu = spla.splu(
+            k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+        )
+    except RuntimeError:
+        return False
+    if not (np.all(lu.perm_r == lu.perm_c)):
+        return False
+    return bool(np.all(lu.U.diagonal() > 0.0))

@@ -1,0 +1,253 @@
+"""The active set and the tangent stiffness: which degrees of freedom move, and the compiled
+assembly of the residual, the potential energy and the tangent over them.
+
+Slack cables drop out of the tangent (zero stiffness and force while shorter than their rest
+length); free nodes on the ground plane with a downward residual are held at z = 0. The
+sparsity structure is worked out once per active set (:class:`Assembler`); each evaluation
+only fills the numbers, as the upper triangle in CSC form for the LDL^T solver.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import scipy.sparse as sp
+
+from core.engine.mechanics import residual
+from core.engine.network import Network
+from core.types import BoolNx3, FloatArray, FloatNx3
+
+__all__ = ["GROUND_GAP", "Assembler", "active_mask", "energy_state", "residual_norms"]
+
+GROUND_GAP = 1e-12
+"""Height (in units of the network size) below which a node counts as touching the ground."""
+
+
+def active_mask(net: Network, x: FloatNx3, r: FloatNx3) -> BoolNx3:
+    """Degrees of freedom that move: free, and not a node pressed onto the ground."""
+    act = net.free.copy()
+    if net.ground:
+        gap = GROUND_GAP * net.size()
+        pressed = (x[:, 2] <= gap) & (r[:, 2] <= 0.0)
+        act[:, 2] &= ~pressed
+    return act
+
+
+def residual_norms(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, FloatArray]:
+    """(absolute N, relative, residual array, member forces) at ``x``."""
+    r, _, force = residual(net, x)
+    act = active_mask(net, x, r)
+    res = float(np.max(np.abs(r[act]), initial=0.0))
+    scale = max(
+        float(np.max(np.abs(force), initial=0.0)),
+        float(np.max(np.abs(net.loads), initial=0.0)),
+        net.force_floor(),
+    )
+    rel = res / scale
+    return res, rel, r, force
+
+
+@nb.njit(cache=True, nogil=True)
+def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - compiled
+    """Upper-triangle CSC structure of the tangent over the active dofs, and for every member
+    the data position of each of its 4 x 3 x 3 block entries (-1: lower triangle or held dof).
+
+    Column ``c`` (node a, axis p) holds the active dofs <= c of node a and of its neighbours,
+    sorted, so the diagonal closes each column."""
+    n = dof.shape[0] // 3
+    m = ei.shape[0]
+    deg = np.zeros(n + 1, np.int64)
+    for k in range(m):
+        deg[ei[k] + 1] += 1
+        deg[ej[k] + 1] += 1
+    for a in range(n):
+        deg[a + 1] += deg[a]
+    adj = np.empty(2 * m, np.int64)
+    fill = deg[:-1].copy()
+    for k in range(m):
+        adj[fill[ei[k]]] = ej[k]
+        fill[ei[k]] += 1
+        adj[fill[ej[k]]] = ei[k]
+        fill[ej[k]] += 1
+    ndof = 0
+    for q in range(dof.shape[0]):
+        if dof[q] >= 0:
+            ndof += 1
+    indptr = np.zeros(ndof + 1, np.int64)
+    cap = 0
+    for a in range(n):
+        cap += 3 * 3 * (deg[a + 1] - deg[a] + 1)
+    indices = np.empty(cap, np.int64)
+    mark = np.full(ndof, -1, np.int64)
+    nnz = 0
+    for a in range(n):
+        for p in range(3):
+            c = dof[3 * a + p]
+            if c < 0:
+                continue
+            start = nnz
+            for t in range(deg[a], deg[a + 1] + 1):
+                b = a if t == deg[a + 1] else adj[t]
+                for q in range(3):
+                    d = dof[3 * b + q]
+                    if d >= 0 and d <= c and mark[d] != c:
+                        mark[d] = c
+                        indices[nnz] = d
+                        nnz += 1
+            indices[start:nnz] = np.sort(indices[start:nnz])
+            indptr[c + 1] = nnz
+    indices = indices[:nnz]
+    pos = np.full((m, 4, 3, 3), -1, np.int64)
+    for k in range(m):
+        i = ei[k]
+        j = ej[k]
+        for p in range(3):
+            for q in range(3):
+                for e in range(4):
+                    row = dof[3 * (i if e == 0 or e == 2 else j) + p]
+                    col = dof[3 * (i if e == 0 or e == 3 else j) + q]
+                    if row < 0 or col < 0 or row > col:
+                        continue
+                    lo = indptr[col]
+                    hi = indptr[col + 1]
+                    while lo < hi:  # binary search of row in the sorted column
+                        mid = (lo + hi) // 2
+                        if indices[mid] < row:
+                            lo = mid + 1
+                        else:
+                            hi = mid
+                    pos[k, e, p, q] = lo
+    return indptr, indices, pos
+
+
+@nb.njit(cache=True, nogil=True)
+def _fill_kernel(x, ei, ej, rest, ea, cable, loads, pos, nnz):  # noqa: C901  # pragma: no cover - compiled
+    """Residual, potential energy and the upper-triangle CSC data of the tangent at ``x``.
+
+    Member block ``(EA/L0 - T/L) b b^T + (T/L) I`` enters as +blk at (i, i) and (j, j) and -blk
+    at (i, j) and (j, i); a slack cable contributes nothing (its entries stay explicit zeros).
+    """
+    n = x.shape[0]
+    r = loads.copy()
+    data = np.zeros(nnz)
+    energy = 0.0
+    for a in range(n):
+        for c in range(3):
+            energy -= loads[a, c] * x[a, c]
+    b = np.empty(3)
+    for k in range(ei.shape[0]):
+        i = ei[k]
+        j = ej[k]
+        d0 = x[j, 0] - x[i, 0]
+        d1 = x[j, 1] - x[i, 1]
+        d2 = x[j, 2] - x[i, 2]
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        kax = ea[k] / rest[k]
+        ext = length - rest[k]
+        if cable[k] and ext < 0.0:
+            continue  # slack: zero force and stiffness
+        t = kax * ext
+        energy += 0.5 * kax * ext * ext
+        if length <= 0.0:
+            continue
+        b[0] = d0 / length
+        b[1] = d1 / length
+        b[2] = d2 / length
+        g = t / length
+        for p in range(3):
+            r[i, p] += t * b[p]
+            r[j, p] -= t * b[p]
+            for q in range(3):
+                v = (kax - g) * b[p] * b[q]
+                if p == q:
+                    v += g
+                e0 = pos[k, 0, p, q]
+                if e0 >= 0:
+                    data[e0] += v
+                e1 = pos[k, 1, p, q]
+                if e1 >= 0:
+                    data[e1] += v
+                e2 = pos[k, 2, p, q]
+                if e2 >= 0:
+                    data[e2] -= v
+                e3 = pos[k, 3, p, q]
+                if e3 >= 0:
+                    data[e3] -= v
+    return r, energy, data
+
+
+@nb.njit(cache=True, nogil=True)
+def _state_kernel(x, ei, ej, rest, ea, cable, loads):  # pragma: no cover - compiled
+    """Residual, potential energy and largest |member force| at ``x``."""
+    r = loads.copy()
+    energy = 0.0
+    tmax = 0.0
+    for a in range(x.shape[0]):
+        for c in range(3):
+            energy -= loads[a, c] * x[a, c]
+    for k in range(ei.shape[0]):
+        i = ei[k]
+        j = ej[k]
+        d0 = x[j, 0] - x[i, 0]
+        d1 = x[j, 1] - x[i, 1]
+        d2 = x[j, 2] - x[i, 2]
+        length = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        ext = length - rest[k]
+        if cable[k] and ext < 0.0:
+            continue
+        kax = ea[k] / rest[k]
+        t = kax * ext
+        energy += 0.5 * kax * ext * ext
+        if abs(t) > tmax:
+            tmax = abs(t)
+        if length > 0.0:
+            q = t / length
+            r[i, 0] += q * d0
+            r[i, 1] += q * d1
+            r[i, 2] += q * d2
+            r[j, 0] -= q * d0
+            r[j, 1] -= q * d1
+            r[j, 2] -= q * d2
+    return r, energy, tmax
+
+
+class Assembler:
+    """Tangent stiffness over one set of active dofs: the sparsity structure is worked out once,
+    each call only fills the numbers (upper triangle, CSC, for the LDL^T solver)."""
+
+    def __init__(self, net: Network, dof: np.ndarray) -> None:
+        self.net = net
+        self.dof = dof
+        self.key = dof.tobytes()
+        self._ei = np.ascontiguousarray(net.edges[:, 0])
+        self._ej = np.ascontiguousarray(net.edges[:, 1])
+        indptr, indices, self._pos = _pattern_kernel(self._ei, self._ej, dof)
+        self.n = len(indptr) - 1
+        self._indptr = indptr.astype(np.int32)
+        self._indices = indices.astype(np.int32)
+        self._nnz = len(indices)
+        self.diag_pos = self._indptr[1:] - 1  # the diagonal closes each column of an upper CSC
+
+    def upper(self, x: FloatNx3) -> tuple[FloatNx3, float, FloatArray]:
+        """Residual, energy and the upper-triangle CSC data at ``x``."""
+        net = self.net
+        r, energy, data = _fill_kernel(x, self._ei, self._ej, net.rest_length, net.ea, net.is_cable,
+                                       net.loads, self._pos, self._nnz)
+        return r, float(energy), data
+
+    def matrix(self, data: FloatArray) -> sp.csc_matrix:
+        return sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+
+    def full(self, data: FloatArray) -> sp.csc_matrix:
+        u = self.matrix(data)
+        return (u + u.T - sp.diags(data[self.diag_pos])).tocsc()
+
+
+def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, float]:
+    """(absolute residual N, relative residual, residual array, energy J) at ``x``, compiled."""
+    r, energy, tmax = _state_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable,
+                                    net.loads)
+    act = active_mask(net, x, r)
+    res = float(np.max(np.abs(r[act]), initial=0.0))
+    scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())
+    return res, res / scale, r, float(energy)

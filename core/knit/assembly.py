@@ -1,0 +1,112 @@
+"""Stage 9: the assembly package (paper Sec. 4.1-4.2): cut list, footings, insertion order, plan.
+
+- ``struts.csv``: the cut list: one row per strut length (id, kind, length, count), each strut
+  longer than ``transport_length`` cut into two equal segments joined by an inner sleeve (the
+  pavilion's 14 mm carbon tubes were all cut in two), two end caps a strut;
+- ``footings.csv``: where each foot stands (form-found positions, m) and its strut;
+- ``insertion-order.csv``: the crew's order: the membrane lies flat, units are inserted innermost
+  first (row by row from the hub out), in each ring the course-wise struts before the wale-wise
+  ones (the wale-wise curvature is larger), petal by petal;
+- ``assembly.png``: the flat plan numbered in insertion order.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.shell.pattern import COURSE, StrutPattern
+from core.types import FloatArray
+
+__all__ = ["AssemblyOptions", "assembly_png", "footings_csv", "insertion_order", "insertion_order_csv", "struts_csv"]
+
+
+@dataclass(frozen=True)
+class AssemblyOptions:
+    transport_length: float = 0.8
+    """Longest piece that travels whole, m (0.8 m splits every pavilion strut, as the paper did)."""
+    sleeve_length: float = 0.1
+    """Inner sleeve joining two segments, m (not published)."""
+    end_caps: int = 2
+
+
+def _csv(rows: list[list[object]]) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue()
+
+
+def struts_csv(pattern: StrutPattern, options: AssemblyOptions = AssemblyOptions()) -> str:
+    rows: list[list[object]] = [["id", "kind", "length_m", "count", "segments", "segment_length_m",
+                                 "sleeves", "sleeve_length_m", "end_caps", "struts"]]
+    keys = sorted({(int(k), round(float(length), 4)) for k, length in zip(pattern.kind, pattern.physical_length,
+                                                                         strict=True)})
+    for n, (kind, length) in enumerate(keys):
+        members = [s for s in range(pattern.n_struts)
+                   if pattern.kind[s] == kind and round(float(pattern.physical_length[s]), 4) == length]
+        split = length > options.transport_length
+        rows.append([chr(ord("A") + n) if n < 26 else f"L{n}", "course" if kind == COURSE else "wale",
+                     f"{length:.4f}", len(members), 2 if split else 1, f"{length / (2 if split else 1):.4f}",
+                     len(members) if split else 0, f"{options.sleeve_length:.3f}" if split else "",
+                     options.end_caps * len(members), " ".join(str(s) for s in members)])
+    return _csv(rows)
+
+
+def footings_csv(pattern: StrutPattern, nodes: FloatArray) -> str:
+    rows: list[list[object]] = [["foot", "strut_end", "strut", "petal", "x_m", "y_m", "z_m", "azimuth_deg"]]
+    for k, e in enumerate(pattern.feet):
+        x, y, z = nodes[e]
+        rows.append([k + 1, int(e), int(e // 2), int(pattern.end_petal[e]) + 1, f"{x:.4f}", f"{y:.4f}",
+                     f"{z:.4f}", f"{np.degrees(np.arctan2(y, x)) % 360:.2f}"])
+    return _csv(rows)
+
+
+def insertion_order(pattern: StrutPattern) -> list[int]:
+    """Strut indices in the order the crew inserts them."""
+    return sorted(range(pattern.n_struts), key=lambda s: (int(pattern.row[s]), int(pattern.kind[s] != COURSE),
+                                                          int(pattern.petal[s]), int(pattern.column[s])))
+
+
+def insertion_order_csv(pattern: StrutPattern) -> str:
+    rows: list[list[object]] = [["step", "strut", "kind", "petal", "row", "column", "length_m", "pockets"]]
+    for step, s in enumerate(insertion_order(pattern), start=1):
+        rows.append([step, s, "course" if pattern.kind[s] == COURSE else "wale", int(pattern.petal[s]) + 1,
+                     int(pattern.row[s]) + 1, int(pattern.column[s]) + 1, f"{pattern.physical_length[s]:.4f}",
+                     f"{2 * s} {2 * s + 1}"])
+    return _csv(rows)
+
+
+def assembly_png(pattern: StrutPattern, title: str = "") -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    order = insertion_order(pattern)
+    step = {s: k + 1 for k, s in enumerate(order)}
+    fig, ax = plt.subplots(figsize=(10, 10))
+    for o in pattern.outlines:
+        ax.fill(*np.r_[o, o[:1]].T, color="#f3e9d2", ec="0.4")
+    cmap = matplotlib.colormaps["plasma"]
+    for s in range(pattern.n_struts):
+        a, b = pattern.ends[2 * s], pattern.ends[2 * s + 1]
+        colour = cmap(0.85 * step[s] / len(order))
+        ax.plot(*np.c_[a, b], color=colour, lw=2.5 if pattern.kind[s] == COURSE else 1.8,
+                ls="-" if pattern.kind[s] == COURSE else "--")
+        mid = a + (0.3 if pattern.kind[s] == COURSE else 0.7) * (b - a)  # crossing struts share a midpoint
+        ax.text(mid[0], mid[1], str(step[s]), fontsize=7, ha="center", va="center",
+                bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": colour, "lw": 0.8})
+    feet = pattern.ends[pattern.feet]
+    ax.scatter(feet[:, 0], feet[:, 1], marker="^", s=60, color="red", zorder=4, label="footing ends")
+    ax.set_aspect("equal")
+    ax.set_xlabel("m")
+    ax.legend(loc="upper right")
+    ax.set_title(title or "insertion order: innermost first, course-wise (solid) before wale-wise (dashed)")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()

@@ -1,0 +1,227 @@
+"""Stage 1 input: the design, one validated, documented, versioned parameter model.
+
+Flat on purpose: sweeps and campaigns address parameters by name (``wale_stretch``); only the
+machine profile is a nested object. Every length is in metres, every stiffness in newtons
+(axial stiffness EA: force per unit strain). ``DESIGN_VERSION`` changes whenever a field's
+meaning changes.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from core.shell.pattern import outline_violations
+
+__all__ = ["DESIGN_VERSION", "Design", "MachineProfile"]
+
+DESIGN_VERSION = "1"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MachineProfile(_Strict):
+    """The knitting machine and its yarns (defaults: Shima Seiki MACH2XS 80-inch, 15 gauge; paper
+    Sec. 2.2, 3; shared/reference/knitout-notes.md).
+
+    The paper publishes the machine, the gauge, the 1.25 m usable petal width, the carrier limit
+    of 2 pockets a course, the yarns and the ~30 h for 6 sections. Every other default is a
+    reasoned estimate named as such in its description; all are parameters.
+    """
+
+    # needle bed -------------------------------------------------------------------------------
+    gauge: int = Field(default=15, ge=3, le=18, description="needles per inch (MACH2XS: 15)")
+    needle_count: int = Field(
+        default=1200, ge=20, le=5000,
+        description="needles per bed (an 80-inch MACH2XS at 15 needles per inch)")
+    bed_width: float = Field(
+        default=1.25, gt=0.01, le=5.0,
+        description="usable petal width after the elastic yarn's shrinkage, m (paper Sec. 2.2)")
+    edge_needles: int = Field(
+        default=8, ge=0, le=200,
+        description="needles kept free at each end of the bed (selvedge, carrier turnaround); not published")
+    carriers: int = Field(default=10, ge=2, le=16, description="yarn carriers on the machine (MACH2XS: 10)")
+    pockets_per_course: int = Field(
+        default=2, ge=1, le=10,
+        description="carriers threaded with the pocket yarn: each pocket a course crosses needs its "
+                    "own, so this many pockets may share a course (paper Sec. 2.2: 2)")
+    courses_per_section: int = Field(
+        default=3000, ge=100, le=100_000,
+        description="data input limit: courses one knitting program may hold (not published; chosen "
+                    "so a pavilion petal with its hub triangle needs two sections, as the paper reports)")
+    # pockets ----------------------------------------------------------------------------------
+    pocket_length: float = Field(default=0.04, gt=0.0, le=0.5, description="pocket size along its strut, m")
+    pocket_width: float = Field(default=0.025, gt=0.0, le=0.5, description="pocket size across its strut, m")
+    pocket_clearance: float = Field(
+        default=0.005, ge=0.0, le=0.2, description="least fabric between two pockets, m (not published)")
+    reinforcement_margin: float = Field(
+        default=0.01, ge=0.0, le=0.2,
+        description="single-jersey reinforcement around each pocket, each side, m (not published)")
+    # stitch dimensions after relaxation (one pixel of the stitch map is one body stitch) ------
+    course_height: float = Field(
+        default=0.00075, gt=0.0, le=0.05,
+        description="body (piquet lacoste, 550D spandex-polyester) fabric length of one course after "
+                    "relaxation, m (not published; about 13 courses per cm at 15 gauge)")
+    wale_width: float = Field(
+        default=0.0011, gt=0.0, le=0.05,
+        description="body fabric width of one wale after relaxation, m (not published: the 1.693 mm "
+                    "needle pitch shrunk by about 0.65, so the 1.25 m petal takes 1136 needles)")
+    pocket_course_height: float = Field(
+        default=0.0009, gt=0.0, le=0.05,
+        description="pocket yarn (540D UHMWPE-spandex, single jersey) course length, m (not published; "
+                    "the stiffer yarn shrinks less)")
+    pocket_wale_width: float = Field(
+        default=0.0013, gt=0.0, le=0.05, description="pocket yarn wale width, m (not published)")
+    # yarns ------------------------------------------------------------------------------------
+    body_denier: float = Field(default=550.0, gt=0.0, le=10_000.0, description="body yarn, g per 9000 m")
+    pocket_denier: float = Field(default=540.0, gt=0.0, le=10_000.0, description="pocket yarn, g per 9000 m")
+    waste_denier: float = Field(default=300.0, gt=0.0, le=10_000.0,
+                                description="water-soluble waste yarn, g per 9000 m (not published)")
+    loop_length: float = Field(
+        default=0.0045, gt=0.0, le=0.1,
+        description="yarn consumed per stitch, m (not published; about 2.7 needle pitches at 15 gauge)")
+    # shaping ----------------------------------------------------------------------------------
+    outside: Literal["shaping", "waste_yarn"] = Field(
+        default="waste_yarn",
+        description="outside the outline: 'shaping' adds and removes stitches course by course; "
+                    "'waste_yarn' knits the section's full rectangle, the outside in water-soluble "
+                    "waste yarn (one carrier each side) that is dissolved after knitting (paper Sec. 3.1)")
+    seam_allowance: float = Field(default=0.01, ge=0.0, le=0.2,
+                                  description="overlap added to each side of a section cut, m")
+    # time -------------------------------------------------------------------------------------
+    carriage_speed: float = Field(
+        default=1.2, gt=0.0, le=5.0,
+        description="carriage speed, m/s (not published; MACH2XS tops at about 1.4 m/s)")
+    turnaround: float = Field(default=0.3, ge=0.0, le=60.0,
+                              description="seconds per carriage turnaround (not published)")
+    time_calibration: float = Field(
+        default=0.701, gt=0.0, le=100.0,
+        description="factor on the pass-time model (passes x (pass width / carriage_speed + turnaround)): "
+                    "the pavilion's 6 generated programs make 80,103 passes, 42.8 h uncalibrated; 0.701 "
+                    "puts them at the paper's ~30 h (Sec. 4.2), the one published machine time")
+
+    @property
+    def needle_pitch(self) -> float:
+        """m between neighbouring needles."""
+        return 0.0254 / self.gauge
+
+    @property
+    def shrinkage(self) -> float:
+        """Relaxed body wale width over the needle pitch."""
+        return self.wale_width / self.needle_pitch
+
+    @property
+    def usable_needles(self) -> int:
+        return int(math.floor(self.bed_width / self.wale_width + 1e-9))
+
+    @property
+    def waste_carriers(self) -> int:
+        return 2 if self.outside == "waste_yarn" else 0
+
+    @model_validator(mode="after")
+    def _fits(self) -> MachineProfile:
+        if self.usable_needles > self.needle_count - 2 * self.edge_needles:
+            raise ValueError(
+                f"bed_width: {self.bed_width:.3g} m at wale_width {self.wale_width * 1e3:.3g} mm takes "
+                f"{self.usable_needles} needles, more than needle_count - 2 edge_needles = "
+                f"{self.needle_count - 2 * self.edge_needles}")
+        need = 1 + self.waste_carriers + self.pockets_per_course
+        if need > self.carriers:
+            raise ValueError(
+                f"carriers: {self.carriers} carriers cannot hold the body yarn, {self.waste_carriers} waste "
+                f"carriers and pockets_per_course {self.pockets_per_course} pocket carriers ({need})")
+        return self
+
+
+class Design(_Strict):
+    """A knit tensegrity shell design: pattern, struts, supports, materials, machine."""
+
+    design_version: Literal["1"] = "1"
+    # layout -------------------------------------------------------------------------------
+    n_petals: int = Field(default=3, ge=2, le=8, description="petals arrayed radially")
+    rows: int = Field(default=5, ge=1, le=30, description="strut units along a petal (wale-wise)")
+    columns: int = Field(default=3, ge=1, le=12, description="strut units across a petal (course-wise)")
+    stagger: float = Field(default=0.5, ge=0.0, le=1.0,
+                           description="offset of every other row across the petal, in column spacings")
+    column_offset: float = Field(
+        default=0.36, ge=0.0, le=1.0,
+        description="shift of each column along the petal, in row spacings (keeps pockets of "
+                    "neighbouring columns off the same courses)")
+    row_spacing: float = Field(default=0.62, gt=0.01, le=5.0, description="unit spacing along the petal, flat, m")
+    column_spacing: float = Field(default=0.36, gt=0.01, le=5.0, description="unit spacing across the petal, flat, m")
+    cross_angle: float = Field(default=0.0, ge=-45.0, le=45.0, description="rotation of each cross, degrees")
+    hub_radius: float = Field(default=0.65, ge=0.0, le=5.0, description="flat radius where petals start, m")
+    petal_length: float = Field(default=3.3, gt=0.05, le=30.0, description="flat petal length from the hub, m")
+    petal_base_width: float = Field(default=1.1, gt=0.01, le=10.0, description="flat width at the hub end, m")
+    petal_tip_width: float = Field(default=1.2, gt=0.01, le=10.0, description="flat width at the foot end, m")
+    # struts -------------------------------------------------------------------------------
+    course_strut_length: float = Field(default=0.89, gt=0.005, le=10.0, description="physical length, m")
+    wale_strut_lengths: tuple[float, ...] = Field(
+        default=(1.51, 1.71), min_length=1, max_length=12,
+        description="physical lengths, m, cycled over the columns",
+    )
+    course_stretch: float = Field(default=1.9, ge=1.0, le=3.0,
+                                  description="strut length over its drawn pocket-to-pocket distance")
+    wale_stretch: float = Field(default=2.0, ge=1.0, le=3.0,
+                                description="strut length over its drawn pocket-to-pocket distance")
+    # supports -----------------------------------------------------------------------------
+    feet: Literal["outer_row"] = Field(default="outer_row",
+                                       description="which strut ends stand on the ground")
+    footprint_radius: float | None = Field(
+        default=None, gt=0.0, le=50.0,
+        description="radius the feet stand on, m; when set it replaces footprint_contraction")
+    footprint_contraction: float = Field(
+        default=0.55, gt=0.05, le=1.0, description="foot radius on the ground over its flat radius")
+    upward_bias: float = Field(
+        default=0.3, ge=0.0, le=10.0,
+        description="initial lift of the flat membrane at the centre, m (the seed's upward momentum: "
+                    "a dome-shaped displacement that lets the shell rise rather than fold down)")
+    min_apex_height: float = Field(default=0.5, ge=0.0, le=50.0,
+                                   description="apex height below which the shell did not rise, m")
+    # membrane and materials ---------------------------------------------------------------
+    cable_ea: float = Field(default=4.0e3, gt=0.0, le=1e9, description="membrane cable stiffness, wale-wise, N")
+    anisotropy: float = Field(default=2.0, ge=1.0, le=20.0,
+                              description="wale-wise over course-wise membrane stiffness")
+    strut_ea: float = Field(default=2.0e6, gt=0.0, le=1e12, description="strut axial stiffness, N")
+    self_weight: bool = False
+    strut_mass_per_length: float = Field(default=0.12, ge=0.0, le=100.0, description="kg/m")
+    membrane_mass_per_area: float = Field(default=0.35, ge=0.0, le=100.0, description="kg/m^2")
+    # machine ------------------------------------------------------------------------------
+    machine: MachineProfile = Field(default_factory=lambda: MachineProfile())
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Design:
+        for k, length in enumerate(self.wale_strut_lengths):
+            if not (0.005 < length <= 10.0 and math.isfinite(length)):
+                raise ValueError(f"wale_strut_lengths[{k}] must be in (0.005, 10] m, got {length}")
+        drawn_wale = max(self.wale_strut_lengths) / self.wale_stretch
+        if drawn_wale >= self.petal_length:
+            raise ValueError(
+                f"wale_strut_lengths: the longest drawn wale strut ({drawn_wale:.3g} m = length / "
+                f"wale_stretch) must be shorter than petal_length ({self.petal_length:.3g} m)")
+        drawn_course = self.course_strut_length / self.course_stretch
+        if drawn_course >= max(self.petal_base_width, self.petal_tip_width):
+            raise ValueError(
+                f"course_strut_length: the drawn course strut ({drawn_course:.3g} m) must be narrower "
+                f"than the petal ({max(self.petal_base_width, self.petal_tip_width):.3g} m)")
+        need = (self.rows - 1) * self.row_spacing + drawn_wale
+        if need > self.petal_length + 1e-9:
+            raise ValueError(
+                f"rows: {self.rows} rows at row_spacing {self.row_spacing:.3g} m with drawn wale struts "
+                f"of {drawn_wale:.3g} m need {need:.3g} m, more than petal_length {self.petal_length:.3g} m")
+        sector = 2 * math.pi / self.n_petals
+        if self.hub_radius > 0 and self.petal_base_width > 2 * self.hub_radius * math.sin(sector / 2) + 1e-9:
+            raise ValueError(
+                f"petal_base_width: {self.petal_base_width:.3g} m overlaps the neighbouring petals at "
+                f"hub_radius {self.hub_radius:.3g} m (at most {2 * self.hub_radius * math.sin(sector / 2):.3g} m)")
+        bad = outline_violations(self)  # the layout itself decides
+        if bad:
+            raise ValueError(
+                "column_spacing, stagger, cross_angle or the petal widths: " + "; ".join(bad)
+                + f" (petal_base_width {self.petal_base_width:.3g} m, petal_tip_width "
+                f"{self.petal_tip_width:.3g} m)")
+        return self

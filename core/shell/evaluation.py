@@ -1,0 +1,109 @@
+"""The pipeline front: a design in, a scored shell out, computing only what is asked for.
+
+``compute`` names the last stage needed:
+
+- ``pattern``: the flat strut layout only (no cable net, no solve);
+- ``fabrication``: the layout and the knitting checks (no cable net, no solve);
+- ``form``: everything: cable net, form-finding, form metrics and the feasibility verdict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from core.engine.solver import SolveResult, SolverOptions, Status, solve
+from core.shell.cable_net import CableNet, cable_net
+from core.shell.design import Design
+from core.shell.fabrication import Fabrication, fabrication
+from core.shell.metrics import form_metrics
+from core.shell.pattern import StrutPattern, strut_pattern
+from core.shell.shell import ShellModel, shell_network
+
+__all__ = ["Compute", "Evaluation", "evaluate", "DEFAULT_SOLVER"]
+
+DEFAULT_SOLVER = SolverOptions(tolerance=1e-9, max_seconds=30.0)
+
+
+class Compute(StrEnum):
+    PATTERN = "pattern"
+    FABRICATION = "fabrication"
+    FORM = "form"
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    design: Design
+    compute: Compute
+    pattern: StrutPattern
+    fabrication: Fabrication | None = None
+    cable_net: CableNet | None = None
+    model: ShellModel | None = None
+    result: SolveResult | None = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    reasons: list[str] = field(default_factory=list)
+
+    @property
+    def feasible(self) -> bool | None:
+        return self.metrics.get("feasible")
+
+    def form_json(self) -> dict[str, Any]:
+        """Nodes, struts, cables and forces of the form-found shell."""
+        if self.result is None or self.model is None:
+            return {}
+        x = self.result.nodes
+        net = self.model.network
+        s = self.model.n_struts
+        members = [
+            {"i": int(i), "j": int(j), "force": float(f), "rest_length": float(r)}
+            for (i, j), f, r in zip(net.edges, self.result.forces, net.rest_length, strict=True)
+        ]
+        return {"nodes": x.tolist(), "struts": members[:s], "cables": members[s:],
+                "feet": self.pattern.feet.tolist(), "status": self.result.status.value}
+
+
+def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
+             solver: SolverOptions = DEFAULT_SOLVER) -> Evaluation:
+    compute = Compute(compute)
+    pattern = strut_pattern(design)
+    metrics: dict[str, Any] = {"n_struts": pattern.n_struts, "n_feet": int(pattern.feet.size)}
+    if compute is Compute.PATTERN:
+        return Evaluation(design, compute, pattern, metrics=metrics)
+    fab = fabrication(pattern, design)
+    metrics.update(fab.metrics())
+    if compute is Compute.FABRICATION:
+        return Evaluation(design, compute, pattern, fabrication=fab, metrics=metrics,
+                          reasons=list(fab.reasons))
+    net = cable_net(pattern, design)
+    model = shell_network(pattern, net, design)
+    opts = SolverOptions(**{**solver.__dict__, "perturbation": model.perturbation})
+    result = solve(model.network, options=opts)
+    metrics.update(form_metrics(pattern, net, result, model.n_struts, design.hub_radius))
+    metrics.update({
+        "converged": result.converged, "status": result.status.value, "residual_rel": result.residual_rel,
+        "solve_ms": result.solve_ms, "stable": result.stable,
+        "min_stiffness_eigenvalue": result.min_stiffness_eigenvalue,
+    })
+    reasons = []
+    if result.status is not Status.CONVERGED:
+        reasons.append(f"form-finding: {result.message}")
+    if metrics["apex_height"] < design.min_apex_height:
+        reasons.append(f"did not rise: apex_height {metrics['apex_height']:.3f} m < min_apex_height "
+                       f"{design.min_apex_height:.3f} m")
+    if not metrics["above_ground"]:
+        reasons.append("below ground: a free node is under z = 0")
+    if result.converged and result.stable is None:
+        reasons.append("stability not checked: the solver options turned it off")
+    elif result.converged and not result.stable:
+        reasons.append(f"unstable: smallest tangent stiffness eigenvalue "
+                       f"{result.min_stiffness_eigenvalue:.3g} N/m is not positive")
+    reasons += fab.reasons
+    metrics["feasible"] = not reasons
+    for key, value in metrics.items():
+        if isinstance(value, float) and not np.isfinite(value):
+            metrics[key] = None
+    return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model,
+                      result=result, metrics=metrics, reasons=reasons)

@@ -1,0 +1,70 @@
+"""Named complete designs. Every value the paper does not publish is chosen here with its reason.
+
+``pavilion-2019`` rebuilds the IASS Form&Force Expo 2019 pavilion (paper Sec. 4.2,
+shared/reference/pavilion-2019.md): 3 petals x 15 units (5 rows x 3 columns), 90 struts of
+0.89 m (course-wise) and 1.51 / 1.71 m (wale-wise), 9 feet (the outer wale strut ends, 3 a
+petal), petal width within the 1.25 m bed. The strut layout, outline, stiffnesses and foot
+positions are not published: they were calibrated (a seeded random search over the layout and
+material parameters, scored on the published figures: about 4 to 4.5 m across, 3 m high,
+openings of at least 2.5 m, at most 2 pockets a course, 6 knit sections) as the authors
+calibrated Kangaroo against scans of their models.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from core.shell.design import Design
+
+__all__ = ["PRESETS", "preset"]
+
+PAVILION: dict[str, Any] = dict(
+    # published (paper Sec. 4.2)
+    n_petals=3, rows=5, columns=3,  # 15 units a petal; 3 wale struts in the outer row -> 9 feet
+    course_strut_length=0.89, wale_strut_lengths=(1.51, 1.71),  # cycled over the 3 columns
+    # the paper's range is 1.7-2.4x; more wale-wise than course-wise stretch rose higher (Fig. 5)
+    course_stretch=1.9, wale_stretch=2.0,
+    # calibrated layout (not published; Fig. 11 only): at most 2 pockets a course, no overlapping
+    # pockets, 6 sections, valid over stretches of 1.7-2.4x course-wise and 1.9-2.4x wale-wise
+    # (python -m benchmarks.calibrate --n 20000 --seed 1)
+    petal_length=3.157, petal_base_width=1.1, petal_tip_width=1.2, hub_radius=0.72,
+    row_spacing=0.5487, column_spacing=0.2560, column_offset=0.5285, stagger=0.2908, cross_angle=-17.379,
+    # calibrated supports and materials: the feet stand at 0.6 of their flat radius; the
+    # membrane is modelled 20x softer than the carbon tubes (EA about 2 MN for a 14 mm tube)
+    # and 3x stiffer wale-wise than course-wise (knit anisotropy, Sec. 2.1)
+    footprint_contraction=0.6, cable_ea=1.0e5, anisotropy=3.0, strut_ea=2.0e6,
+    # a small symmetric lift: larger ones let the form break its 3-fold symmetry
+    upward_bias=0.3,
+)
+
+_STUDY_SCALE = 0.1
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "pavilion-2019": PAVILION,
+    # the same petal on 4 and 5 petals: a larger hub keeps the petals from overlapping
+    "four-petal": {**PAVILION, "n_petals": 4, "hub_radius": 0.9},
+    "five-petal": {**PAVILION, "n_petals": 5, "hub_radius": 1.1},
+    # a 1:10 study model of the pavilion: lengths x 0.1, stiffnesses x 0.01 (forces scale with
+    # length squared at equal strain and pressure), pockets scaled, an equally scaled machine
+    "study-1-10": {
+        **PAVILION,
+        **{k: PAVILION[k] * _STUDY_SCALE for k in (
+            "course_strut_length", "petal_length", "petal_base_width", "petal_tip_width",
+            "hub_radius", "row_spacing", "column_spacing", "upward_bias")},
+        "wale_strut_lengths": tuple(v * _STUDY_SCALE for v in PAVILION["wale_strut_lengths"]),
+        "cable_ea": PAVILION["cable_ea"] * _STUDY_SCALE**2,
+        "strut_ea": PAVILION["strut_ea"] * _STUDY_SCALE**2,
+        "min_apex_height": 0.05,
+        "machine": {"pocket_length": 0.004, "pocket_width": 0.0025, "pocket_clearance": 0.0005,
+                    "reinforcement_margin": 0.0005, "seam_allowance": 0.001},
+    },
+}
+
+
+def preset(name: str) -> Design:
+    """The named design; KeyError lists the names."""
+    try:
+        values = PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))}") from None
+    return Design(**values)

@@ -1,0 +1,160 @@
+"""What each route returns: the response models the OpenAPI document publishes and FastAPI checks
+every response against. Open content (a design, a score card, a form) stays a JSON object."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, create_model
+
+from service.store.models import METRIC_COLUMNS
+
+__all__ = [
+    "CampaignOut", "FieldsOut", "GeometryOut", "HealthOut", "JobOut", "ParetoOut", "RunsOut", "SampleOut",
+    "ShellOut", "ShellPage", "SweepOut",
+]
+
+Json = dict[str, Any]
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class JobOut(_Out):
+    id: int
+    status: str
+    design_id: int
+    sweep_id: int | None
+    attempts: int
+    error: str | None
+    created_at: str | None
+    started_at: str | None
+    finished_at: str | None
+    result: str | None
+    """The shell's URL once the job is done."""
+
+
+class SweepOut(_Out):
+    id: int
+    n: int
+    queued: int
+    running: int
+    done: int
+    failed: int
+    feasible: int
+    rate_per_s: float
+    """Designs computed per second since the sweep was queued."""
+    eta_s: float | None
+    """Seconds to go at that rate (None before the first design is done)."""
+
+
+class CampaignBest(_Out):
+    design_id: int | None
+    shell_id: int | None
+    design: Json | None
+    metrics: Json | None
+    point: dict[str, Any] | None
+
+
+class CampaignLinks(_Out):
+    history_png: str
+    best_shell: str | None
+
+
+class CampaignOut(_Out):
+    id: int
+    status: str
+    method: str | None
+    objective: Any
+    budget: int | None
+    evaluations: int
+    best_value: float | None
+    best: CampaignBest | None
+    message: str | None
+    created_at: str | None
+    finished_at: str | None
+    links: CampaignLinks
+    history: list[float] | None = None
+    """The value of every evaluation in order (absent where the route leaves it out)."""
+
+
+class _ShellItemBase(BaseModel):
+    model_config = ConfigDict(extra="allow")  # the design parameters a client names in ``fields``
+    id: int
+    params: Json | None = None
+
+
+_METRIC_FIELDS: dict[str, Any] = {name: (kind | None, None) for name, kind in METRIC_COLUMNS.items()}
+ShellItem = create_model("ShellItem", __base__=_ShellItemBase, **_METRIC_FIELDS)
+"""One shell of a catalog page: the metrics asked for (all by default), the design (``params``)
+and any design parameters named in ``fields``."""
+
+
+class ShellPage(_Out):
+    items: list[ShellItem]  # type: ignore[valid-type]
+    next_cursor: str | None
+
+
+class Objective(_Out):
+    metric: str
+    sense: str
+
+
+class ParetoOut(_Out):
+    objectives: list[Objective]
+    considered: int
+    items: list[dict[str, bool | int | float]]
+    """The non-dominated shells: id and the objectives' values."""
+
+
+class SampleOut(_Out):
+    total: int
+    step: int
+    sampled: bool
+    fields: list[str]
+    columns: dict[str, list[bool | int | float | None]]
+
+
+class RunsOut(_Out):
+    sweeps: list[SweepOut | None]
+    campaigns: list[CampaignOut | None]
+
+
+class FieldsOut(_Out):
+    metrics: dict[str, str]
+    """Metric column -> flag, int or float."""
+    parameters: list[str]
+
+
+class ShellOut(_Out):
+    id: int
+    design_id: int
+    solver_version: str
+    design: Json | None
+    metrics: Json
+    form: Json | None
+
+
+class FlatPattern(_Out):
+    ends: list[list[float]]
+    kind: list[int]
+    outlines: list[list[list[float]]]
+    feet: list[int]
+
+
+class GeometryOut(_Out):
+    flat: FlatPattern
+    triangles: list[list[int]]
+    form: Json | None
+    metrics: Json
+    sections: list[str]
+
+
+class HealthOut(_Out):
+    database: str
+    queue_depth: int
+    running: int
+    workers_seen: int
+    drivers_seen: int
+    jobs_finished_last_minute: int

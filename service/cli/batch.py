@@ -1,0 +1,180 @@
+"""Batch commands: a sweep or an optimization campaign, worked by local processes, with progress."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from service.cli.common import database, err, fail, fail_fields, load_json, local_workers, out
+
+if TYPE_CHECKING:
+    from sqlalchemy.engine import Engine
+
+__all__ = ["optimize", "sweep"]
+
+METHODS = ("grid", "random", "lhs", "sobol")
+POLL_SECONDS = 0.5
+"""How often the progress bars read the catalog, s."""
+
+
+def _ranges(vary: list[str]) -> dict[str, list[float]]:
+    ranges: dict[str, list[float]] = {}
+    for item in vary:
+        try:
+            name, span = item.split("=", 1)
+            lo, hi = span.split(":", 1)
+            ranges[name.strip()] = [float(lo), float(hi)]
+        except ValueError:
+            fail(f"--vary {item!r}: expected NAME=LOW:HIGH, e.g. wale_stretch=1.6:2.4")
+    return ranges
+
+
+def sweep(
+    preset_name: Annotated[str, typer.Option("--preset", help="base design")] = "pavilion-2019",
+    vary: Annotated[list[str], typer.Option(help="NAME=LOW:HIGH, repeatable")] = [],  # noqa: B006
+    n: Annotated[int, typer.Option(min=1)] = 100,
+    method: Annotated[str, typer.Option(help="grid, random, lhs or sobol")] = "sobol",
+    seed: int = 1,
+    processes: Annotated[int, typer.Option(min=1, max=64, help="local worker processes")] = 2,
+    top: int = 10,
+) -> None:
+    """Queue a sweep, work it with local worker processes (progress bar), print the best feasible shells."""
+    from sqlalchemy.orm import Session
+
+    from service.store.jobs import submit_sweep
+    from service.store.requests import CatalogError, design_from_request
+    from service.store.shells import list_shells
+
+    ranges = _ranges(vary)
+    if method not in METHODS:
+        fail(f"--method {method!r}: one of {', '.join(METHODS)}")
+    settings, engine = database()
+    with Session(engine) as session:
+        try:
+            base = design_from_request(None, preset_name, None)
+            sw = submit_sweep(session, base, ranges, method, n, seed, settings.max_sweep_points)
+        except CatalogError as exc:
+            fail_fields("sweep", exc.errors)
+        session.commit()
+        sweep_id, total = sw.id, sw.n
+    with local_workers(processes, max_idle=2) as procs:
+        _follow_sweep(engine, sweep_id, total, lambda: all(p.poll() is not None for p in procs))
+    with Session(engine) as session:
+        best = list_shells(session, filters={"sweep": sweep_id, "feasible": "true"}, sort="apex_height",
+                           order="desc", limit=top, cursor=None, fields=None)["items"]
+    table = Table(title=f"sweep {sweep_id}: best feasible shells by apex height")
+    cols = ["id", "apex_height", "min_opening_height", "footprint_diameter", "petal_width", *ranges]
+    for c in cols:
+        table.add_column(c)
+    for item in best:
+        values = [item.get(c, item["params"].get(c)) for c in cols]
+        table.add_row(*[f"{v:.4g}" if isinstance(v, float) else str(v) for v in values])
+    out.print(table)
+
+
+def _follow_sweep(engine: Engine, sweep_id: int, total: int, workers_gone: Any) -> None:
+    """A progress bar until every point is done or failed; fails when the workers stop first."""
+    from sqlalchemy.orm import Session
+
+    from service.store.jobs import sweep_progress
+
+    with Progress(TextColumn("sweep {task.fields[id]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TextColumn("{task.fields[feasible]} feasible"), TimeRemainingColumn(), console=err) as bar:
+        task = bar.add_task("sweep", total=total, id=sweep_id, feasible=0)
+        while True:
+            with Session(engine) as session:
+                p = sweep_progress(session, sweep_id) or {}
+            bar.update(task, completed=p["done"] + p["failed"], feasible=p["feasible"])
+            if p["done"] + p["failed"] >= total:
+                return
+            if workers_gone():
+                fail("the workers stopped before the sweep finished")
+            time.sleep(POLL_SECONDS)
+
+
+def optimize(
+    spec_file: Annotated[Path, typer.Argument(help='campaign spec JSON: {"preset", "variables", "objective", ...}')],
+    as_json: Annotated[bool, typer.Option("--json", help="print the result JSON on stdout")] = False,
+    processes: Annotated[int, typer.Option(min=0, max=64, help="local worker processes besides the driver")] = 1,
+) -> None:
+    """Run an optimization campaign here (progress bar, final table); the same spec as the API's."""
+    from sqlalchemy.orm import Session
+
+    from service.store import campaigns
+    from service.store.requests import CatalogError
+    from workers.campaign import DriveOutcome, claim_campaign, drive
+    from workers.loop import owner_id
+
+    body = load_json(spec_file)
+    if not isinstance(body, dict):
+        fail(f"{spec_file}: a campaign spec is a JSON object")
+    settings, engine = database()
+    with Session(engine) as session:
+        try:
+            row = campaigns.submit_campaign(session, body, settings.max_campaign_budget)
+        except CatalogError as exc:
+            fail_fields("campaign", exc.errors)
+        session.commit()
+        cid, budget = row.id, int(row.spec["budget"])
+    owner = owner_id()
+    if claim_campaign(engine, owner, settings.lease_seconds, cid) is None:
+        fail(f"campaign {cid} is driven elsewhere")
+    with local_workers(processes, max_idle=3, quiet=True), \
+            Progress(TextColumn(f"campaign {cid}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                     TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), console=err,
+                     disable=as_json) as bar:
+        task = bar.add_task("campaign", total=budget, best="-")
+        done = threading.Event()
+        watcher = threading.Thread(target=_watch_campaign, args=(engine, cid, bar, task, done), daemon=True)
+        watcher.start()
+        final = drive(engine, cid, owner, settings)
+        done.set()
+        watcher.join()
+    with Session(engine) as session:
+        st = campaigns.campaign_status(session, cid) or {}
+    _report_campaign(cid, final, st, as_json)
+    if final != DriveOutcome.DONE:
+        raise typer.Exit(1)
+
+
+def _watch_campaign(engine: Engine, cid: int, bar: Progress, task: TaskID, done: threading.Event) -> None:
+    from sqlalchemy.orm import Session
+
+    from service.store.campaigns import campaign_status
+
+    while not done.wait(0.3):
+        with Session(engine) as s:
+            st = campaign_status(s, cid, with_history=False) or {}
+        best = st.get("best_value")
+        bar.update(task, completed=st.get("evaluations", 0), best="-" if best is None else f"{best:.4g}")
+
+
+def _report_campaign(cid: int, final: str, st: dict[str, Any], as_json: bool) -> None:
+    best = st.get("best") or {}
+    payload: dict[str, Any] = {
+        "id": cid, "status": final, "evaluations": st.get("evaluations"), "best_value": st.get("best_value"),
+               "best_design": best.get("design"), "best_point": best.get("point"),
+               "best_metrics": best.get("metrics"), "history": st.get("history"), "message": st.get("message")}
+    if as_json:
+        sys.stdout.write(json.dumps(payload) + "\n")
+        return
+    table = Table(title=f"campaign {cid}: {final}, {payload['evaluations']} evaluations", show_header=False)
+    table.add_row("best value", f"{payload['best_value']:.6g}" if payload["best_value"] is not None else "-")
+    for k, v in (payload["best_point"] or {}).items():
+        table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
+    metrics = payload["best_metrics"] or {}
+    for k in ("feasible", "apex_height", "min_opening_height", "footprint_diameter", "petal_width",
+              "pocket_intersections", "max_pockets_per_course", "fabricable"):
+        if k in metrics:
+            v = metrics[k]
+            table.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v))
+    table.add_row("message", str(payload["message"]))
+    out.print(table)

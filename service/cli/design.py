@@ -1,0 +1,230 @@
+"""Commands on one design: form-find, parameters, presets, preview, export."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+from rich.table import Table
+
+from service.cli.common import design_from, err, fail, out, read_input
+
+if TYPE_CHECKING:
+    from core.shell.design import Design
+
+__all__ = ["export", "formfind", "params", "preset", "preview"]
+
+FileArg = Annotated[Path | None, typer.Argument(help="design JSON")]
+PresetOpt = Annotated[str | None, typer.Option("--preset", help="a named design")]
+
+
+def formfind(
+    file: Annotated[Path | None, typer.Argument(
+        help="problem JSON: {\"network\": ..., \"solver\": ...}, or a design / {\"design\": ...}")] = None,
+    preset_name: PresetOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the result JSON on stdout")] = False,
+    out_file: Annotated[Path | None, typer.Option("--out", help="write the result (or the form) JSON here")] = None,
+) -> None:
+    """Form-find a network of struts and cables, or a shell design, to static equilibrium."""
+    data, _ = read_input(file, preset_name)
+    if isinstance(data, dict) and "network" in data:
+        _formfind_network(data, as_json, out_file)
+        return
+    from core.shell.evaluation import evaluate
+
+    ev = evaluate(design_from(data))
+    payload = {"feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
+    if out_file is not None:
+        out_file.write_text(json.dumps(ev.form_json()))
+    if as_json:
+        sys.stdout.write(json.dumps(payload) + "\n")
+        return
+    table = Table(title="shell metrics (SI units)", show_header=False)
+    for key, value in ev.metrics.items():
+        if isinstance(value, float):
+            value = f"{value:.4g}"
+        elif isinstance(value, list):
+            value = ", ".join(f"{v:.3f}" for v in value)
+        table.add_row(key, str(value))
+    out.print(table)
+    out.print("[green]feasible[/]" if ev.feasible else "[red]not feasible[/]: " + "; ".join(ev.reasons))
+
+
+def _formfind_network(data: dict[str, Any], as_json: bool, out_file: Path | None) -> None:
+    from core.engine.problem import InputError, parse_problem, solve_problem
+    from core.engine.solver import Status
+
+    try:
+        result = solve_problem(parse_problem(data))
+    except InputError as exc:
+        fail("invalid input\n  " + "\n  ".join(exc.problems))
+    payload = result.to_dict()
+    if out_file is not None:
+        out_file.write_text(json.dumps(payload))
+    if as_json:
+        sys.stdout.write(json.dumps(payload) + "\n")
+    else:
+        _print_summary(payload)
+    if result.status == Status.INVALID_INPUT:
+        raise typer.Exit(2)
+
+
+def _print_summary(payload: dict[str, Any]) -> None:
+    table = Table(title="form-finding", show_header=False)
+    for key in ("status", "message", "iterations", "newton_iterations", "residual_abs",
+                "residual_rel", "solve_ms", "stable", "min_stiffness_eigenvalue"):
+        value = payload[key]
+        if isinstance(value, float):
+            value = f"{value:.6g}"
+        table.add_row(key, str(value))
+    forces = [m["force"] for m in payload["members"]]
+    table.add_row("members", f"{len(forces)} (force {min(forces):.4g} .. {max(forces):.4g} N)")
+    table.add_row("nodes", str(len(payload["nodes"])))
+    out.print(table)
+
+
+def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON schema")] = False) -> None:
+    """The design parameters: names, units, bounds (``--schema`` for the JSON schema)."""
+    from core.shell.design import Design
+
+    if schema:
+        sys.stdout.write(json.dumps(Design.model_json_schema(), indent=1) + "\n")
+        return
+    table = Table(title="design parameters")
+    for col in ("name", "default", "bounds", "description"):
+        table.add_column(col)
+    for name, f in Design.model_fields.items():
+        bounds = " ".join(f"{type(m).__name__.lower()} {next(iter(vars(m).values()))}" for m in f.metadata)
+        table.add_row(name, str(f.get_default(call_default_factory=True)), bounds, f.description or "")
+    out.print(table)
+
+
+def preset(name: Annotated[str, typer.Argument(help="preset name")]) -> None:
+    """Print a complete named design as JSON."""
+    from core.shell.presets import PRESETS
+    from core.shell.presets import preset as get
+
+    if name not in PRESETS:
+        fail(f"unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))}")
+    sys.stdout.write(get(name).model_dump_json(indent=1) + "\n")
+
+
+def preview(
+    file: FileArg = None,
+    preset_name: PresetOpt = None,
+    out_file: Annotated[Path, typer.Option("--out", help="PNG to write")] = Path("shell.png"),
+) -> None:
+    """Picture of the form-found shell (perspective, plan) and its flat pattern."""
+    data, _ = read_input(file, preset_name)
+    from core.shell.evaluation import evaluate
+    from core.shell.preview import preview_png
+
+    ev = evaluate(design_from(data))
+    assert ev.cable_net is not None and ev.result is not None
+    m = ev.metrics
+    title = (f"{preset_name or file}: apex {m['apex_height']:.2f} m, footprint {m['footprint_diameter']:.2f} m, "
+             f"openings >= {m['min_opening_height']:.2f} m, {'feasible' if ev.feasible else 'not feasible'}")
+    out_file.write_bytes(preview_png(ev.pattern, ev.cable_net, ev.result, title))
+    out.print(f"wrote {out_file}")
+
+
+def export(
+    file: FileArg = None,
+    preset_name: PresetOpt = None,
+    shell: Annotated[int | None, typer.Option("--shell", help="a catalog shell id (KNITSHELL_DATABASE_URL)")] = None,
+    out_dir: Annotated[Path, typer.Option("--out", help="directory to write")] = Path("export"),
+    formats: Annotated[str, typer.Option("--format", help="comma-separated: all, zip, knitout, stitchmap, "
+                                         "manifest, assembly, obj, glb, 3dm, dat (all = every format "
+                                         "but dat, which takes about a minute a small section)")] = "all",
+    section: Annotated[list[str], typer.Option(help="only these sections (repeatable)")] = [],  # noqa: B006
+    validate: Annotated[bool | None, typer.Option(
+        "--validate/--no-validate",
+        help="run the knitout on knitout-interpreter (default: when the programs are small enough)")] = None,
+) -> None:
+    """Knit files, manifest, assembly documents and geometry of a shell, into a directory."""
+    from core.knit.plan import KnitPlanError
+    from service.export.bundle import export_shell, zip_bundle
+
+    if sum(x is not None for x in (file, preset_name, shell)) != 1:
+        fail("give a FILE, --preset NAME or --shell ID (one of them)")
+    wanted, as_zip = _formats(formats)
+    if shell is not None:
+        design, name = _design_of_shell(shell), f"shell-{shell}"
+    else:
+        data, name = read_input(file, preset_name)
+        design = design_from(data)
+    with err.status(f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"):
+        try:
+            result = export_shell(design, wanted, sections=set(section) or None, validate=validate, name=name)
+        except (KnitPlanError, ValueError) as exc:
+            fail(f"cannot export {name}: {exc}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if as_zip:
+        (out_dir / f"{name}.zip").write_bytes(zip_bundle(result.files))
+    else:
+        for fname, blob in result.files.items():
+            (out_dir / fname).write_bytes(blob)
+    m = result.manifest
+    if m:
+        _print_sections(name, m)
+    for sec, d in m.get("dat", {}).get("sections", {}).items():
+        out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
+    out.print(f"wrote {len(result.files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
+    if m and m["validation"]["status"] == "failed":
+        raise typer.Exit(1)
+
+
+def _formats(formats: str) -> tuple[set[str], bool]:
+    """The export formats ``--format`` names (``all`` expanded) and whether to zip them."""
+    from core.knit.export import FORMATS
+    from service.export.bundle import ALL_FORMATS
+
+    wanted = {f.strip() for f in formats.split(",") if f.strip()}
+    as_zip = "zip" in wanted
+    wanted.discard("zip")
+    if not wanted or "all" in wanted:
+        wanted = (wanted - {"all"}) | set(FORMATS)
+    bad = wanted - set(ALL_FORMATS)
+    if bad:
+        fail(f"--format: unknown {', '.join(sorted(bad))}; formats: all, zip, {', '.join(ALL_FORMATS)}")
+    return wanted, as_zip
+
+
+def _print_sections(name: str, m: dict[str, Any]) -> None:
+    """The manifest's knit sections as a table, then the totals."""
+    table = Table(title=f"{name}: knit sections")
+    for col in ("section", "needles", "courses", "pockets", "passes", "machine time h", "check"):
+        table.add_column(col)
+    checks = m["validation"].get("programs", {})
+    for s in m["sections"]:
+        est = m["estimates"]["sections"][s["name"]]
+        chk = checks.get(s["files"]["knitout"])
+        verdict = "-" if chk is None else ("ok" if chk["ok"] else "FAILED") + (
+            f" ({chk['warnings']['count']} warnings)" if chk and chk.get("warnings") else "")
+        table.add_row(s["name"], str(s["needles"]), str(s["courses"]), str(s["pockets"]),
+                      str(est["carriage_passes"]), f"{est['machine_time_h']:.1f}", verdict)
+    out.print(table)
+    tot = m["estimates"]["total"]
+    basis = {"knitout": "", "model": ", passes by the simple model",
+             "mixed": ", passes by the simple model where no program was generated"}[tot["carriage_passes_source"]]
+    out.print(f"{len(m['pockets'])} pockets, {tot['stitches']:,} stitches, {tot['machine_time_h']:.1f} h "
+              f"machine time (calibrated on the paper's ~30 h{basis}), yarn "
+              f"{tot['yarn_g']['body'] / 1e3:.2f} kg body + {tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; "
+              f"knitout check: {m['validation']['status']}")
+
+
+def _design_of_shell(shell_id: int) -> Design:
+    from sqlalchemy.orm import Session
+
+    from service.cli.common import database
+    from service.store.shells import get_shell
+
+    _, engine = database(migrate=False)
+    with Session(engine) as session:
+        found = get_shell(session, shell_id)
+    if found is None or found["design"] is None:
+        fail(f"--shell: no shell {shell_id} in the catalog")
+    return design_from({"design": found["design"]})

@@ -1,0 +1,36 @@
+"""The store: settings, the database engine, the schema, the job queue and the catalog queries,
+one layer that the API, the workers and the command line all use.
+
+``settings`` (one Settings class, also read by ``migrations/env.py``) -> ``db`` (engines) ->
+``models`` (the schema and its state enums) -> ``migrate`` -> ``queue`` (enqueue, claim under a
+lease, heartbeat, complete, fail) -> ``requests`` (designs and sweep ranges from a request, with
+errors that name the field) -> ``jobs`` (jobs and sweeps) -> ``filters``, ``cursor``, ``shells``
+(the catalog) -> ``campaigns`` -> ``status`` (runs and health); ``auth`` holds the API keys.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from core._lazy import front_door
+
+if TYPE_CHECKING:
+    from service.store.campaigns import campaign_status, cancel_campaign, submit_campaign
+    from service.store.jobs import job_status, submit_design, submit_sweep, sweep_count, sweep_progress
+    from service.store.requests import CatalogError, design_from_request
+    from service.store.shells import export_rows, fields_info, get_shell, list_shells, pareto, sample_shells
+    from service.store.status import health, list_runs
+
+__all__ = [
+    "CatalogError", "campaign_status", "cancel_campaign", "design_from_request", "export_rows", "fields_info",
+    "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto", "sample_shells", "submit_campaign",
+    "submit_design", "submit_sweep", "sweep_count", "sweep_progress",
+]
+_HOMES = {
+    "campaign_status": "campaigns", "cancel_campaign": "campaigns", "submit_campaign": "campaigns",
+    "job_status": "jobs", "submit_design": "jobs", "submit_sweep": "jobs", "sweep_count": "jobs",
+    "sweep_progress": "jobs", "CatalogError": "requests", "design_from_request": "requests",
+    "export_rows": "shells", "fields_info": "shells", "get_shell": "shells", "list_shells": "shells",
+    "pareto": "shells", "sample_shells": "shells", "health": "status", "list_runs": "status",
+}
+__getattr__, __dir__ = front_door(__name__, _HOMES)

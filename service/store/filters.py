@@ -1,0 +1,61 @@
+"""Catalog filters as SQL: ``min_X``/``max_X``/``X`` on metrics and design parameters,
+``sweep=ID`` and ``campaign=ID``; the errors of those that are not valid."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+
+from core.engine.solver import SOLVER_VERSION
+from service.store.models import METRIC_COLUMNS, Job, Result
+from service.store.models import Design as DesignRow
+from service.store.requests import NUMERIC_FIELDS
+
+__all__ = ["conditions"]
+
+
+def conditions(filters: dict[str, Any]) -> tuple[list[Any], list[tuple[str, str]]]:
+    """SQL conditions for catalog filters, and the errors of the filters that are not valid."""
+    errors = []
+    conds = [Result.solver_version == SOLVER_VERSION]
+    filters = dict(filters)
+    for group, column in (("sweep", Job.sweep_id), ("campaign", Job.campaign_id)):
+        ident = filters.pop(group, None)
+        if ident is None:
+            continue
+        try:
+            conds.append(Result.design_id.in_(select(Job.design_id).where(column == int(ident))))
+        except ValueError:
+            errors.append((group, f"must be a {group} id, got {ident!r}"))
+    for key, value in filters.items():
+        name = key[4:] if key[:4] in ("min_", "max_") else key
+        if name not in METRIC_COLUMNS and name in NUMERIC_FIELDS:
+            param = DesignRow.params[name].as_float()
+            try:
+                bound = float(value)
+            except ValueError:
+                errors.append((key, f"must be a number, got {value!r}"))
+                continue
+            test = param >= bound if key.startswith("min_") else param <= bound if key.startswith("max_") else (
+                param == bound)
+            conds.append(Result.design_id.in_(select(DesignRow.id).where(test)))
+            continue
+        if name not in METRIC_COLUMNS:
+            errors.append((key, f"unknown filter; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}"))
+            continue
+        col = getattr(Result, name)
+        kind = METRIC_COLUMNS[name]
+        try:
+            if kind is bool and key == name:
+                conds.append(col.is_(str(value).lower() in ("1", "true", "yes")))
+            elif key.startswith("min_"):
+                conds.append(col >= float(value))
+            elif key.startswith("max_"):
+                conds.append(col <= float(value))
+            else:
+                conds.append(col == float(value))
+        except ValueError:
+            errors.append((key, f"must be a number, got {value!r}"))
+    return conds, errors

@@ -1,0 +1,217 @@
+"""The catalog schema (SQLAlchemy 2). Every change here is an Alembic migration too."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from enum import StrEnum
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+__all__ = [
+    "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "CampaignStatus", "Design",
+    "EvaluationStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
+]
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobStatus(StrEnum):
+    """A job's life: queued -> running (under a lease) -> done or failed; cancelled with its campaign."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+class CampaignStatus(StrEnum):
+    """A campaign's life: queued -> running (a driver holds it) -> done, failed or cancelled."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+class EvaluationStatus(StrEnum):
+    """One campaign evaluation: pending (its job is queued) -> done or failed."""
+
+    PENDING = "pending"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class WorkerRole(StrEnum):
+    """What a process that heartbeats into ``workers`` does."""
+
+    WORKER = "worker"
+    DRIVER = "driver"
+
+
+class Design(Base):
+    __tablename__ = "designs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    hash: Mapped[str] = mapped_column(String(64), unique=True)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Sweep(Base):
+    __tablename__ = "sweeps"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    n: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Campaign(Base):
+    """An optimization run: status queued / running / done / failed / cancelled; ``state`` is
+    RBFOpt's pickled state after the latest iteration; a driver holds it under a lease."""
+
+    __tablename__ = "campaigns"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(16), default=CampaignStatus.QUEUED)
+    state: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    evaluations: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    best_value: Mapped[float | None] = mapped_column(Float, nullable=True)
+    best_design_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    message: Mapped[str | None] = mapped_column(Text, nullable=True)
+    driver_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    driver_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
+    updated_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    __table_args__ = (Index("ix_campaigns_status", "status"),)
+
+
+class CampaignEvaluation(Base):
+    """One evaluation of a campaign, in the order the search asked for it; unique per design."""
+
+    __tablename__ = "campaign_evaluations"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    campaign_id: Mapped[int] = mapped_column(ForeignKey("campaigns.id"))
+    seq: Mapped[int] = mapped_column(Integer)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"), nullable=True)
+    point: Mapped[dict[str, Any]] = mapped_column(JSON)
+    value: Mapped[float] = mapped_column(Float)
+    raw: Mapped[float | None] = mapped_column(Float, nullable=True)
+    status: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    __table_args__ = (
+        UniqueConstraint("campaign_id", "design_id", name="uq_campaign_evaluation_design"),
+        UniqueConstraint("campaign_id", "seq", name="uq_campaign_evaluation_seq"),
+    )
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    sweep_id: Mapped[int | None] = mapped_column(ForeignKey("sweeps.id"), nullable=True)
+    campaign_id: Mapped[int | None] = mapped_column(ForeignKey("campaigns.id"), nullable=True)
+    status: Mapped[str] = mapped_column(String(16), default=JobStatus.QUEUED)
+    priority: Mapped[int] = mapped_column(Integer, default=0)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    lease_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    lease_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    __table_args__ = (
+        Index("ix_jobs_claim", "status", "priority", "id"),
+        Index("ix_jobs_sweep", "sweep_id", "status"),
+    )
+
+
+METRIC_COLUMNS: dict[str, type] = {
+    "feasible": bool, "converged": bool, "stable": bool, "above_ground": bool, "fabricable": bool,
+    "residual_rel": float, "solve_ms": float, "apex_height": float, "footprint_diameter": float,
+    "min_opening_height": float, "curvature_wale": float, "curvature_course": float,
+    "min_stiffness_eigenvalue": float, "max_strut_compression": float, "max_cable_tension": float,
+    "membrane_area": float, "petal_width": float, "n_struts": int, "n_feet": int,
+    "max_pockets_per_course": int, "pocket_intersections": int, "n_knit_sections": int, "pocket_overlaps": int,
+}
+"""Metrics stored as columns (filterable, sortable); all of them are in ``metrics`` too."""
+
+
+class Result(Base):
+    __tablename__ = "results"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    solver_version: Mapped[str] = mapped_column(String(32))
+    status: Mapped[str] = mapped_column(String(32))
+    metrics: Mapped[dict[str, Any]] = mapped_column(JSON)
+    form: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    feasible: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    converged: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    stable: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    above_ground: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    fabricable: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    residual_rel: Mapped[float | None] = mapped_column(Float, nullable=True)
+    solve_ms: Mapped[float | None] = mapped_column(Float, nullable=True)
+    apex_height: Mapped[float | None] = mapped_column(Float, nullable=True)
+    footprint_diameter: Mapped[float | None] = mapped_column(Float, nullable=True)
+    min_opening_height: Mapped[float | None] = mapped_column(Float, nullable=True)
+    curvature_wale: Mapped[float | None] = mapped_column(Float, nullable=True)
+    curvature_course: Mapped[float | None] = mapped_column(Float, nullable=True)
+    min_stiffness_eigenvalue: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_strut_compression: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_cable_tension: Mapped[float | None] = mapped_column(Float, nullable=True)
+    membrane_area: Mapped[float | None] = mapped_column(Float, nullable=True)
+    petal_width: Mapped[float | None] = mapped_column(Float, nullable=True)
+    n_struts: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    n_feet: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    max_pockets_per_course: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    pocket_intersections: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    n_knit_sections: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    pocket_overlaps: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    __table_args__ = (
+        UniqueConstraint("design_id", "solver_version", name="uq_results_design_solver"),
+        Index("ix_results_feasible_apex", "feasible", "apex_height"),
+        Index("ix_results_opening", "min_opening_height"),
+        Index("ix_results_petal_width", "petal_width"),
+    )
+
+
+class Worker(Base):
+    """A worker or campaign driver process, as last seen (its heartbeat)."""
+
+    __tablename__ = "workers"
+    owner: Mapped[str] = mapped_column(String(100), primary_key=True)
+    role: Mapped[str] = mapped_column(String(16))
+    last_seen: Mapped[float] = mapped_column(Float)
+    __table_args__ = (Index("ix_workers_last_seen", "last_seen"),)
+
+
+class ApiKey(Base):
+    __tablename__ = "api_keys"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(100))
+    hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

@@ -1,0 +1,189 @@
+"""Every database operation of the job queue: enqueue, claim, heartbeat, complete, fail, release.
+
+Claims are one statement each: on PostgreSQL ``FOR UPDATE SKIP LOCKED`` in the sub-select, so
+workers on many hosts never wait on each other's rows; on SQLite inside ``BEGIN IMMEDIATE``, so
+the claiming transaction holds the write lock from its start and cannot hit SQLITE_BUSY half-way.
+A job whose lease expired (its worker was killed or lost) is claimable again; results are
+written with a unique key on (design, solver version), so a re-run never writes twice.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import Engine, select, text, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from core.engine.solver import SOLVER_VERSION
+from service.store.models import Design, Job, JobStatus, Result, Worker, WorkerRole
+
+__all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "fail",
+           "params_of", "release"]
+
+
+def canonical(params: dict[str, Any]) -> str:
+    return json.dumps(params, sort_keys=True, separators=(",", ":"))
+
+
+def design_hash(params: dict[str, Any]) -> str:
+    return hashlib.sha256(canonical(params).encode()).hexdigest()
+
+
+def design_row_id(session: Session, params: dict[str, Any]) -> int:
+    """The design row of these params (created once, whoever writes first)."""
+    h = design_hash(params)
+    found = session.scalar(select(Design.id).where(Design.hash == h))
+    if found is not None:
+        return found
+    try:
+        with session.begin_nested():
+            row = Design(hash=h, params=params)
+            session.add(row)
+            session.flush()
+            return row.id
+    except IntegrityError:  # another writer stored it first
+        return session.scalars(select(Design.id).where(Design.hash == h)).one()
+
+
+def enqueue(session: Session, params: dict[str, Any], *, sweep_id: int | None = None,
+            campaign_id: int | None = None, priority: int = 0) -> Job:
+    """Queue one design (validated params). A design already in the catalog at this solver
+    version completes at once from the stored result."""
+    design_id = design_row_id(session, params)
+    done = session.scalar(select(Result.id).where(Result.design_id == design_id,
+                                                 Result.solver_version == SOLVER_VERSION))
+    now = datetime.now(UTC)
+    job = Job(design_id=design_id, sweep_id=sweep_id, campaign_id=campaign_id, priority=priority,
+              status=JobStatus.DONE if done is not None else JobStatus.QUEUED, attempts=0,
+              finished_at=now if done is not None else None)
+    session.add(job)
+    session.flush()
+    return job
+
+
+def enqueue_invalid(session: Session, params: dict[str, Any], error: str, *, sweep_id: int | None = None) -> Job:
+    """Record a point that is not a valid design as a failed job with the reason (never claimed)."""
+    now = datetime.now(UTC)
+    job = Job(design_id=design_row_id(session, params), sweep_id=sweep_id, status=JobStatus.FAILED, attempts=0,
+              priority=0, error=error[:4000], finished_at=now)
+    session.add(job)
+    session.flush()
+    return job
+
+
+_CLAIM = """
+UPDATE jobs SET status = 'running', lease_owner = :owner, lease_expires = :expires,
+       attempts = attempts + 1, started_at = :now_dt
+WHERE id IN (
+    SELECT id FROM jobs
+    WHERE status = 'queued' OR (status = 'running' AND lease_expires < :now)
+    ORDER BY priority DESC, id
+    LIMIT :n {lock}
+)
+RETURNING id, design_id
+"""
+
+
+def claim(engine: Engine, owner: str, n: int, lease_seconds: float) -> list[tuple[int, int]]:
+    """Claim up to ``n`` jobs for ``owner``; returns (job id, design id) pairs."""
+    now = time.time()
+    postgres = engine.dialect.name == "postgresql"
+    sql = text(_CLAIM.format(lock="FOR UPDATE SKIP LOCKED" if postgres else ""))
+    params = {"owner": owner, "expires": now + lease_seconds, "now": now, "n": n,
+              "now_dt": datetime.now(UTC)}
+    with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        rows = conn.execute(sql, params).all()
+    return [(int(r[0]), int(r[1])) for r in rows]
+
+
+def heartbeat(engine: Engine, owner: str, job_ids: list[int], lease_seconds: float) -> None:
+    if not job_ids:
+        return
+    with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        conn.execute(
+            text("UPDATE jobs SET lease_expires = :e WHERE lease_owner = :o AND status = 'running' "
+                 "AND id IN (" + ",".join(str(int(i)) for i in job_ids) + ")"),
+            {"e": time.time() + lease_seconds, "o": owner},
+        )
+
+
+def _insert_once(engine: Engine, table: Any) -> Any:
+    """INSERT that leaves an existing row alone (the unique key decides), in the engine's dialect."""
+    if engine.dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        return pg_insert(table).on_conflict_do_nothing()
+    from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+    return sqlite_insert(table).on_conflict_do_nothing()
+
+
+def complete(engine: Engine, owner: str, job_id: int, design_id: int, row: dict[str, Any]) -> bool:
+    """Store the result (once per design and solver version) and mark the job done, in one
+    transaction of two statements. False when the lease was lost (another worker owns the job now)."""
+    now = datetime.now(UTC)
+    with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        mine = conn.execute(
+            update(Job).where(Job.id == job_id, Job.lease_owner == owner, Job.status == JobStatus.RUNNING)
+            .values(status=JobStatus.DONE, finished_at=now, lease_owner=None, lease_expires=None)
+            .returning(Job.id)).first()
+        if mine is None:
+            return False
+        conn.execute(_insert_once(engine, Result.__table__),
+                     {"design_id": design_id, "created_at": now, **row})
+    return True
+
+
+def params_of(engine: Engine, design_ids: list[int]) -> dict[int, dict[str, Any]]:
+    """Design parameters by design id, for a claimed batch in one query."""
+    if not design_ids:
+        return {}
+    with Session(engine) as session:
+        rows = session.execute(select(Design.id, Design.params).where(Design.id.in_(design_ids))).tuples().all()
+    return {int(i): dict(p) for i, p in rows}
+
+
+def fail(engine: Engine, owner: str, job_id: int, error: str, max_attempts: int) -> None:
+    with Session(engine) as session, session.begin():
+        session.connection(execution_options={"immediate": True})
+        job = session.get(Job, job_id)
+        if job is None or job.lease_owner != owner:
+            return
+        job.error = error[:4000]
+        job.lease_owner = None
+        job.lease_expires = None
+        if job.attempts >= max_attempts:
+            job.status = JobStatus.FAILED
+            job.finished_at = datetime.now(UTC)
+        else:
+            job.status = JobStatus.QUEUED
+
+
+def release(engine: Engine, owner: str, job_ids: list[int]) -> None:
+    """Give claimed jobs back to the queue (a worker stopping), without counting the attempt."""
+    if not job_ids:
+        return
+    with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        conn.execute(
+            text("UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires = NULL, "
+                 "attempts = attempts - 1 WHERE lease_owner = :o AND status = 'running' AND id IN ("
+                 + ",".join(str(int(i)) for i in job_ids) + ")"),
+            {"o": owner},
+        )
+
+
+def seen(engine: Engine, owner: str, role: WorkerRole = WorkerRole.WORKER) -> None:
+    """Record that this worker (or driver) is alive, for ``/health``."""
+
+    with Session(engine) as session, session.begin():
+        session.connection(execution_options={"immediate": True})
+        row = session.get(Worker, owner)
+        if row is None:
+            session.add(Worker(owner=owner, role=role, last_seen=time.time()))
+        else:
+            row.last_seen = time.time()

@@ -1,0 +1,76 @@
+"""Requests into the catalog: designs from a body or a preset, and the limits of sweep ranges.
+Every error is a :class:`CatalogError` naming the field (the API answers 422 with it)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import ValidationError
+
+from core.shell.design import Design
+from core.shell.presets import PRESETS
+
+__all__ = ["INTEGER_FIELDS", "NUMERIC_FIELDS", "CatalogError", "design_from_request", "field_bound_violation",
+           "sweep_errors"]
+
+
+class CatalogError(ValueError):
+    """Bad request content: ``errors`` are (location, message) pairs."""
+
+    def __init__(self, errors: list[tuple[str, str]]) -> None:
+        super().__init__("; ".join(f"{loc}: {msg}" for loc, msg in errors))
+        self.errors = errors
+
+
+def design_from_request(design: dict[str, Any] | None, preset: str | None,
+                        overrides: dict[str, Any] | None, where: str = "design") -> Design:
+    if (design is None) == (preset is None):
+        raise CatalogError([(where, "give either design or preset")])
+    if preset is not None:
+        if preset not in PRESETS:
+            raise CatalogError([("preset", f"unknown preset {preset!r}; presets: {', '.join(sorted(PRESETS))}")])
+        data = {**PRESETS[preset], **(overrides or {})}
+    else:
+        data = {**(design or {}), **(overrides or {})}
+    try:
+        return Design.model_validate(data)
+    except ValidationError as exc:
+        raise CatalogError([(".".join([where, *map(str, e["loc"])]), e["msg"]) for e in exc.errors()]) from None
+
+
+NUMERIC_FIELDS = {name for name, f in Design.model_fields.items() if f.annotation in (int, float)}
+INTEGER_FIELDS = frozenset(name for name, f in Design.model_fields.items() if f.annotation is int)
+
+
+def sweep_errors(vary: dict[str, list[float]], n: int, max_points: int) -> list[tuple[str, str]]:
+    """What is wrong with a sweep's ranges and size: names first, then each end against its field's limits."""
+    errors = []
+    for name, rng in vary.items():
+        if name not in NUMERIC_FIELDS:
+            choices = ", ".join(sorted(NUMERIC_FIELDS))
+            errors.append((f"vary.{name}", f"not a numeric design parameter; one of {choices}"))
+        elif len(rng) != 2 or not rng[0] <= rng[1]:
+            errors.append((f"vary.{name}", "must be [low, high] with low <= high"))
+    if not vary:
+        errors.append(("vary", "name at least one parameter"))
+    if n > max_points:
+        errors.append(("n", f"at most {max_points} points a sweep (got {n})"))
+    if errors:
+        return errors
+    for name, rng in vary.items():
+        for end, value in zip(("low", "high"), rng, strict=True):
+            problem = field_bound_violation(name, value)
+            if problem:
+                errors.append((f"vary.{name}", f"{end} {value}: {problem}"))
+    return errors
+
+
+def field_bound_violation(name: str, value: float) -> str | None:
+    """The per-field limit (ge/gt/le/lt) a value breaks, as text; None when within."""
+    for meta in Design.model_fields[name].metadata:
+        for attr, test, word in (("ge", lambda v, b: v >= b, ">="), ("gt", lambda v, b: v > b, ">"),
+                                 ("le", lambda v, b: v <= b, "<="), ("lt", lambda v, b: v < b, "<")):
+            bound = getattr(meta, attr, None)
+            if bound is not None and not test(value, bound):
+                return f"{name} must be {word} {bound}"
+    return None

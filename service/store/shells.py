@@ -1,0 +1,155 @@
+"""The catalog of form-found shells: keyset pages, plot samples, Pareto fronts, CSV rows, one shell."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy import and_, func, or_, select
+from sqlalchemy.orm import Session
+
+from core.engine.formpack import unpack_form
+from core.explore.pareto import pareto_front
+from service.store import cursor as keyset
+from service.store.filters import conditions
+from service.store.models import METRIC_COLUMNS, Result
+from service.store.models import Design as DesignRow
+from service.store.requests import NUMERIC_FIELDS, CatalogError
+
+__all__ = ["export_rows", "fields_info", "get_shell", "list_shells", "pareto", "sample_shells"]
+
+
+def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
+                cursor: str | None, fields: list[str] | None) -> dict[str, Any]:
+    """Keyset-paged catalog: filters ``min_X``/``max_X`` on numeric metrics, ``X=true|false`` on flags,
+    ``sweep=ID`` for one sweep's shells; ``fields`` names metrics, design parameters or ``params``."""
+    conds, errors = conditions(filters)
+    if sort != "id" and sort not in METRIC_COLUMNS:
+        errors.append(("sort", f"sort by id or a metric: {', '.join(sorted(METRIC_COLUMNS))}"))
+    bad = [f for f in fields or () if f not in METRIC_COLUMNS and f not in NUMERIC_FIELDS and f not in ("params", "id")]
+    if bad:
+        errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                 f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}; or params, id"))
+    if errors:
+        raise CatalogError(errors)
+    key_col = Result.id if sort == "id" else getattr(Result, sort)
+    desc = order == "desc"
+    if sort != "id":
+        conds.append(key_col.is_not(None))
+    if cursor:
+        conds.append(_after(key_col, sort, desc, cursor))
+    ordering = [key_col.desc(), Result.id.desc()] if desc else [key_col.asc(), Result.id.asc()]
+    if sort == "id":
+        ordering = ordering[:1]
+    stmt = (select(Result, DesignRow.params).join(DesignRow, DesignRow.id == Result.design_id)
+            .where(*conds).order_by(*ordering).limit(limit + 1))
+    rows: list[Any] = list(session.execute(stmt).all())
+    items = [_item(res, params, fields) for res, params in rows[:limit]]
+    next_cursor = None
+    if len(rows) > limit:
+        last = rows[limit - 1][0]
+        next_cursor = keyset.encode([last.id if sort == "id" else getattr(last, sort), last.id])
+    return {"items": items, "next_cursor": next_cursor}
+
+
+def _after(key_col: Any, sort: str, desc: bool, cursor: str) -> Any:
+    """The keyset condition: rows after the cursor's (sort value, id) in the page order."""
+    value, last_id = keyset.decode(cursor)
+    if sort == "id":
+        return Result.id < last_id if desc else Result.id > last_id
+    if desc:
+        return or_(key_col < value, and_(key_col == value, Result.id < last_id))
+    return or_(key_col > value, and_(key_col == value, Result.id > last_id))
+
+
+def _item(res: Result, params: dict[str, Any], fields: list[str] | None) -> dict[str, Any]:
+    """One shell of a page: the id, the metrics (those named in ``fields``), the design or its named parameters."""
+    item: dict[str, Any] = {"id": res.id}
+    for name in METRIC_COLUMNS:
+        if not fields or name in fields:
+            item[name] = getattr(res, name)
+    if not fields or "params" in fields:
+        item["params"] = params
+    for name in fields or ():
+        if name in NUMERIC_FIELDS:  # one design parameter, from the stored design
+            item[name] = params.get(name)
+    return item
+
+
+def sample_shells(session: Session, filters: dict[str, Any], fields: list[str], limit: int) -> dict[str, Any]:
+    """At most ``limit`` of the filtered shells for plots: all of them, or every k-th by id (a
+    deterministic thinning, said in ``step``) when there are more; numeric metrics and design
+    parameters, as columns."""
+    conds, errors = conditions(filters)
+    bad = [f for f in fields if f not in METRIC_COLUMNS and f not in NUMERIC_FIELDS]
+    if bad:
+        errors.append(("fields", f"unknown fields {bad}; metrics: {', '.join(sorted(METRIC_COLUMNS))}; "
+                                 f"parameters: {', '.join(sorted(NUMERIC_FIELDS))}"))
+    if errors:
+        raise CatalogError(errors)
+    total = int(session.scalar(select(func.count()).select_from(Result).where(*conds)) or 0)
+    step = max(1, -(-total // limit))
+    cols = [getattr(Result, f) if f in METRIC_COLUMNS else DesignRow.params[f].as_float() for f in fields]
+    stmt = select(Result.id, *cols).where(*conds)
+    if any(f not in METRIC_COLUMNS for f in fields):
+        stmt = stmt.join(DesignRow, DesignRow.id == Result.design_id)
+    if step > 1:
+        stmt = stmt.where(Result.id % step == 0)
+    rows = session.execute(stmt.order_by(Result.id).limit(limit)).all()
+    return {"total": total, "step": step, "sampled": step > 1, "fields": fields,
+            "columns": {"id": [r[0] for r in rows], **{f: [r[k + 1] for r in rows] for k, f in enumerate(fields)}}}
+
+
+def fields_info() -> dict[str, Any]:
+    kinds = {k: ("flag" if v is bool else "int" if v is int else "float") for k, v in METRIC_COLUMNS.items()}
+    return {"metrics": kinds, "parameters": sorted(NUMERIC_FIELDS)}
+
+
+def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[str, Any]:
+    """Non-dominated shells for 2 or 3 ``metric:max|min`` objectives among the filtered catalog."""
+    specs = [o.strip() for o in objectives.split(",") if o.strip()]
+    errors = []
+    parsed: list[tuple[str, bool]] = []
+    for spec in specs:
+        name, _, sense = spec.partition(":")
+        if name not in METRIC_COLUMNS or METRIC_COLUMNS[name] is bool:
+            errors.append(("objectives", f"{name!r} is not a numeric metric"))
+        elif sense not in ("", "max", "min"):
+            errors.append(("objectives", f"{spec!r}: the sense is max or min"))
+        else:
+            parsed.append((name, sense != "min"))
+    if not 2 <= len(specs) <= 3:
+        errors.append(("objectives", "give 2 or 3 objectives, e.g. apex_height:max,petal_width:min"))
+    if errors:
+        raise CatalogError(errors)
+    conds, bad = conditions(filters)
+    if bad:
+        raise CatalogError(bad)
+    cols = [getattr(Result, n) for n, _ in parsed]
+    rows = session.execute(select(Result.id, *cols).where(*conds, *[c.is_not(None) for c in cols])
+                           .order_by(Result.id)).all()
+    values = np.array([r[1:] for r in rows], dtype=float).reshape(len(rows), len(parsed))
+    items = [{"id": r[0], **{n: r[k + 1] for k, (n, _) in enumerate(parsed)}} for r in rows]
+    keep = pareto_front(values, [up for _, up in parsed])
+    return {"objectives": [{"metric": n, "sense": "max" if up else "min"} for n, up in parsed],
+            "considered": len(items), "items": [items[k] for k in keep]}
+
+
+def export_rows(session: Session, filters: dict[str, Any]) -> tuple[list[str], list[list[Any]]]:
+    """Design Explorer CSV: ``in:`` columns for numeric design parameters, ``out:`` for metrics."""
+    page = list_shells(session, filters=filters, sort="id", order="asc", limit=1_000_000, cursor=None, fields=None)
+    params = sorted(NUMERIC_FIELDS)
+    metrics = [m for m in METRIC_COLUMNS]
+    header = ["id", *[f"in:{p}" for p in params], *[f"out:{m}" for m in metrics]]
+    rows = [[i["id"], *[i["params"].get(p) for p in params], *[i[m] for m in metrics]] for i in page["items"]]
+    return header, rows
+
+
+def get_shell(session: Session, shell_id: int) -> dict[str, Any] | None:
+    res = session.get(Result, shell_id)
+    if res is None:
+        return None
+    design = session.get(DesignRow, res.design_id)
+    form = unpack_form(res.form) if res.form else None
+    return {"id": res.id, "design_id": res.design_id, "solver_version": res.solver_version,
+            "design": design.params if design else None, "metrics": res.metrics, "form": form}

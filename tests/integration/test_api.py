@@ -1,0 +1,192 @@
+"""API contract in-process (FastAPI TestClient on a real SQLite file): validation, auth, errors."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session
+
+from core.engine.solver import SOLVER_VERSION
+from service.api.main import create_app
+from service.store.auth import create_key
+from service.store.settings import Settings
+
+
+@pytest.fixture
+def client(migrated: str):
+    app = create_app(Settings(database_url=migrated, max_sweep_points=50, max_body_bytes=4096))
+    with Session(app.state.engine) as s:
+        key = create_key(s, "t")
+        s.commit()
+    with TestClient(app) as c:
+        c.headers["X-API-Key"] = key
+        yield c
+    app.state.engine.dispose()
+
+
+def _fields(response) -> list[str]:
+    return [".".join(str(p) for p in e["loc"]) for e in response.json()["detail"]]
+
+
+def test_bad_design_is_422_naming_the_field(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"preset": "pavilion-2019", "overrides": {"wale_stretch": 0.2}})
+    assert r.status_code == 422 and any("wale_stretch" in f for f in _fields(r))
+    r = client.post("/api/v1/jobs", json={"preset": "nope"})
+    assert r.status_code == 422 and "pavilion-2019" in r.text
+    r = client.post("/api/v1/jobs", json={"design": {"n_petals": 0}})
+    assert r.status_code == 422 and any("n_petals" in f for f in _fields(r))
+    r = client.post("/api/v1/jobs", json={"design": {}, "preset": "pavilion-2019"})
+    assert r.status_code == 422
+
+
+def test_sweep_limits_and_names(client: TestClient) -> None:
+    base = {"preset": "study-1-10", "method": "sobol", "seed": 1}
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [1.8, 2.2]}, "n": 51})
+    assert r.status_code == 422 and "at most 50 points" in r.text
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"colour": [1, 2]}, "n": 4})
+    assert r.status_code == 422 and "vary.colour" in ".".join(_fields(r)) + r.text
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [0.1, 0.5]}, "n": 4})
+    assert r.status_code == 422 and "wale_stretch must be >= 1.0" in r.text  # outside the field's bounds
+    r = client.post("/api/v1/sweeps", json={**base, "vary": {"wale_stretch": [1.8, 2.2]}, "n": 4, "method": "magic"})
+    assert r.status_code == 422
+
+
+def test_inconsistent_points_are_failed_jobs_with_reasons(client: TestClient) -> None:
+    """Within the bounds, a low wale stretch draws struts too long for the petal: those points
+    are stored as failed with why; the rest are queued."""
+    body = {"preset": "pavilion-2019", "vary": {"wale_stretch": [1.0, 2.4]}, "method": "grid", "n": 8, "seed": 0}
+    r = client.post("/api/v1/sweeps", json=body)
+    assert r.status_code == 202, r.text
+    p = client.get(r.headers["Location"]).json()
+    assert p["n"] == 8 and p["failed"] >= 1 and p["queued"] >= 1 and p["failed"] + p["queued"] == 8
+    from sqlalchemy import select
+
+    from service.store.models import Job
+
+    with Session(client.app.state.engine) as s:
+        errors = s.scalars(select(Job.error).where(Job.status == "failed")).all()
+    assert errors and all(e.startswith("invalid design: ") and "wale strut" in e for e in errors)
+
+
+def test_sweep_is_reproducible_and_deduplicated(client: TestClient) -> None:
+    body = {"preset": "study-1-10", "vary": {"wale_stretch": [1.9, 2.3]}, "method": "lhs", "n": 5, "seed": 7}
+    a = client.post("/api/v1/sweeps", json=body)
+    b = client.post("/api/v1/sweeps", json=body)
+    assert a.status_code == b.status_code == 202
+    assert a.headers["Location"] != b.headers["Location"]
+    from sqlalchemy import func, select
+
+    from service.store.models import Design
+
+    with Session(client.app.state.engine) as s:
+        assert s.scalar(select(func.count()).select_from(Design)) == 5  # same seed, same five designs
+
+
+def test_writes_need_a_key_and_unknown_ids_are_404(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"preset": "study-1-10"}, headers={"X-API-Key": "wrong"})
+    assert r.status_code == 401
+    for path in ("/api/v1/jobs/999", "/api/v1/sweeps/999", "/api/v1/shells/999"):
+        assert client.get(path).status_code == 404
+    assert client.get("/api/v1/shells", params={"min_colour": 1}).status_code == 422
+    assert client.get("/api/v1/shells", params={"cursor": "garbage"}).status_code == 422
+    assert client.get("/api/v1/shells", params={"min_apex_height": "high"}).status_code == 422
+
+
+def test_body_size_limit(client: TestClient) -> None:
+    r = client.post("/api/v1/jobs", json={"design": {"x": "y" * 5000}})
+    assert r.status_code == 413 and "limit" in r.text
+
+
+def test_openapi_documents_location_headers(client: TestClient) -> None:
+    spec = client.get("/openapi.json").json()
+    post = spec["paths"]["/api/v1/sweeps"]["post"]
+    assert "Location" in post["responses"]["202"]["headers"]
+    assert "422" in post["responses"]
+
+
+def test_pareto_and_design_explorer_export(client: TestClient) -> None:
+    """Store three results directly, then read the front and the CSV back."""
+    from service.store.models import Result
+    from service.store.queue import enqueue
+
+    values = [(3.0, 1.0), (2.5, 0.9), (2.0, 1.2)]  # apex (max), petal width (min)
+    with Session(client.app.state.engine) as s:
+        for k, (apex, width) in enumerate(values):
+            job = enqueue(s, {"n_petals": 3, "wale_stretch": 1.8 + 0.1 * k})
+            s.add(Result(design_id=job.design_id, solver_version=SOLVER_VERSION,
+                         status="converged", metrics={}, apex_height=apex, petal_width=width, feasible=True))
+        s.commit()
+    r = client.get("/api/v1/shells/pareto", params={"objectives": "apex_height:max,petal_width:min"})
+    assert r.status_code == 200, r.text
+    front = sorted((i["apex_height"], i["petal_width"]) for i in r.json()["items"])
+    assert front == [(2.5, 0.9), (3.0, 1.0)]  # (2.0, 1.2) is beaten by both
+    assert client.get("/api/v1/shells/pareto", params={"objectives": "apex_height"}).status_code == 422
+    csv_text = client.get("/api/v1/shells/export.csv").text
+    header = csv_text.splitlines()[0].split(",")
+    assert "in:wale_stretch" in header and "out:apex_height" in header
+    assert len(csv_text.strip().splitlines()) == 4
+    import io
+
+    import pyarrow.parquet as pq
+
+    r = client.get("/api/v1/shells/export.parquet", params={"min_apex_height": 2.4})
+    assert r.status_code == 200
+    table = pq.read_table(io.BytesIO(r.content)).to_pydict()
+    assert sorted(table["apex_height"]) == [2.5, 3.0] and "wale_stretch" in table and "feasible" in table
+    assert client.get("/api/v1/shells/export.parquet", params={"min_colour": 1}).status_code == 422
+
+
+def _stored_shell(client: TestClient, params: dict) -> int:
+    from service.store.models import Result
+    from service.store.queue import enqueue
+
+    with Session(client.app.state.engine) as s:
+        job = enqueue(s, params)
+        res = Result(design_id=job.design_id, solver_version=SOLVER_VERSION, status="converged", metrics={})
+        s.add(res)
+        s.commit()
+        return res.id
+
+
+def test_shell_export_formats(client: TestClient) -> None:
+    import io
+    import zipfile
+
+    from core.shell.presets import preset
+
+    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "manifest"})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/json"
+    manifest = r.json()
+    assert [s["name"] for s in manifest["sections"]] == ["petal-1", "petal-2", "petal-3"]
+    assert len(manifest["pockets"]) == 180
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "glb"})
+    assert r.status_code == 200 and r.content[:4] == b"glTF"
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout", "section": "petal-1",
+                                                             "validate": "true"})
+    assert r.status_code == 200 and r.text.startswith(";!knitout-2\n")
+    assert r.headers["X-Knitout-Check"] == "passed"
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"validate": "false"})
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    names = set(zipfile.ZipFile(io.BytesIO(r.content)).namelist())
+    assert {"manifest.json", "petal-3.k", "petal-3-stitchmap.png", "shell.3dm", "shell.obj", "struts.csv"} <= names
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "assembly"})
+    assert set(zipfile.ZipFile(io.BytesIO(r.content)).namelist()) == {
+        "struts.csv", "footings.csv", "insertion-order.csv", "assembly.png"}
+
+
+def test_shell_export_errors(client: TestClient) -> None:
+    from core.shell.presets import PRESETS, preset
+
+    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "dxf"})
+    assert r.status_code == 422 and "format" in _fields(r)[0]
+    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout", "section": "petal-9"})
+    assert r.status_code == 422 and "petal-1" in r.text
+    assert client.get("/api/v1/shells/999999/export").status_code == 404
+    from core.shell.design import Design
+
+    crowded = Design(**{**PRESETS["pavilion-2019"], "machine": {"pockets_per_course": 1}})
+    bad = _stored_shell(client, crowded.model_dump(mode="json"))
+    r = client.get(f"/api/v1/shells/{bad}/export", params={"format": "stitchmap"})
+    assert r.status_code == 409 and "petal-1-upper" in r.json()["detail"]

@@ -1,0 +1,146 @@
+"""The whole service with real processes: uvicorn API, worker processes, SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import httpx
+from sqlalchemy import create_engine, func, select
+from sqlalchemy.orm import Session
+
+from service.store.auth import create_key
+from service.store.models import Job, Result
+from tests.support.processes import env_for, start, start_api, stop, wait_sweep
+
+SWEEP = {"preset": "study-1-10", "vary": {"wale_stretch": [1.9, 2.3], "course_stretch": [1.8, 2.1]},
+         "method": "sobol", "n": 16, "seed": 1}
+
+
+def _key(url: str) -> str:
+    engine = create_engine(url)
+    with Session(engine) as s:
+        token = create_key(s, "test")
+        s.commit()
+    engine.dispose()
+    return token
+
+
+def _counts(url: str) -> tuple[dict[str, int], list[int]]:
+    engine = create_engine(url)
+    with Session(engine) as s:
+        status = dict(s.execute(select(Job.status, func.count()).group_by(Job.status)).all())
+        per_design = list(s.scalars(select(func.count()).select_from(Result).group_by(Result.design_id)).all())
+    engine.dispose()
+    return status, per_design
+
+
+def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
+    url = migrated
+    key = _key(url)
+    env = env_for(url)
+    log = tmp_path / "service.log"
+    api, base = start_api(env, log)
+    workers = [start(["worker"], env, log) for _ in range(2)]
+    try:
+        assert httpx.post(base + "/api/v1/sweeps", json=SWEEP).status_code == 401
+        r = httpx.post(base + "/api/v1/sweeps", json=SWEEP, headers={"X-API-Key": key})
+        assert r.status_code == 202, r.text
+        location = r.headers["Location"]
+        progress = wait_sweep(base, location, SWEEP["n"])
+        assert progress["done"] == SWEEP["n"] and progress["failed"] == 0
+        health = httpx.get(base + "/health").json()
+        assert health["workers_seen"] == 2 and health["queue_depth"] == 0  # idle workers are seen too
+        status, per_design = _counts(url)
+        assert status == {"done": SWEEP["n"]}
+        assert per_design and all(c == 1 for c in per_design)  # every design computed exactly once
+        # the catalog answers filters exactly as the stored metrics say
+        every = httpx.get(base + "/api/v1/shells", params={"limit": 1000}).json()["items"]
+        assert len(every) == len(per_design)
+        threshold = sorted(i["apex_height"] for i in every)[len(every) // 2]
+        got = httpx.get(base + "/api/v1/shells", params={"feasible": "true", "min_apex_height": threshold,
+                                                          "limit": 1000}).json()["items"]
+        expected = {i["id"] for i in every if i["feasible"] and i["apex_height"] >= threshold}
+        assert {i["id"] for i in got} == expected
+        # and filters on design parameters too (stored as JSON, filtered in SQL on both databases)
+        cut = sorted(i["params"]["wale_stretch"] for i in every)[len(every) // 2]
+        got = httpx.get(base + "/api/v1/shells", params={"min_wale_stretch": cut, "max_course_stretch": 2.0,
+                                                          "limit": 1000}).json()["items"]
+        expected = {i["id"] for i in every
+                    if i["params"]["wale_stretch"] >= cut and i["params"]["course_stretch"] <= 2.0}
+        assert expected and {i["id"] for i in got} == expected
+        # keyset paging walks the same set once, in order
+        seen, cursor = [], None
+        while True:
+            params = {"sort": "apex_height", "order": "desc", "limit": 3}
+            if cursor:
+                params["cursor"] = cursor
+            page = httpx.get(base + "/api/v1/shells", params=params).json()
+            seen += [i["apex_height"] for i in page["items"]]
+            cursor = page["next_cursor"]
+            if not cursor:
+                break
+        assert seen == sorted((i["apex_height"] for i in every), reverse=True)
+        shell = httpx.get(base + f"/api/v1/shells/{every[0]['id']}").json()
+        assert len(shell["form"]["nodes"]) == 180 and shell["design"]["n_petals"] == 3
+        # the same design again completes at once from the catalog
+        job = httpx.post(base + "/api/v1/jobs", json={"design": shell["design"]}, headers={"X-API-Key": key})
+        assert job.status_code == 202 and job.json()["status"] == "done" and job.json()["result"]
+    finally:
+        codes = [stop(w) for w in workers]
+        stop(api)
+    assert codes == [0, 0], log.read_text()[-3000:]
+
+
+def test_killed_worker_jobs_are_reclaimed_exactly_once(sqlite_url: str, tmp_path: Path) -> None:
+    from service.store.migrate import upgrade
+
+    upgrade(sqlite_url)
+    key = _key(sqlite_url)
+    # one claim takes the whole sweep, so the worker holds many leased jobs for a while
+    env = env_for(sqlite_url, KNITSHELL_LEASE_SECONDS="2", KNITSHELL_CLAIM_BATCH="12")
+    log = tmp_path / "crash.log"
+    api, base = start_api(env, log)
+    victim = start(["worker"], env, log)
+    try:
+        r = httpx.post(base + "/api/v1/sweeps", json={**SWEEP, "n": 12}, headers={"X-API-Key": key})
+        location = r.headers["Location"]
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            p = httpx.get(base + location).json()
+            if p["running"] > 0 and p["done"] >= 1:
+                break
+            time.sleep(0.05)
+        victim.send_signal(signal.SIGKILL)
+        victim.wait()
+        held = httpx.get(base + location).json()["running"]
+        assert held > 0  # the killed worker left leased jobs behind
+        rescuer = start(["worker"], env, log)
+        progress = wait_sweep(base, location, 12)
+        assert stop(rescuer) == 0
+    finally:
+        stop(api)
+    assert progress["done"] == 12 and progress["failed"] == 0
+    status, per_design = _counts(sqlite_url)
+    assert status == {"done": 12} and all(c == 1 for c in per_design)
+
+
+def test_four_sqlite_workers_never_hit_database_is_locked(sqlite_url: str, tmp_path: Path) -> None:
+    from service.store.migrate import upgrade
+
+    upgrade(sqlite_url)
+    key = _key(sqlite_url)
+    env = env_for(sqlite_url, KNITSHELL_CLAIM_BATCH="1", KNITSHELL_POLL_SECONDS="0.05")
+    log = tmp_path / "contention.log"
+    api, base = start_api(env, log)
+    workers = [start(["worker"], env, log) for _ in range(4)]
+    try:
+        r = httpx.post(base + "/api/v1/sweeps", json={**SWEEP, "n": 32}, headers={"X-API-Key": key})
+        progress = wait_sweep(base, r.headers["Location"], 32)
+    finally:
+        codes = [stop(w) for w in workers]
+        stop(api)
+    assert progress["failed"] == 0 and codes == [0, 0, 0, 0]
+    text = log.read_text()
+    assert "database is locked" not in text, text[-3000:]

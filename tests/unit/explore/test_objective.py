@@ -1,0 +1,147 @@
+"""Campaign specs and scores, computed by hand; the search is reproducible and counts its budget."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pydantic import ValidationError
+
+from core.explore.objective import FAILED, PENALTY, CampaignSpec, apply_point, needs_form, point_of, score
+from core.explore.optimizer import local_evaluator, search
+from core.shell.design import Design
+from core.shell.presets import PRESETS
+
+VARS = {"row_spacing": (0.45, 0.62), "column_spacing": (0.22, 0.34)}
+
+
+def spec(**kw) -> CampaignSpec:
+    return CampaignSpec(**{"preset": "pavilion-2019", "variables": VARS, **kw})
+
+
+def test_paper_criterion_and_penalties_by_hand() -> None:
+    s = spec()
+    assert score(s, {"pocket_intersections": 12, "petal_width": 1.30}, 1.25) == pytest.approx((17.0, 17.0))
+    assert score(s, {"pocket_intersections": 0, "petal_width": 1.20}, 1.25) == (0.0, 0.0)
+    assert score(s, None, 1.25) == (FAILED, None)
+    c = spec(objective={"maximize": "apex_height"}, constraints={"min_opening_height": [">=", 2.5], "feasible": True})
+    ok = {"apex_height": 3.0, "min_opening_height": 2.6, "feasible": True}
+    assert score(c, ok, 1.25) == (-3.0, -3.0)
+    low = {**ok, "min_opening_height": 2.0, "feasible": False}
+    value, raw = score(c, low, 1.25)
+    assert raw == -3.0 and value == pytest.approx(-3.0 + PENALTY * (1 + 0.5 / 2.5) + 2 * PENALTY)
+    assert score(c, {**ok, "apex_height": None}, 1.25)[0] == FAILED  # form-finding gave no value
+
+
+def test_weighted_and_tchebycheff_by_hand() -> None:
+    w = spec(objective={"weights": {"apex_height": -1.0, "petal_width": 2.0}})
+    assert score(w, {"apex_height": 3.0, "petal_width": 1.2}, 1.25)[0] == pytest.approx(-3.0 + 2.4)
+    t = spec(objective={"tchebycheff": {"apex_height": "max", "petal_width": "min"},
+                        "ideal": {"apex_height": 4.0, "petal_width": 1.0}, "scale": {"apex_height": 2.0},
+                        "rho": 0.1})
+    # d = (4 - 3) / 2 = 0.5 and (1.2 - 1.0) / 1 = 0.2: max 0.5 + 0.1 * 0.7
+    assert score(t, {"apex_height": 3.0, "petal_width": 1.2}, 1.25)[0] == pytest.approx(0.57)
+
+
+def test_bad_specs_name_the_field() -> None:
+    cases = [
+        ({"variables": {"colour": (0, 1)}}, "colour"),
+        ({"variables": {"stagger": (0.5, 0.5)}}, "empty bounds"),
+        ({"variables": {"stagger": (0.0, 2.0)}}, "field's range"),
+        ({"variables": {}}, "at least one"),
+        ({"budget": 0}, "budget"),
+        ({"budget": 10_000}, "budget"),
+        ({"objective": {"minimise": "apex_height"}}, "objective"),
+        ({"objective": {"tchebycheff": {"apex_height": "max", "petal_width": "min"}}}, "ideal"),
+        ({"constraints": {"min_opening_height": ["~", 2.5]}}, "min_opening_height"),
+    ]
+    for kw, expected in cases:
+        with pytest.raises(ValidationError) as info:
+            spec(**kw)
+        assert expected in str(info.value), (kw, str(info.value))
+
+
+def test_tuple_entries_are_variables() -> None:
+    base = dict(PRESETS["pavilion-2019"])
+    params = apply_point(base, {"wale_strut_lengths[1]": 1.6, "row_spacing": 0.5})
+    assert tuple(params["wale_strut_lengths"]) == (base["wale_strut_lengths"][0], 1.6)
+    assert params["row_spacing"] == 0.5 and base["wale_strut_lengths"][1] != 1.6  # the base is untouched
+    assert Design(**params).wale_strut_lengths[1] == 1.6
+    stored = Design(**params).model_dump(mode="json")  # as the catalog holds it: lists
+    assert point_of(stored, ["wale_strut_lengths[1]", "row_spacing"]) == {"wale_strut_lengths[1]": 1.6,
+                                                                           "row_spacing": 0.5}
+    assert point_of(stored, ["wale_strut_lengths[5]"]) is None
+    with pytest.raises(ValueError, match=r"wale_strut_lengths\[2\].*2 entries"):
+        apply_point(base, {"wale_strut_lengths[2]": 1.0})
+    with pytest.raises(ValidationError, match=r"wale_strut_lengths\[2\] is past the end"):
+        spec(variables={"wale_strut_lengths[2]": (1.0, 1.5)})
+    with pytest.raises(ValidationError, match=r"rows\[0\]: not a numeric design parameter"):
+        spec(variables={"rows[0]": (1, 2)})
+    s = spec(variables={"wale_strut_lengths[0]": (1.3, 1.6), "course_strut_length": (0.7, 1.0)}, budget=6,
+             method="lhs", seed=2)
+    record: list = []
+    search(s, local_evaluator(s, PRESETS["pavilion-2019"], record))
+    assert all(1.3 <= p["wale_strut_lengths[0]"] <= 1.6 for p, _, _ in record)
+    assert all(m is None or m["n_struts"] == 90 for _, _, m in record)
+
+
+def test_fabrication_objectives_skip_form_finding() -> None:
+    assert not needs_form(spec())
+    assert not needs_form(spec(objective={"minimize": "pocket_intersections"}, constraints={"fabricable": True}))
+    assert needs_form(spec(constraints={"min_opening_height": [">=", 2.5]}))
+    assert needs_form(spec(objective={"maximize": "apex_height"}))
+
+
+def test_default_variables_are_the_pattern_sliders_with_schema_bounds() -> None:
+    b = CampaignSpec(preset="pavilion-2019").bounds()
+    # spacing, angle and strut lengths (paper Sec. 2.2), one variable per wale strut length
+    assert list(b) == ["row_spacing", "column_spacing", "column_offset", "stagger", "cross_angle",
+                       "course_strut_length", "wale_strut_lengths[0]", "wale_strut_lengths[1]"]
+    assert len(PRESETS["pavilion-2019"]["wale_strut_lengths"]) == 2
+    assert b["cross_angle"] == (-45.0, 45.0, False) and b["stagger"] == (0.0, 1.0, False)
+    assert b["wale_strut_lengths[1]"] == (0.005, 10.0, False)  # the design's own check on each entry
+    assert CampaignSpec(preset="pavilion-2019", variables={"rows": (3, 6)}).bounds()["rows"][2] is True
+
+
+@pytest.mark.parametrize("method", ["rbfopt", "random", "lhs"])
+def test_search_is_reproducible_and_spends_its_budget(method: str) -> None:
+    s = spec(budget=14, seed=3, method=method, parallelism=3)
+    runs = []
+    for _ in range(2):
+        record: list = []
+        result = search(s, local_evaluator(s, PRESETS["pavilion-2019"], record))
+        runs.append(([p for p, _, _ in record], [v for _, v, _ in record], result))
+    (pa, va, ra), (pb, vb, rb) = runs
+    assert pa == pb and va == vb and ra.best_value == rb.best_value
+    assert len(pa) == 14 and ra.evaluations == 14
+    assert ra.best_value == min(va) and math.isfinite(ra.best_value)
+    lo, hi = VARS["row_spacing"]
+    assert all(lo <= p["row_spacing"] <= hi for p in pa)
+
+
+def test_rbfopt_resumes_from_its_saved_state() -> None:
+    """Stop after the state of iteration k, resume from those bytes: the same points follow."""
+    s = spec(budget=16, seed=5)
+    states: list[bytes] = []
+    full: list = []
+    search(s, local_evaluator(s, PRESETS["pavilion-2019"], full), on_state=states.append)
+    resumed: list = []
+    k = len(states) // 2
+    search(s, local_evaluator(s, PRESETS["pavilion-2019"], resumed), state=states[k])
+    tail = [p for p, _, _ in resumed]
+    points = [p for p, _, _ in full]
+    assert tail and points[-len(tail):] == tail
+
+
+def test_two_objective_tchebycheff_campaign_runs() -> None:
+    s = CampaignSpec(preset="study-1-10", variables={"wale_stretch": (1.9, 2.4), "footprint_contraction": (0.45, 0.75)},
+                     objective={"tchebycheff": {"apex_height": "max", "footprint_diameter": "min"},
+                                "ideal": {"apex_height": 0.4, "footprint_diameter": 0.3},
+                                "scale": {"apex_height": 0.1, "footprint_diameter": 0.1}}, budget=10, seed=1)
+    record: list = []
+    result = search(s, local_evaluator(s, PRESETS["study-1-10"], record))
+    assert len(record) == 10 and result.best_value == min(v for _, v, _ in record)
+    for _, value, metrics in record:  # each value is the scalarization of its metrics, by hand
+        d1 = max(0.4 - metrics["apex_height"], 0) / 0.1
+        d2 = max(metrics["footprint_diameter"] - 0.3, 0) / 0.1
+        assert value == pytest.approx(max(d1, d2) + 0.05 * (d1 + d2))

@@ -1,0 +1,105 @@
+"""The export files read back with readers nobody here wrote: rhino3dm for the 3dm, trimesh for
+the glb, Pillow for the stitch map; the CSVs and the manifest agree with the pattern."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from core.knit.export import export_files
+from core.knit.plan import LEGEND
+from core.shell.evaluation import evaluate
+from core.shell.presets import preset
+
+
+@pytest.fixture(scope="module")
+def study():
+    design = preset("study-1-10")
+    ev = evaluate(design)
+    files, manifest = export_files(design, {"stitchmap", "assembly", "obj", "glb", "3dm", "manifest"},
+                                   evaluation=ev, name="study-1-10")
+    return design, ev, files, manifest
+
+
+def test_3dm_reads_back_with_the_expected_objects(study) -> None:
+    import rhino3dm
+
+    _, ev, files, _ = study
+    model = rhino3dm.File3dm.FromByteArray(files["shell.3dm"])
+    assert model is not None
+    layers = {model.Layers[k].Name: k for k in range(len(model.Layers))}
+    assert set(layers) == {"membrane", "struts", "cables"}
+    count = {name: 0 for name in layers}
+    for obj in model.Objects:
+        count[next(n for n, k in layers.items() if k == obj.Attributes.LayerIndex)] += 1
+    assert count == {"membrane": 1, "struts": ev.pattern.n_struts, "cables": len(ev.cable_net.edges)}
+    mesh = next(o.Geometry for o in model.Objects if o.Attributes.LayerIndex == layers["membrane"])
+    assert len(mesh.Faces) == len(ev.cable_net.triangles) and len(mesh.Vertices) == len(ev.result.nodes)
+    strut = next(o.Geometry for o in model.Objects if o.Attributes.LayerIndex == layers["struts"])
+    a, b = ev.result.nodes[0], ev.result.nodes[1]
+    assert abs(strut.PointAtStart.X - a[0]) < 1e-9 and abs(strut.PointAtEnd.Z - b[2]) < 1e-9
+
+
+def test_glb_loads_with_a_gltf_reader(study) -> None:
+    import trimesh
+
+    _, ev, files, _ = study
+    scene = trimesh.load(io.BytesIO(files["shell.glb"]), file_type="glb", force="scene")
+    meshes = [g for g in scene.geometry.values() if isinstance(g, trimesh.Trimesh)]
+    assert len(meshes) == 1
+    assert len(meshes[0].faces) == len(ev.cable_net.triangles)
+    assert np.allclose(meshes[0].bounds[1, 2], ev.result.nodes[:, 2].max(), atol=1e-5)
+
+
+def test_obj_holds_faces_and_lines(study) -> None:
+    _, ev, files, _ = study
+    lines = files["shell.obj"].decode().splitlines()
+    assert sum(1 for ln in lines if ln.startswith("v ")) == len(ev.result.nodes)
+    assert sum(1 for ln in lines if ln.startswith("f ")) == len(ev.cable_net.triangles)
+    assert sum(1 for ln in lines if ln.startswith("l ")) == ev.pattern.n_struts + len(ev.cable_net.edges)
+
+
+def test_stitch_map_is_indexed_one_pixel_a_stitch(study) -> None:
+    design, _, files, manifest = study
+    for sec in manifest["sections"]:
+        img = Image.open(io.BytesIO(files[f"{sec['name']}-stitchmap.png"]))
+        assert img.mode == "P"
+        w, h = img.size
+        assert w > sec["needles"] and h >= sec["courses"]
+        pixels = np.asarray(img)
+        bottom = pixels[h - sec["courses"]:, :sec["needles"]]
+        counts = np.bincount(bottom.ravel(), minlength=5)
+        assert counts[1] == sec["stitches"]["body"] and counts[3] == sec["stitches"]["pocket"]
+        assert img.info["knitshell:index-1"] == LEGEND[1]
+
+
+def test_cut_list_footings_and_insertion_order(study) -> None:
+    design, ev, files, _ = study
+    cut = list(csv.DictReader(io.StringIO(files["struts.csv"].decode())))
+    assert sum(int(r["count"]) for r in cut) == ev.pattern.n_struts
+    lengths = sorted({round(float(v), 4) for v in (design.course_strut_length, *design.wale_strut_lengths)})
+    assert sorted(float(r["length_m"]) for r in cut) == lengths
+    for r in cut:  # every study strut is shorter than the 0.8 m transport length: whole
+        assert r["segments"] == "1" and int(r["end_caps"]) == 2 * int(r["count"])
+    feet = list(csv.DictReader(io.StringIO(files["footings.csv"].decode())))
+    assert len(feet) == len(ev.pattern.feet) and all(abs(float(f["z_m"])) < 1e-9 for f in feet)
+    order = list(csv.DictReader(io.StringIO(files["insertion-order.csv"].decode())))
+    assert sorted(int(r["strut"]) for r in order) == list(range(ev.pattern.n_struts))
+    rows = [(int(r["row"]), r["kind"]) for r in order]
+    assert rows == sorted(rows, key=lambda x: (x[0], x[1] != "course"))  # innermost first, course-wise first
+    assert files["assembly.png"][:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_pavilion_struts_are_cut_in_two() -> None:
+    """The pavilion's carbon tubes were all cut in two segments joined by a sleeve (Sec. 4.2)."""
+    files, _ = export_files(preset("pavilion-2019"), {"assembly"})
+    cut = list(csv.DictReader(io.StringIO(files["struts.csv"].decode())))
+    assert {(r["kind"], r["length_m"], r["count"]) for r in cut} == {
+        ("course", "0.8900", "45"), ("wale", "1.5100", "30"), ("wale", "1.7100", "15")}
+    assert all(r["segments"] == "2" for r in cut)
+    assert json.loads(json.dumps(cut))  # plain strings
