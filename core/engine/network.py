@@ -1,4 +1,4 @@
-"""Stage 0: the network of struts and cables, validated and assembled once.
+"""The network of struts and cables, validated and assembled once.
 
 A :class:`Network` holds plain arrays, built once by :func:`build_network`
 (which validates every rule and names the node or member that breaks it) and

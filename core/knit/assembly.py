@@ -1,4 +1,4 @@
-"""Stage 9: the assembly package (paper Sec. 4.1-4.2): cut list, footings, insertion order, plan.
+"""The assembly package (paper Sec. 4.1-4.2): cut list, footings, insertion order, plan.
 
 - ``struts.csv``: the cut list: one row per strut length (id, kind, length, count), each strut
   longer than ``transport_length`` cut into two equal segments joined by an inner sleeve (the

@@ -1,4 +1,4 @@
-"""Stage 9: the form-found shell as geometry for designers: OBJ, glTF binary (glb), Rhino 3dm.
+"""The form-found shell as geometry for designers: OBJ, glTF binary (glb), Rhino 3dm.
 
 Struts are line segments (layer/group ``struts``), the membrane a triangle mesh over the strut
 ends (the cable net's triangles, group ``membrane``), cables line segments (``cables``). Metres,

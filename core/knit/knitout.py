@@ -1,4 +1,4 @@
-"""Stage 8: a section's stitch map as a knitout program (knitout 2, CMU Textiles Lab), pure text.
+"""A section's stitch map as a knitout program (knitout 2, CMU Textiles Lab), pure text.
 
 Course by course, from course 0 (the section's first) up:
 

@@ -1,4 +1,4 @@
-"""Stage 7: from the flat membrane to stitches (paper Sec. 3): stitch maps, sections, pockets,
+"""From the flat membrane to stitches (paper Sec. 3): stitch maps, sections, pockets,
 carriers, seams and estimates. Pure: arrays and numbers in, a ``KnitPlan`` out.
 
 A petal's knit piece is its outline plus the hub triangle its own hub edge closes (centre, hub

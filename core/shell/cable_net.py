@@ -1,4 +1,4 @@
-"""Stage 3: the cable net, a Delaunay mesh on the strut ends restricted to the membrane (Fig. 2c).
+"""The cable net, a Delaunay mesh on the strut ends restricted to the membrane (Fig. 2c).
 
 The membrane is the union of the petal outlines and the hub polygon their hub edges enclose.
 A Delaunay edge becomes a cable only if it lies inside the membrane: both ends inside, and no

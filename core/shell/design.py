@@ -1,4 +1,4 @@
-"""Stage 1 input: the design, one validated, documented, versioned parameter model.
+"""The design, one validated, documented, versioned parameter model.
 
 Flat on purpose: sweeps and campaigns address parameters by name (``wale_stretch``); only the
 machine profile is a nested object. Every length is in metres, every stiffness in newtons

@@ -1,4 +1,4 @@
-"""Stage 4 (flat, no form-finding): can the petals be knitted? (paper Sec. 2.2, Fig. 6)
+"""Flat, before any form-finding: can the petals be knitted? (paper Sec. 2.2, Fig. 6)
 
 Each strut end is a pocket, a rectangle ``pocket_length`` along its strut by ``pocket_width``
 across. In a petal's knitting frame courses run across the petal and wales along it, so a

@@ -1,4 +1,4 @@
-"""Stage 6: the score card of a form-found shell (SI units; names documented in the README).
+"""The score card of a form-found shell (SI units; names documented in docs/design-model.md).
 
 Openings: between adjacent petals, on the vertical half-plane at the bisecting angle, the clear
 height is the lowest point where the membrane (any cable or strut) crosses that half-plane;

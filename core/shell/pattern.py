@@ -1,4 +1,4 @@
-"""Stage 2: the strut pattern, reciprocal crosses tessellated in petal outlines (paper Fig. 2a-b).
+"""The strut pattern, reciprocal crosses tessellated in petal outlines (paper Fig. 2a-b).
 
 Each strut unit is a cross of a course-wise and a wale-wise strut that do not touch (they share
 no node; in the shell one lies over the other). Units sit on a rows x columns grid in each

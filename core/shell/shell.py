@@ -1,4 +1,4 @@
-"""Stage 5: the shell network, struts and cables with feet on the ground, ready to form-find.
+"""The shell network, struts and cables with feet on the ground, ready to form-find.
 
 Struts get their physical length as rest length (they push the flat membrane open: the drawn
 pocket distance is length / stretch); cables keep their flat lengths; the feet are pinned on the

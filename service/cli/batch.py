@@ -6,6 +6,7 @@ import json
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -80,7 +81,7 @@ def sweep(
     out.print(table)
 
 
-def _follow_sweep(engine: Engine, sweep_id: int, total: int, workers_gone: Any) -> None:
+def _follow_sweep(engine: Engine, sweep_id: int, total: int, workers_gone: Callable[[], bool]) -> None:
     """A progress bar until every point is done or failed; fails when the workers stop first."""
     from sqlalchemy.orm import Session
 

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.table import Table
 
-from service.cli.common import design_from, err, fail, out, read_input
+from service.cli.common import database, design_from, err, fail, out, read_input
 
 if TYPE_CHECKING:
     from core.shell.design import Design
@@ -219,7 +219,6 @@ def _print_sections(name: str, m: dict[str, Any]) -> None:
 def _design_of_shell(shell_id: int) -> Design:
     from sqlalchemy.orm import Session
 
-    from service.cli.common import database
     from service.store.shells import get_shell
 
     _, engine = database(migrate=False)
