@@ -56,6 +56,36 @@ def _apex_curvatures(x: FloatArray, radius: float) -> tuple[float, float]:
     return float(k[1]), float(k[0])
 
 
+def _petal_curvatures(x: FloatArray, pattern: StrutPattern, p: int, foot: FloatArray, hub_radius: float
+                      ) -> tuple[list[float], list[float]]:
+    """Petal p's arc curvatures as the paper measured them (chord and height): wale-wise from its
+    feet to its hub, course-wise across its middle; an empty list where the chord is degenerate."""
+    ends = np.flatnonzero(pattern.end_petal == p)
+    local = to_local(pattern.ends[ends], pattern.axes[p], hub_radius)
+    xp = x[ends]
+    hub = xp[local[:, 0] <= np.quantile(local[:, 0], 0.1)].mean(axis=0)
+    chord = hub - foot
+    c = float(np.linalg.norm(chord))
+    centre = xp[np.abs(local[:, 1]) <= np.quantile(np.abs(local[:, 1]), 0.3)]
+    wale, course = [], []
+    if c > 0:
+        rel = centre - foot
+        perp = rel - np.outer(rel @ chord / c**2, chord)
+        wale.append(_arc_curvature(c, float(np.linalg.norm(perp, axis=1).max())))
+    mid = np.abs(local[:, 0] - np.median(local[:, 0])) <= 0.15 * np.ptp(local[:, 0])
+    row = xp[mid]
+    if len(row) >= 3:
+        order = np.argsort(local[mid, 1])
+        left, right = row[order[0]], row[order[-1]]
+        chord2 = right - left
+        c2 = float(np.linalg.norm(chord2))
+        if c2 > 0:
+            rel = row - left
+            perp = rel - np.outer(rel @ chord2 / c2**2, chord2)
+            course.append(_arc_curvature(c2, float(np.linalg.norm(perp, axis=1).max())))
+    return wale, course
+
+
 def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_struts: int,
                  hub_radius: float) -> dict[str, Any]:
     x = result.nodes
@@ -71,29 +101,9 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
         fp, fq = x[feet[foot_petal == p]], x[feet[foot_petal == q]]
         gap = np.linalg.norm(fp[:, None, :] - fq[None, :, :], axis=2)
         widths.append(float(gap.min()) if gap.size else 0.0)
-        ends = np.flatnonzero(pattern.end_petal == p)
-        local = to_local(pattern.ends[ends], pattern.axes[p], hub_radius)
-        xp = x[ends]
-        foot = x[feet[foot_petal == p]].mean(axis=0)
-        hub = xp[local[:, 0] <= np.quantile(local[:, 0], 0.1)].mean(axis=0)
-        chord = hub - foot
-        c = float(np.linalg.norm(chord))
-        centre = xp[np.abs(local[:, 1]) <= np.quantile(np.abs(local[:, 1]), 0.3)]
-        if c > 0:
-            rel = centre - foot
-            perp = rel - np.outer(rel @ chord / c**2, chord)
-            kw.append(_arc_curvature(c, float(np.linalg.norm(perp, axis=1).max())))
-        mid = np.abs(local[:, 0] - np.median(local[:, 0])) <= 0.15 * np.ptp(local[:, 0])
-        row = xp[mid]
-        if len(row) >= 3:
-            order = np.argsort(local[mid, 1])
-            left, right = row[order[0]], row[order[-1]]
-            chord2 = right - left
-            c2 = float(np.linalg.norm(chord2))
-            if c2 > 0:
-                rel = row - left
-                perp = rel - np.outer(rel @ chord2 / c2**2, chord2)
-                kc.append(_arc_curvature(c2, float(np.linalg.norm(perp, axis=1).max())))
+        wale, course = _petal_curvatures(x, pattern, p, x[feet[foot_petal == p]].mean(axis=0), hub_radius)
+        kw += wale
+        kc += course
     forces = result.forces
     strut_f = forces[:n_struts]
     cable_f = forces[n_struts:]
