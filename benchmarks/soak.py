@@ -4,9 +4,11 @@
 
 For SQLite (a temporary file) and PostgreSQL (a fresh database on 127.0.0.1:5432): the uvicorn
 API and ``knitshell worker --processes N``, ``--clients`` threads of mixed reads and writes for
-``--seconds`` (tests/support/soak.py), then 40 concurrent anonymous exports with /health timed and
-a 200 MB chunked body; every accepted sweep must complete. The fault figures (a PostgreSQL restart
-and a SQLite lock mid-sweep, a SIGKILLed worker) are the fault tests' (tests/integration/test_faults.py).
+``--seconds`` (tests/support/soak.py), then 40 concurrent anonymous export requests and 40 keyed
+requests of one shell's whole bundle (queued once, each answered 202), let loose from another
+process while /health is timed on a kept-alive connection, and a 200 MB chunked body; every
+accepted sweep must complete. The fault figures (a PostgreSQL restart and a SQLite lock
+mid-sweep, a SIGKILLed worker) are the fault tests' (tests/integration/test_faults.py).
 Writes benchmarks/results/soak.json, docs/soak.png and its section of docs/benchmarks.md.
 """
 
@@ -49,8 +51,9 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    labels = ["read p50", "read p99", "write p50", "write p99", "/health max (abuse)"]
-    keys = ["read_p50_ms", "read_p99_ms", "write_p50_ms", "write_p99_ms", "health_ms_max"]
+    labels = ["read p50", "read p99", "write p50", "write p99", "/health max\n(40 anonymous)",
+              "/health max\n(40 keyed)"]
+    keys = ["read_p50_ms", "read_p99_ms", "write_p50_ms", "write_p99_ms", "health_ms_max", "keyed_health_ms_max"]
     for k, r in enumerate(rows):
         ax.bar([x + 0.4 * k for x in range(len(keys))], [r[key] for key in keys], width=0.4, label=r["backend"])
     ax.set_xticks([x + 0.2 for x in range(len(keys))], labels, rotation=20)
@@ -62,13 +65,17 @@ def main() -> None:
     publish("soak", f"python -m benchmarks.soak --seconds {args.seconds:g} --clients {args.clients} "
                     f"--workers {args.workers}",
             table(["database", "requests", "server errors", "resets", "sweeps accepted / unfinished",
-                   "read p50 / p99 ms", "write p50 / p99 ms", "40 anonymous exports", "/health max ms",
-                   "200 MB chunked body"],
+                   "read p50 / p99 ms", "write p50 / p99 ms", "40 anonymous exports", "/health p50 / max ms",
+                   "40 keyed bundle exports", "/health p50 / max ms", "server memory +MB", "200 MB chunked body"],
                   [[r["backend"], r["requests"], r["server_errors"], r["resets"],
                     f"{r['sweeps_accepted']} / {r['sweeps_unfinished']}",
                     f"{r['read_p50_ms']:.0f} / {r['read_p99_ms']:.0f}",
                     f"{r['write_p50_ms']:.0f} / {r['write_p99_ms']:.0f}",
-                    ", ".join(f"{v} x {k}" for k, v in r["anonymous_exports"].items()), f"{r['health_ms_max']:.0f}",
+                    ", ".join(f"{v} x {k}" for k, v in r["anonymous_exports"].items()),
+                    f"{r['health_ms_p50']:.0f} / {r['health_ms_max']:.0f}",
+                    ", ".join(f"{v} x {k}" for k, v in r["keyed_exports"].items()),
+                    f"{r['keyed_health_ms_p50']:.0f} / {r['keyed_health_ms_max']:.0f}",
+                    f"{max(r['anonymous_rss_growth_mb'], r['keyed_rss_growth_mb']):.0f}",
                     f"{r['chunked_200mb_status']} after {r['chunked_bytes_sent_mb']:.0f} MB sent"] for r in rows])
             + "\n\n" + "".join(
                 f"CSV export of {r['export']['rows']:,} shells (SQLite): {r['export']['seconds']:.1f} s, the server's "

@@ -47,7 +47,8 @@ from service.store.models import (
 )
 from service.store.requests import design_from_request
 from service.store.settings import Settings
-from workers.loop import Backoff, attempt, is_transient, owner_id, work_job
+from workers.loop import owner_id, work_job
+from workers.resilience import Backoff, attempt, is_transient
 
 __all__ = ["CampaignCancelled", "claim_campaign", "drive", "run_drivers"]
 

@@ -12,122 +12,40 @@ from __future__ import annotations
 import logging
 import multiprocessing as mp
 import os
-import random
 import signal
 import socket
 import threading
 import time
 import traceback
 import uuid
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from functools import partial
-from typing import TypeVar
 
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import DBAPIError, InterfaceError, OperationalError
-from sqlalchemy.exc import TimeoutError as PoolTimeout
 
-from service.store import queue
-from service.store.db import error_text, make_engine
+from service.store import exports, queue
+from service.store.db import make_engine
 from service.store.jobs import expand_sweeps
 from service.store.settings import Settings
+from workers.exports import work_export
+from workers.resilience import (
+    Backoff,
+    JobTimeout,
+    attempt,
+    is_transient,
+    limit_memory,
+    retrying,
+    time_limit,
+)
 from workers.task import run_design
 
 __all__ = ["Backoff", "JobTimeout", "attempt", "is_transient", "limit_memory", "owner_id", "retrying",
-           "run_worker", "run_workers", "time_limit", "work_job"]
+           "run_worker", "run_workers", "time_limit", "work_job", "work_next_export"]
 
 log = logging.getLogger("knitshell.worker")
-T = TypeVar("T")
 
 
 def owner_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-
-
-def is_transient(exc: BaseException) -> bool:
-    """A database error that waiting can cure: lost or refused connections, locks, pool timeouts."""
-    if isinstance(exc, OperationalError | InterfaceError | PoolTimeout):
-        return True
-    return isinstance(exc, DBAPIError) and bool(exc.connection_invalidated)
-
-
-class Backoff:
-    """Jittered exponential waits: 0.2 s doubling to ``cap`` s, each x U(0.5, 1.5)."""
-
-    def __init__(self, first: float = 0.2, cap: float = 10.0) -> None:
-        self.first, self.cap, self.failures = first, cap, 0
-
-    def next(self) -> float:
-        wait = min(self.cap, self.first * 2 ** self.failures) * random.uniform(0.5, 1.5)
-        self.failures += 1
-        return wait
-
-    def reset(self) -> None:
-        self.failures = 0
-
-
-def retrying(fn: Callable[[], T], stop: threading.Event, what: str) -> T | None:
-    """``fn()``, retried while it fails with a transient database error; None once stopped (the
-    first try runs even when already stopping: a computed result is still stored)."""
-    backoff = Backoff()
-    while True:
-        ok, value = attempt(fn, stop, backoff, what)
-        if ok or stop.is_set():
-            return value
-
-
-def attempt(fn: Callable[[], T], stop: threading.Event, backoff: Backoff, what: str) -> tuple[bool, T | None]:
-    """One try of ``fn()``: (True, its value), or (False, None) after a transient database error
-    and a jittered wait (the caller's loop goes round again)."""
-    try:
-        value = fn()
-    except Exception as exc:
-        if not is_transient(exc):
-            raise
-        wait = backoff.next()
-        log.warning("%s: database unavailable (%s); retrying in %.1f s", what,
-                    error_text(exc), wait)
-        stop.wait(wait)
-        return False, None
-    backoff.reset()
-    return True, value
-
-
-class JobTimeout(BaseException):  # noqa: N818 - named for what happened
-    """A job ran past ``job_timeout_seconds``. A BaseException, like KeyboardInterrupt: the engine's
-    own ``except Exception`` (a solve never raises) must not swallow it."""
-
-
-@contextmanager
-def time_limit(seconds: float | None) -> Iterator[None]:
-    """Raise JobTimeout in this (main) thread once ``seconds`` have passed (a real-time interval
-    timer; the engine returns to Python between its compiled chunks, so the signal lands within
-    milliseconds). No limit off the main thread or when ``seconds`` is None."""
-    if not seconds or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def expire(_signum: int, _frame: object) -> None:
-        raise JobTimeout(f"the job ran past its time limit of {seconds:g} s (KNITSHELL_JOB_TIMEOUT_SECONDS)")
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-def limit_memory(megabytes: int | None) -> None:
-    """Cap this process' address space (RLIMIT_AS): a job that needs more fails with MemoryError,
-    stored as its error, instead of swapping the host."""
-    if megabytes:
-        import resource
-
-        cap = megabytes * 2**20
-        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
 
 
 def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
@@ -169,7 +87,9 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
             with lock:
                 ids = list(held)
             try:
-                queue.heartbeat(engine, owner, ids, settings.lease_seconds)
+                queue.heartbeat(engine, owner, [i for i in ids if i > 0], settings.lease_seconds)
+                for export_id in (-i for i in ids if i < 0):  # an export in hand (held as -id)
+                    exports.renew_export(engine, owner, export_id, settings.lease_seconds)
                 queue.seen(engine, owner)
             except Exception:  # noqa: BLE001 - a missed beat is retried at the next one
                 pass
@@ -188,7 +108,16 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
     done = 0
     idle_since = time.monotonic()
     backoff = Backoff()
+    exports_checked = 0.0
     while not stop.is_set():
+        if time.monotonic() - exports_checked >= settings.poll_seconds:
+            # exports first (a person waits for each), checked at most once a poll period
+            exports_checked = time.monotonic()
+            ok, worked = attempt(lambda: work_next_export(engine, owner, settings, stop, held, lock), stop,
+                                 backoff, "claim an export")
+            if ok and worked:
+                idle_since = time.monotonic()
+                continue
         ok, batch = attempt(lambda: queue.claim(engine, owner, settings.claim_batch, settings.lease_seconds,
                                                 settings.dead_after_seconds), stop, backoff, "claim")
         if not ok:
@@ -216,6 +145,27 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
             with lock:
                 held[:] = [j for j, _ in batch[k + 1:]]
     return done
+
+
+def work_next_export(engine: Engine, owner: str, settings: Settings, stop: threading.Event | None = None,
+                     held: list[int] | None = None, lock: threading.Lock | None = None) -> bool:
+    """Claim the next waiting export (within the service's cap) and compute it; True when one was
+    claimed. ``held`` (the heartbeat's list) carries it as its negative id while it runs."""
+    claimed = exports.claim_export(engine, owner, lease_seconds=settings.lease_seconds,
+                                   dead_after_seconds=settings.dead_after_seconds, cap=settings.max_concurrent_exports,
+                                   abandon_seconds=settings.export_abandon_seconds,
+                                   max_attempts=settings.max_attempts)
+    if claimed is None:
+        return False
+    held, lock = (held if held is not None else []), lock or threading.Lock()
+    with lock:
+        held[:] = [-claimed[0]]
+    try:
+        work_export(engine, owner, settings, claimed, stop)
+    finally:
+        with lock:
+            held[:] = []
+    return True
 
 
 def _child(settings_json: str) -> None:

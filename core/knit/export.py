@@ -11,6 +11,7 @@ Files are named ``<section>.k``, ``<section>-stitchmap.png``, ``manifest.json``,
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -73,8 +74,12 @@ def manifest(design: Design, plan: KnitPlan, programs: dict[str, KnitoutProgram]
 
 def export_files(design: Design, formats: set[str] | None = None, *, evaluation: Evaluation | None = None,
                  sections: set[str] | None = None, name: str = "shell",
-                 assembly: AssemblyOptions = AssemblyOptions()) -> tuple[dict[str, bytes], dict[str, Any]]:
-    """(files, manifest) for the requested formats (all when None). Raises ``KnitPlanError``."""
+                 assembly: AssemblyOptions = AssemblyOptions(),
+                 on_step: Callable[[str], None] | None = None) -> tuple[dict[str, bytes], dict[str, Any]]:
+    """(files, manifest) for the requested formats (all when None). Raises ``KnitPlanError``.
+    ``on_step(label)`` is called after each piece of work (the plan, each section, the form, the
+    assembly documents, the geometry): a caller's progress report, which may raise to stop."""
+    step = on_step or (lambda _label: None)
     formats = set(FORMATS) if formats is None else set(formats)
     unknown = formats - set(FORMATS)
     if unknown:
@@ -82,11 +87,13 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
     pattern: StrutPattern = evaluation.pattern if evaluation is not None else strut_pattern(design)
     if formats & NEEDS_FORM and (evaluation is None or evaluation.result is None):
         evaluation = evaluate(design, compute=Compute.FORM)
+        step("form-found the shell")
     files: dict[str, bytes] = {}
     info: dict[str, Any] = {}
     if formats & {"knitout", "stitchmap", "manifest"}:
         plan = knit_plan(pattern, design)
-        programs = _knit_files(plan, design, formats, sections, name, files)
+        step("planned the knit")
+        programs = _knit_files(plan, design, formats, sections, name, files, step)
         info = manifest(design, plan, programs, name=name)
     if "assembly" in formats:
         assert evaluation is not None and evaluation.result is not None
@@ -94,16 +101,18 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
         files["footings.csv"] = footings_csv(pattern, evaluation.result.nodes).encode()
         files["insertion-order.csv"] = insertion_order_csv(pattern).encode()
         files["assembly.png"] = assembly_png(pattern, title=f"{name}: insertion order")
+        step("wrote the assembly documents")
     if formats & {"obj", "glb", "3dm"}:
         assert evaluation is not None
         files.update(_geometry_files(evaluation, formats, name))
+        step("wrote the geometry")
     if "manifest" in formats:
         files["manifest.json"] = json.dumps(info, indent=1).encode()
     return files, info
 
 
 def _knit_files(plan: KnitPlan, design: Design, formats: set[str], sections: set[str] | None, name: str,
-                files: dict[str, bytes]) -> dict[str, KnitoutProgram]:
+                files: dict[str, bytes], step: Callable[[str], None]) -> dict[str, KnitoutProgram]:
     """Knitout programs (kept for the manifest) and stitch maps of the wanted sections, into ``files``."""
     wanted = [s for s in plan.sections if sections is None or s.name in sections]
     if sections is not None and not wanted:
@@ -117,6 +126,7 @@ def _knit_files(plan: KnitPlan, design: Design, formats: set[str], sections: set
                 files[f"{s.name}.k"] = programs[s.name].text.encode()
         if "stitchmap" in formats:
             files[f"{s.name}-stitchmap.png"] = stitchmap_png(s)
+        step(f"wrote section {s.name}")
     return programs
 
 

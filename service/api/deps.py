@@ -11,7 +11,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Path, Request
 from sqlalchemy.orm import Session
 
-from service.store.auth import check_key, key_info
+from service.store.auth import key_info
 from service.store.requests import CatalogError
 from service.store.settings import Settings
 
@@ -19,6 +19,17 @@ from service.store.settings import Settings
 def get_session(request: Request) -> Iterator[Session]:
     with request.app.state.sessions() as session:
         yield session
+
+
+def begin_write(session: Session) -> None:
+    """Begin a route's writing transaction with SQLite's write lock (BEGIN IMMEDIATE; PostgreSQL
+    ignores the option): a deferred transaction that read first cannot take the lock later when
+    another writer committed meanwhile (SQLITE_BUSY at once, no busy timeout). Called first in the
+    route, which commits before it returns: the lock is taken and released on one of the server's
+    threads (see ``_key``)."""
+    if session.in_transaction():
+        session.rollback()
+    session.connection(execution_options={"immediate": True})
 
 
 SessionDep = Annotated[Session, Depends(get_session)]
@@ -32,12 +43,19 @@ def get_settings_dep(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 
 
+def _key(session: Session, token: str | None) -> tuple[int, str] | None:
+    """The key's (id, scope), in a transaction of its own: a dependency runs on one of the server's
+    threads and the route on another, so no lock may be held from one to the other (a crowd of
+    requests holding every thread while waiting for it would deadlock the server until SQLite's
+    busy timeout)."""
+    try:
+        return key_info(session, token)
+    finally:
+        session.commit()
+
+
 def require_key(request: Request, session: SessionDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
-    # a write request takes SQLite's write lock before it reads the key: in a deferred transaction
-    # its first INSERT would have to upgrade the lock, and SQLite refuses that at once (SQLITE_BUSY,
-    # no busy timeout) when another writer committed meanwhile (PostgreSQL ignores the option)
-    session.connection(execution_options={"immediate": True})
-    info = key_info(session, x_api_key)
+    info = _key(session, x_api_key)
     if info is None:
         raise HTTPException(status_code=401, detail="a valid X-API-Key header is needed for writes")
     request.state.key_id, scope = info
@@ -46,14 +64,17 @@ def require_key(request: Request, session: SessionDep, x_api_key: Annotated[str 
 
 
 def reader(session: SessionDep, settings: SettingsDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
-    if settings.reads_need_key and not check_key(session, x_api_key, "read"):
+    if settings.reads_need_key and _key(session, x_api_key) is None:
         raise HTTPException(status_code=401, detail="reads are closed: a valid X-API-Key header is needed")
 
 
-def exporter(session: SessionDep, settings: SettingsDep, x_api_key: Annotated[str | None, Header()] = None) -> None:
+def exporter(request: Request, session: SessionDep, settings: SettingsDep,
+             x_api_key: Annotated[str | None, Header()] = None) -> None:
     """Knit exports and bulk downloads cost seconds to minutes of CPU or a whole table's read: a
-    key by default (``exports_need_key``)."""
-    if (settings.exports_need_key or settings.reads_need_key) and not check_key(session, x_api_key, "read"):
+    key (any scope) by default (``exports_need_key``). The key's id lands in ``request.state``."""
+    info = _key(session, x_api_key)
+    request.state.key_id = None if info is None else info[0]
+    if (settings.exports_need_key or settings.reads_need_key) and info is None:
         raise HTTPException(status_code=401, detail="exports need a valid X-API-Key header")
 
 

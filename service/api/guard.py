@@ -109,7 +109,7 @@ class Guard:
 def _is_export(scope: Scope) -> bool:
     """A knit export (but the one-section stitch map the dashboard shows) or a bulk download."""
     path = scope["path"]
-    if path.endswith(("/export.csv", "/export.parquet")):
+    if path.endswith(("/export.csv", "/export.parquet")) or path.startswith("/api/v1/exports/"):
         return True
     return path.endswith("/export") and b"format=stitchmap" not in scope.get("query_string", b"")
 

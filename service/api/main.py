@@ -4,20 +4,26 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from importlib.metadata import version
 
+import anyio
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
 
 from service.api.guard import Guard
-from service.api.routes import campaigns, dashboard, jobs, shells
+from service.api.routes import campaigns, dashboard, exports, jobs, shells
 from service.store.db import error_text, make_engine, make_sessionmaker
 from service.store.settings import Settings, get_settings
 
 __all__ = ["create_app"]
 
 log = logging.getLogger("knitshell.api")
+
+HEALTH_THREADS = 2
+"""Threads of /health's own: a crowd holding every thread of the server's pool cannot starve it."""
 
 
 async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
@@ -37,19 +43,29 @@ async def _server_error(request: Request, exc: Exception) -> JSONResponse:
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
-    app = FastAPI(title="knitshell", version=version("knitshell"),
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # the routes' thread pool: more threads than this only queue on the GIL (and make every
+        # other request, /health included, wait its turn behind them)
+        anyio.to_thread.current_default_thread_limiter().total_tokens = settings.server_threads
+        yield
+
+    app = FastAPI(title="knitshell", version=version("knitshell"), lifespan=lifespan,
                   description="Batch design-space exploration of knit membrane tensegrity shells.")
     engine = make_engine(settings.database_url)
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = make_sessionmaker(engine)
     app.state.export_slots = threading.BoundedSemaphore(settings.max_concurrent_exports)
+    app.state.health_threads = anyio.CapacityLimiter(HEALTH_THREADS)
 
     app.add_middleware(Guard, max_body_bytes=settings.max_body_bytes, exports_need_key=settings.exports_need_key)
     app.add_exception_handler(OperationalError, _database_unavailable)
     app.add_exception_handler(Exception, _server_error)
     app.include_router(jobs.router)
     app.include_router(shells.router)
+    app.include_router(exports.router)
     app.include_router(campaigns.router)
     app.include_router(dashboard.router)
     return app

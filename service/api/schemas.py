@@ -10,7 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from service.store.models import METRIC_COLUMNS
 
 __all__ = [
-    "CampaignOut", "FieldsOut", "GeometryOut", "HealthOut", "JobOut", "ParetoOut", "RunsOut", "SampleOut",
+    "CampaignOut", "ExportOut", "FieldsOut", "GeometryOut", "HealthOut", "JobOut", "ParetoOut", "RunsOut", "SampleOut",
     "ShellOut", "ShellPage", "SweepOut",
 ]
 
@@ -33,6 +33,32 @@ class JobOut(_Out):
     finished_at: str | None
     result: str | None
     """The shell's URL once the job is done."""
+
+
+class ExportOut(_Out):
+    """A knit export as queued work: its state and progress, then where to download its file."""
+
+    id: int
+    shell_id: int
+    solver_version: str
+    options: Json
+    status: str
+    """queued, running, done, failed or cancelled (nobody asked about it for a while: ask again)."""
+    progress: float
+    """0 to 1."""
+    stage: str | None
+    """What the worker is doing (a section written, the knitout check's programs run, ...)."""
+    error: str | None
+    attempts: int
+    check: str | None
+    """The knitout check's verdict once done: passed, failed, skipped or not run."""
+    size: int | None
+    filename: str | None
+    created_at: str | None
+    started_at: str | None
+    finished_at: str | None
+    download: str | None
+    """The file's URL once done."""
 
 
 class SweepOut(_Out):
@@ -162,3 +188,5 @@ class HealthOut(_Out):
     workers_seen: int
     drivers_seen: int
     jobs_finished_last_minute: int
+    exports_queued: int = Field(description="knit exports waiting for a worker")
+    exports_running: int

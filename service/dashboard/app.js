@@ -67,8 +67,24 @@ const echartsLib = () => script("/vendor/echarts.min.js", "echarts");
 
 // ------------------------------------------------------------------ API
 async function download(url, what) {
-  // exports need the API key (a header a plain link cannot send): fetch, then save the blob
-  const r = await fetch(url, {headers: {"X-API-Key": key()}});
+  // exports need the API key (a header a plain link cannot send): fetch, then save the blob. An
+  // export not yet cached answers 202 with its status: poll it (showing its progress), then fetch
+  // its file
+  const headers = {"X-API-Key": key()};
+  let r = await fetch(url, {headers});
+  const status = document.getElementById("export-status");
+  if (r.status === 202) {
+    const location = r.headers.get("location");
+    let s = await r.json();
+    while (s.status === "queued" || s.status === "running") {
+      status.textContent = `${what}: ${s.status}, ${Math.round(100 * s.progress)} % (${s.stage || ""})`;
+      await new Promise((done) => setTimeout(done, 1000));
+      s = await (await fetch(location, {headers})).json();
+    }
+    status.textContent = "";
+    if (s.status !== "done") throw new Error(`${what}: ${s.status}: ${s.error}`);
+    r = await fetch(s.download, {headers});
+  }
   if (!r.ok) throw new Error(`${what}: ${r.status} ${(await r.text()).slice(0, 300)}`);
   const name = (r.headers.get("content-disposition") || "").match(/filename="([^"]+)"/)?.[1] || `shell-${what}`;
   const a = el("a", {href: URL.createObjectURL(await r.blob()), download: name});

@@ -16,7 +16,7 @@ import multiprocessing as mp
 import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["INTERPRETER", "validate_programs"]
@@ -66,18 +66,36 @@ def _summary(caught: list[Any]) -> dict[str, Any]:
 
 
 def validate_programs(programs: dict[str, str], needle_count: int, *, processes: int | None = None,
-                      timeout: float | None = None) -> dict[str, Any]:
-    """{"status", "interpreter", "needle_count", "programs": {name: result}}; status "passed" or "failed"."""
+                      timeout: float | None = None,
+                      progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """{"status", "interpreter", "needle_count", "programs": {name: result}}; status "passed" or
+    "failed". ``progress(done, total)`` is called about once a second while the programs run; when
+    it raises, the interpreter processes are killed at once and the exception goes on (a caller
+    that nobody waits for any more stops the check). ``timeout`` bounds the whole check, s."""
     workers = max(1, min(len(programs), processes or os.cpu_count() or 1))
     results: dict[str, Any] = {}
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init) as pool:
-        futures = {name: pool.submit(_run, text, needle_count) for name, text in programs.items()}
-        for name, fut in futures.items():
+    pool = mp.get_context("spawn").Pool(workers, initializer=_init)
+    try:
+        pending = {name: pool.apply_async(_run, (text, needle_count)) for name, text in programs.items()}
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while True:
+            running = [r for r in pending.values() if not r.ready()]
+            if progress is not None:
+                progress(len(pending) - len(running), len(pending))
+            if not running or (deadline is not None and time.monotonic() > deadline):
+                break
+            running[0].wait(1.0)
+        for name, r in pending.items():
+            if not r.ready():
+                results[name] = {"ok": False, "error": f"the check ran past its limit of {timeout:g} s"}
+                continue
             try:
-                results[name] = fut.result(timeout=timeout)
-            except Exception as exc:
+                results[name] = r.get()
+            except Exception as exc:  # the child died or could not run the program
                 results[name] = {"ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    finally:
+        pool.terminate()  # kills any interpreter still running (a stop, a timeout, an error)
+        pool.join()
     ok = all(r["ok"] for r in results.values())
     return {"status": "passed" if ok else "failed", "interpreter": INTERPRETER, "needle_count": needle_count,
             "programs": results}

@@ -5,7 +5,8 @@ one layer that the API, the workers and the command line all use.
 ``models`` (the schema and its state enums) -> ``migrate`` -> ``queue`` (enqueue, claim under a
 lease, heartbeat, complete, fail) -> ``requests`` (designs and sweep ranges from a request, with
 errors that name the field) -> ``jobs`` (jobs and sweeps) -> ``filters``, ``cursor``, ``shells``
-(the catalog) -> ``campaigns`` -> ``status`` (runs and health); ``auth`` holds the API keys.
+(the catalog), ``exports`` (knit exports as queued work with a cached file) -> ``campaigns`` ->
+``status`` (runs and health); ``auth`` holds the API keys.
 """
 
 from __future__ import annotations

@@ -19,11 +19,11 @@ from sqlalchemy import (
     Text,
     UniqueConstraint,
 )
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy.orm import DeclarativeBase, Mapped, deferred, mapped_column
 
 __all__ = [
     "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "CampaignStatus", "Design",
-    "EvaluationStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
+    "EvaluationStatus", "Export", "ExportStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
 ]
 
 
@@ -61,6 +61,17 @@ class EvaluationStatus(StrEnum):
     PENDING = "pending"
     DONE = "done"
     FAILED = "failed"
+
+
+class ExportStatus(StrEnum):
+    """A knit export's life: queued -> running (a worker holds it under a lease) -> done (its file
+    cached), failed, or cancelled (nobody asked for it any more)."""
+
+    QUEUED = "queued"
+    RUNNING = "running"
+    DONE = "done"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
 
 
 class WorkerRole(StrEnum):
@@ -246,3 +257,35 @@ class ApiKey(Base):
     """read (catalog and exports), write (also queue and cancel work) or admin (everything)."""
     expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+class Export(Base):
+    """A knit export of a shell as queued work, then its cached file: one row per shell, options and
+    solver version (``cache_key``). ``wanted_at`` is when a client last asked for it (request or
+    poll): a running export nobody has asked about for ``export_abandon_seconds`` is cancelled."""
+
+    __tablename__ = "exports"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    cache_key: Mapped[str] = mapped_column(String(64), unique=True)
+    shell_id: Mapped[int] = mapped_column(ForeignKey("results.id"))
+    solver_version: Mapped[str] = mapped_column(String(32))
+    options: Mapped[dict[str, Any]] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(16), default=ExportStatus.QUEUED)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    stage: Mapped[str | None] = mapped_column(Text, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    lease_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    lease_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
+    wanted_at: Mapped[float] = mapped_column(Float)
+    key_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    filename: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    media_type: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    check: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    """The knitout check's verdict: passed, failed, skipped or not run."""
+    size: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    content: Mapped[bytes | None] = deferred(mapped_column(LargeBinary, nullable=True))
+    __table_args__ = (Index("ix_exports_claim", "status", "id"),)

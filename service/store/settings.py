@@ -33,12 +33,24 @@ class Settings(BaseSettings):
     max_waiting_per_key: int = Field(default=20_000, ge=1, description="designs one API key may have waiting "
                                                                        "(queued, running, not yet expanded)")
     max_campaign_budget: int = Field(default=2000, ge=1, description="evaluations one campaign may ask for")
+    server_threads: int = Field(default=8, ge=1, le=200, description="threads of one API server process for "
+                                                                     "its routes (the database calls wait there)")
     max_body_bytes: int = Field(default=1_000_000, ge=1024, description="largest request body, bytes")
     reads_need_key: bool = Field(default=False, description="close reads to holders of an API key")
     exports_need_key: bool = Field(default=True, description="knit exports and bulk catalog downloads (the "
                                                              "expensive reads) need an API key")
-    max_concurrent_exports: int = Field(default=2, ge=1, le=64, description="exports computed at once per "
-                                                                           "server process; more wait for a 503")
+    max_concurrent_exports: int = Field(
+        default=2, ge=1, le=64,
+        description="knit exports computed at once: queued exports run on workers, at most this many at a time "
+                    "across the service; the dashboard's one-section stitch map and Parquet downloads, computed "
+                    "in the server, take one of as many slots per server process or get a 503")
+    export_timeout_seconds: float = Field(default=3600.0, gt=0, description="a queued export running longer "
+                                                                            "fails with the reason, s")
+    export_abandon_seconds: float = Field(
+        default=120.0, gt=0,
+        description="a running export that no client has asked about (request, status poll) for this long is "
+                    "cancelled, its knitout check stopped, s")
+    max_export_bytes: int = Field(default=256 * 2**20, ge=2**20, description="largest export file cached, bytes")
 
 
 @lru_cache

@@ -11,7 +11,7 @@ from sqlalchemy.orm import Session
 
 from service.store.campaigns import campaign_status
 from service.store.jobs import sweep_progress
-from service.store.models import Campaign, Job, JobStatus, Sweep, Worker, WorkerRole
+from service.store.models import Campaign, Export, ExportStatus, Job, JobStatus, Sweep, Worker, WorkerRole
 
 __all__ = ["ALIVE_SECONDS", "health", "list_runs"]
 
@@ -37,10 +37,15 @@ def health(session: Session) -> dict[str, Any]:
     drivers = session.scalar(
         select(func.count()).select_from(Worker).where(seen, Worker.role == WorkerRole.DRIVER)) or 0
     recent = session.scalar(select(func.count()).select_from(Job).where(Job.finished_at >= since)) or 0
+    exports = dict(session.execute(select(Export.status, func.count()).where(
+        Export.status.in_([ExportStatus.QUEUED, ExportStatus.RUNNING])).group_by(Export.status)).all())
     warnings = []
-    if (queued or running) and not owners:
-        warnings.append(f"no worker seen in the last {ALIVE_SECONDS:.0f} s while {queued + running} jobs wait: "
-                        "start one with `knitshell worker`")
+    waiting = queued + running + sum(exports.values())
+    if waiting and not owners:
+        warnings.append(f"no worker seen in the last {ALIVE_SECONDS:.0f} s while {waiting} jobs and exports "
+                        "wait: start one with `knitshell worker`")
     return {"database": "ok", "status": "degraded" if warnings else "ok", "warnings": warnings,
             "queue_depth": int(queued), "running": int(running),
-            "workers_seen": len(owners), "drivers_seen": int(drivers), "jobs_finished_last_minute": int(recent)}
+            "workers_seen": len(owners), "drivers_seen": int(drivers), "jobs_finished_last_minute": int(recent),
+            "exports_queued": int(exports.get(ExportStatus.QUEUED, 0)),
+            "exports_running": int(exports.get(ExportStatus.RUNNING, 0))}

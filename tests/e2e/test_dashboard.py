@@ -21,14 +21,40 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-net
 
 
 @pytest.fixture(scope="module")
-def site(tmp_path_factory: pytest.TempPathFactory):
+def catalog(tmp_path_factory: pytest.TempPathFactory):
     tmp = tmp_path_factory.mktemp("dash")
     url = f"sqlite:///{tmp / 'catalog.db'}"
     upgrade(url)
     real = seed_catalog(url, 400, real=1)
+    return url, real[0], tmp
+
+
+@pytest.fixture(scope="module")
+def site(catalog):
+    url, real, tmp = catalog
     api, base = start_api(env_for(url), tmp / "api.log")
-    yield base, real[0]
+    yield base, real
     stop(api)
+
+
+@pytest.fixture(scope="module")
+def worker(catalog):
+    """A worker process on the site's catalog (knit exports are queued work), and an API key."""
+    from sqlalchemy import create_engine
+    from sqlalchemy.orm import Session
+
+    from service.store.auth import create_key
+    from tests.support.processes import start
+
+    url, _, tmp = catalog
+    engine = create_engine(url)
+    with Session(engine) as s:
+        key = create_key(s, "dashboard")
+        s.commit()
+    engine.dispose()
+    proc = start(["worker"], env_for(url), tmp / "worker.log")
+    yield key
+    stop(proc)
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +144,28 @@ def test_shell_page_renders_form_and_stitch_map(site, browser) -> None:
     assert "feasible" in page.locator("#shell-title").inner_text()
     page.screenshot(path=str(ARTIFACTS / "shell.png"), full_page=True)
     assert not errors
+
+
+def test_a_knit_export_downloads_from_the_shell_page_through_the_queue(site, browser, worker) -> None:
+    """The shell page's manifest link with a key: the export is queued (202), the page polls it
+    while a worker computes it, then saves the file the API serves."""
+    base, real = site
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(f"{base}/#shell={real}")
+    page.wait_for_selector("#shell-actions a", timeout=60_000)
+    page.fill("#api-key", worker)
+    with page.expect_download(timeout=120_000) as info:
+        page.locator("#shell-actions a", has_text="manifest").click()
+    path = info.value.path()
+    import json
+
+    manifest = json.loads(open(path).read())
+    served = httpx.get(f"{base}/api/v1/shells/{real}/export", params={"format": "manifest", "validate": "false"},
+                       headers={"X-API-Key": worker})
+    assert served.status_code == 200 and manifest == served.json()  # the cached file, as the page saved it
+    assert info.value.suggested_filename == "manifest.json" and not errors
 
 
 def test_sample_thins_by_id_and_reads_parameters(site) -> None:

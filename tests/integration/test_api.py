@@ -136,62 +136,6 @@ def test_pareto_and_design_explorer_export(client: TestClient) -> None:
     assert client.get("/api/v1/shells/export.parquet", params={"min_colour": 1}).status_code == 422
 
 
-def _stored_shell(client: TestClient, params: dict) -> int:
-    from service.store.models import Result
-    from service.store.queue import enqueue
-
-    with Session(client.app.state.engine) as s:
-        job = enqueue(s, params)
-        res = Result(design_id=job.design_id, solver_version=SOLVER_VERSION, status="converged", metrics={})
-        s.add(res)
-        s.commit()
-        return res.id
-
-
-def test_shell_export_formats(client: TestClient) -> None:
-    import io
-    import zipfile
-
-    from core.shell.presets import preset
-
-    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "manifest"})
-    assert r.status_code == 200 and r.headers["content-type"] == "application/json"
-    manifest = r.json()
-    assert [s["name"] for s in manifest["sections"]] == ["petal-1", "petal-2", "petal-3"]
-    assert len(manifest["pockets"]) == 180
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "glb"})
-    assert r.status_code == 200 and r.content[:4] == b"glTF"
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout", "section": "petal-1",
-                                                             "validate": "true"})
-    assert r.status_code == 200 and r.text.startswith(";!knitout-2\n")
-    assert r.headers["X-Knitout-Check"] == "passed"
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"validate": "false"})
-    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
-    names = set(zipfile.ZipFile(io.BytesIO(r.content)).namelist())
-    assert {"manifest.json", "petal-3.k", "petal-3-stitchmap.png", "shell.3dm", "shell.obj", "struts.csv"} <= names
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "assembly"})
-    assert set(zipfile.ZipFile(io.BytesIO(r.content)).namelist()) == {
-        "struts.csv", "footings.csv", "insertion-order.csv", "assembly.png"}
-
-
-def test_shell_export_errors(client: TestClient) -> None:
-    from core.shell.presets import PRESETS, preset
-
-    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "dxf"})
-    assert r.status_code == 422 and "format" in _fields(r)[0]
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout", "section": "petal-9"})
-    assert r.status_code == 422 and "petal-1" in r.text
-    assert client.get("/api/v1/shells/999999/export").status_code == 404
-    from core.shell.design import Design
-
-    crowded = Design(**{**PRESETS["pavilion-2019-linear"], "machine": {"pockets_per_course": 1}})
-    bad = _stored_shell(client, crowded.model_dump(mode="json"))
-    r = client.get(f"/api/v1/shells/{bad}/export", params={"format": "stitchmap"})
-    assert r.status_code == 409 and "petal-1-upper" in r.json()["detail"]
-
-
 def test_a_physical_design_is_stored_with_its_structural_verdict(client: TestClient) -> None:
     """A worker's row for a physical design (the structure stage runs by default there): the
     structural columns are filterable, and the geometry carries each strut's utilization and each

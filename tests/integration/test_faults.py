@@ -177,10 +177,11 @@ def test_a_killed_worker_is_respawned_and_its_jobs_redone_within_seconds(databas
 
 def test_a_job_past_its_time_limit_fails_with_the_reason_and_the_worker_goes_on(sqlite_url: str,
                                                                                  tmp_path: Path) -> None:
-    """A 1 s job limit: the physical pavilion (seconds of load cases) fails, each attempt cut at the
-    limit, with the reason stored; the quick designs queued behind it are done."""
+    """A 3 s job limit: the physical pavilion (7 s of load cases) fails, each attempt cut at the
+    limit, with the reason stored; the quick designs queued behind it are done (0.05 s each, 0.5 s
+    the first in a fresh process: a 1 s limit failed one of them on a loaded machine)."""
     upgrade(sqlite_url)
-    env = env_for(sqlite_url, KNITSHELL_JOB_TIMEOUT_SECONDS="1", KNITSHELL_MAX_ATTEMPTS="2",
+    env = env_for(sqlite_url, KNITSHELL_JOB_TIMEOUT_SECONDS="3", KNITSHELL_MAX_ATTEMPTS="2",
                   KNITSHELL_CLAIM_BATCH="1")
     engine = create_engine(sqlite_url)
     with Session(engine) as s:
@@ -196,7 +197,7 @@ def test_a_job_past_its_time_limit_fails_with_the_reason_and_the_worker_goes_on(
         assert status == {"done": 4, "failed": 1}, status
         with Session(engine) as s:
             job = s.get(Job, slow)
-            assert job.attempts == 2 and "time limit of 1 s" in (job.error or "")
+            assert job.attempts == 2 and "time limit of 3 s" in (job.error or "")
         assert worker.wait(timeout=60) == 0
     finally:
         stop(worker)

@@ -13,7 +13,9 @@ def test_a_soak_of_mixed_traffic_makes_no_server_error_and_loses_nothing(databas
     assert r["requests"] > 100 and r["server_errors"] == 0 and r["resets"] == 0, r
     assert r["sweeps_accepted"] > 0 and r["sweeps_unfinished"] == 0 and r["jobs_left"] == 0, r
     assert r["results_duplicated"] == 0, r
-    assert r["anonymous_exports"] == {401: 40} and r["health_ms_max"] < 1000, r
+    assert r["anonymous_exports"] == {401: 40} and r["health_ms_p50"] < 100 and r["health_ms_max"] < 1000, r
+    assert set(r["keyed_exports"]) <= {200, 202} and sum(r["keyed_exports"].values()) == 40, r
+    assert r["anonymous_rss_growth_mb"] < 100 and r["keyed_rss_growth_mb"] < 100, r
     assert r["chunked_200mb_status"] in (413, -1) and r["chunked_bytes_sent_mb"] < 50, r
 
 

@@ -72,29 +72,73 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def abuse(base: str) -> dict[str, Any]:
-    """40 concurrent anonymous export requests while /health is timed; a 200 MB chunked body."""
-    results: list[int] = []
+def _storm(base: str, paths: list[str], key: str | None, ready: Any, go: Any, out: Any) -> None:
+    """A crowd in its own process (its client work does not compete with the /health timer):
+    one thread and one fresh connection a request, all let go at once."""
+    codes: list[int] = []
     lock = threading.Lock()
 
-    def export() -> None:
+    clients = [httpx.Client(base_url=base, timeout=120, headers={"X-API-Key": key} if key else {})
+               for _ in paths]  # made beforehand: a client's own setup is not the server's load
+
+    def one(client: httpx.Client, path: str) -> None:
+        go.wait()
         try:
-            code = httpx.get(base + "/api/v1/shells/export.csv", timeout=60).status_code
+            code = client.get(path).status_code
         except httpx.HTTPError:
             code = -1
         with lock:
-            results.append(code)
+            codes.append(code)
 
-    threads = [threading.Thread(target=export) for _ in range(40)]
+    threads = [threading.Thread(target=one, args=(c, p)) for c, p in zip(clients, paths, strict=True)]
     for t in threads:
         t.start()
-    health = []
-    for _ in range(10):
-        t0 = time.perf_counter()
-        httpx.get(base + "/health", timeout=30)
-        health.append(time.perf_counter() - t0)
+    ready.set()
     for t in threads:
         t.join()
+    for c in clients:
+        c.close()
+    out.put(codes)
+
+
+def _crowd(base: str, paths: list[str], key: str | None, api_pid: int) -> dict[str, Any]:
+    """Let ``paths`` loose at once from another process while /health is timed on a kept-alive
+    connection every 50 ms; the codes, /health's latencies and the server's resident memory."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    ready, go, out = ctx.Event(), ctx.Event(), ctx.Queue()
+    crowd = ctx.Process(target=_storm, args=(base, paths, key, ready, go, out))
+    crowd.start()
+    health: list[float] = []
+    with httpx.Client(base_url=base, timeout=30) as c:
+        c.get("/health")
+        assert ready.wait(60), "the crowd did not start"
+        before = _rss_mb(api_pid)
+        peak = before
+        go.set()
+        while crowd.is_alive() and out.empty() or len(health) < 20:
+            t0 = time.perf_counter()
+            c.get("/health")
+            health.append(time.perf_counter() - t0)
+            peak = max(peak, _rss_mb(api_pid))
+            time.sleep(0.05)
+        codes = out.get(timeout=120)
+    crowd.join()
+    return {"codes": {c: codes.count(c) for c in sorted(set(codes))}, "health_ms_max": 1e3 * max(health),
+            "health_ms_p50": 1e3 * statistics.median(health), "health_samples": len(health),
+            "server_rss_growth_mb": peak - before}
+
+
+def abuse(base: str, key: str, api_pid: int) -> dict[str, Any]:
+    """40 concurrent anonymous export requests (bulk downloads and knit exports), then 40 with a
+    key for one shell's whole bundle (one queued export: each gets its 202), /health timed
+    throughout; then a 200 MB chunked body."""
+    shell = httpx.get(base + "/api/v1/shells", params={"limit": 1}, timeout=30).json()["items"][0]["id"]
+    anonymous = ["/api/v1/shells/export.csv", "/api/v1/shells/export.parquet", f"/api/v1/shells/{shell}/export",
+                 f"/api/v1/shells/{shell}/export?format=knitout&validate=true"] * 10
+    crowd = _crowd(base, anonymous, None, api_pid)
+    keyed = _crowd(base, [f"/api/v1/shells/{shell}/export?validate=false"] * 40, key, api_pid)
     sent = 0
 
     def body():
@@ -108,8 +152,10 @@ def abuse(base: str) -> dict[str, Any]:
                           timeout=60).status_code
     except httpx.HTTPError:
         code = -1  # the server closed the connection while the client was still sending
-    return {"anonymous_exports": {c: results.count(c) for c in set(results)},
-            "health_ms_max": 1e3 * max(health), "health_ms_p50": 1e3 * statistics.median(health),
+    return {"anonymous_exports": crowd["codes"], "health_ms_max": crowd["health_ms_max"],
+            "health_ms_p50": crowd["health_ms_p50"], "anonymous_rss_growth_mb": crowd["server_rss_growth_mb"],
+            "keyed_exports": keyed["codes"], "keyed_health_ms_max": keyed["health_ms_max"],
+            "keyed_health_ms_p50": keyed["health_ms_p50"], "keyed_rss_growth_mb": keyed["server_rss_growth_mb"],
             "chunked_200mb_status": code, "chunked_bytes_sent_mb": sent / 2**20}
 
 
@@ -134,7 +180,6 @@ def soak(url: str, seconds: float, clients: int, workers: int, log: Path) -> dic
             t.start()
         for t in threads:
             t.join()
-        abused = abuse(base)
         deadline = time.monotonic() + 300
         pending = list(out["sweeps"])
         while pending and time.monotonic() < deadline:
@@ -143,6 +188,7 @@ def soak(url: str, seconds: float, clients: int, workers: int, log: Path) -> dic
                 pending.pop()
             else:
                 time.sleep(0.3)
+        abused = abuse(base, key, api.pid)
         with Session(engine) as s:
             left = s.scalar(select(func.count()).select_from(Job).where(
                 Job.status.in_([JobStatus.QUEUED, JobStatus.RUNNING]))) or 0

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Response
 
 from core.explore.objective import CampaignSpec
-from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, begin_write, unprocessable
 from service.api.routes.jobs import ERRORS, LOCATION
 from service.api.schemas import CampaignOut
 from service.store import campaigns
@@ -22,6 +22,7 @@ def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsD
                     response: Response) -> dict[str, Any]:
     """A campaign: base design, variables, objective, constraints, budget, seed, parallelism,
     method. A campaign driver (``knitshell driver``, started by ``knitshell run``) runs it."""
+    begin_write(session)
     try:
         row = campaigns.submit_campaign(session, body.model_dump(mode="json"), settings.max_campaign_budget)
     except CatalogError as exc:
@@ -58,6 +59,7 @@ def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
                dependencies=[WriteKey], responses={404: {"description": "unknown"}})
 def delete_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
     """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled."""
+    begin_write(session)
     if not campaigns.cancel_campaign(session, campaign_id):
         raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
     session.commit()

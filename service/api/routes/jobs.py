@@ -8,7 +8,7 @@ from fastapi import APIRouter, BackgroundTasks, HTTPException, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from service import store
-from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, unprocessable
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, begin_write, unprocessable
 from service.api.schemas import JobOut, SweepOut
 from service.store.jobs import QuotaExceeded
 
@@ -49,11 +49,14 @@ def create_job(body: JobIn, session: SessionDep, settings: SettingsDep, response
     key_id = request.state.key_id
     try:
         design = store.design_from_request(body.design, body.preset, body.overrides)
-        store.check_quota(session, key_id, 1, settings.max_waiting_per_key)
-    except QuotaExceeded as exc:
-        raise too_many(exc) from None
     except store.CatalogError as exc:
         raise unprocessable(exc, "body") from None
+    begin_write(session)
+    try:
+        store.check_quota(session, key_id, 1, settings.max_waiting_per_key)
+    except QuotaExceeded as exc:
+        session.rollback()
+        raise too_many(exc) from None
     job = store.submit_design(session, design, key_id)
     session.commit()
     response.headers["Location"] = f"/api/v1/jobs/{job.id}"
@@ -77,6 +80,10 @@ def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, resp
     the answer (``expanded`` counts them), by this server and by idle workers."""
     try:
         base = store.design_from_request(body.design, body.preset, body.overrides)
+    except store.CatalogError as exc:
+        raise unprocessable(exc, "body") from None
+    begin_write(session)
+    try:
         store.check_quota(session, request.state.key_id, body.n, settings.max_waiting_per_key)
         sweep = store.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
                                      settings.max_sweep_points, request.state.key_id)

@@ -6,9 +6,9 @@ import csv
 import io
 import tempfile
 from collections.abc import Iterator
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from fastapi import APIRouter, Header, HTTPException, Query, Request
+from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from sqlalchemy import text
 from sqlalchemy.exc import OperationalError
@@ -19,9 +19,7 @@ from service.api.deps import (
     ReadKey,
     RowId,
     SessionDep,
-    SettingsDep,
     export_slot,
-    exporter,
     unprocessable,
 )
 from service.api.schemas import FieldsOut, GeometryOut, HealthOut, ParetoOut, RunsOut, SampleOut, ShellOut, ShellPage
@@ -193,78 +191,21 @@ def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
     return shell
 
 
-EXPORT_MEDIA = {"knitout": "text/plain; charset=utf-8", "stitchmap": "image/png", "manifest": "application/json",
-                "obj": "text/plain; charset=utf-8", "glb": "model/gltf-binary", "3dm": "application/octet-stream",
-                "dat": "application/octet-stream"}
-
-
-@router.get("/api/v1/shells/{shell_id}/export", dependencies=[ReadKey],
-            responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
-                                         "application/json": {}, "model/gltf-binary": {}}},
-                       401: {"description": "no key"}, 404: {"description": "unknown shell"},
-                       409: {"description": "the shell cannot be knitted on its machine profile"},
-                       503: {"description": "every export slot is busy (Retry-After)"},
-                       422: {"description": "unknown format or section"}})
-def export_shell(
-    shell_id: RowId, session: SessionDep, request: Request, settings: SettingsDep,
-    x_api_key: Annotated[str | None, Header()] = None,
-    format: Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"] = "zip",
-    section: str | None = Query(default=None, description="one section (knitout, stitchmap)"),
-    validate: Literal["auto", "true", "false"] = Query(
-        default="auto", description="run the knitout on knitout-interpreter; auto: when small enough"),
-    dat: bool = Query(default=False, description="add Shima DAT files to the zip (about a minute a small section)"),
-) -> Response:
-    """The shell's export: the bundle (zip) or one format. The knitout check's outcome (warnings
-    included) is in the manifest and in the ``X-Knitout-Check`` header. Every format but the one
-    section's stitch map (the dashboard's picture) needs a key (``exports_need_key``); at most
-    ``max_concurrent_exports`` run at once, the rest get a 503 with Retry-After."""
-    if format != "stitchmap":
-        exporter(session, settings, x_api_key)
-    from core.knit.plan import KnitPlanError
-    from service.export.bundle import export_shell as run_export
-    from service.export.bundle import zip_bundle
-
-    shell = store.get_shell(session, shell_id)
-    if shell is None or shell["design"] is None:
-        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
-    design = store.design_from_request(shell["design"], None, None)
-    session.close()  # the database connection goes back to the pool before the CPU work
-    from core.knit.export import FORMATS
-
-    formats: set[str] = (set(FORMATS) | ({"dat"} if dat else set())) if format == "zip" else {format}
-    if format in ("knitout", "dat"):
-        formats = {format, "manifest"}  # the check's and the converter's verdicts travel in the manifest
-    try:
-        with export_slot(request):
-            result = run_export(design, formats, sections={section} if section else None,
-                                validate={"auto": None, "true": True, "false": False}[validate],
-                                name=f"shell-{shell_id}")
-    except KnitPlanError as exc:
-        raise HTTPException(status_code=409, detail=str(exc)) from None
-    except ValueError as exc:
-        raise unprocessable(store.CatalogError([("section", str(exc))]), "query") from None
-    check = result.validation.get("status", "not run")
-    headers = {"X-Knitout-Check": check}
-    files = result.files
-    if format in ("knitout", "dat"):
-        files = {k: v for k, v in files.items() if k.endswith(".k" if format == "knitout" else ".dat")}
-        if not files:
-            raise HTTPException(status_code=409, detail=result.manifest.get("dat", {}))
-    if format in ("zip", "assembly") or len(files) != 1:
-        name = f"shell-{shell_id}" + ("" if format == "zip" else f"-{format}") + ".zip"
-        headers["Content-Disposition"] = f'attachment; filename="{name}"'
-        return Response(zip_bundle(files), media_type="application/zip", headers=headers)
-    (fname, blob), = files.items()
-    headers["Content-Disposition"] = f'attachment; filename="{fname}"'
-    return Response(blob, media_type=EXPORT_MEDIA[format], headers=headers)
-
-
 @router.get("/health", response_model=HealthOut,
             responses={503: {"description": "the database does not answer"}})
-def health(session: SessionDep) -> dict[str, Any]:
-    """Queue and worker counts; 503 (not a plain 500) while the database is unreachable."""
-    try:
-        session.execute(text("SELECT 1"))
-        return store.health(session)
-    except OperationalError as exc:
-        raise HTTPException(status_code=503, detail=f"database unavailable: {error_text(exc)}") from None
+async def health(request: Request) -> dict[str, Any]:
+    """Queue and worker counts; 503 (not a plain 500) while the database is unreachable. It runs on
+    threads of its own (``HEALTH_THREADS``): a crowd of requests holding every thread of the
+    server's pool cannot keep a load balancer's probe waiting."""
+    import anyio
+
+    def probe() -> dict[str, Any]:
+        with request.app.state.sessions() as session:
+            try:
+                session.execute(text("SELECT 1"))
+                return store.health(session)
+            except OperationalError as exc:
+                raise HTTPException(status_code=503, detail=f"database unavailable: {error_text(exc)}") from None
+
+    limiter = request.app.state.health_threads
+    return await anyio.to_thread.run_sync(probe, limiter=limiter)

@@ -1,0 +1,175 @@
+"""Knit exports as queued work: ask (202 and the export's status), poll its progress, download its
+file, cached per shell, options and solver version. Workers compute them (``workers.exports``)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import JSONResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
+
+from service import store
+from service.api.deps import (
+    ExportKey,
+    RowId,
+    SessionDep,
+    SettingsDep,
+    begin_write,
+    export_slot,
+    exporter,
+    unprocessable,
+)
+from service.api.schemas import ExportOut
+from service.store import exports
+from service.store.models import ExportStatus
+
+router = APIRouter(prefix="/api/v1", tags=["exports"])
+
+Format = Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"]
+Validate = Literal["auto", "true", "false"]
+ERRORS: dict[int | str, dict[str, Any]] = {
+    401: {"description": "no key"}, 404: {"description": "unknown shell or export"},
+    409: {"description": "the export failed (the shell cannot be knitted on its machine profile, ...)"},
+    422: {"description": "unknown format or section"}, 503: {"description": "the database is busy (Retry-After)"}}
+
+
+class ExportIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    format: Format = "zip"
+    section: str | None = Field(default=None, max_length=100, description="one section (knitout, stitchmap, dat)")
+    validate_knitout: Validate = Field(default="auto", alias="validate",
+                                       description="run the knitout on knitout-interpreter; auto: when small enough")
+    dat: bool = Field(default=False, description="add Shima DAT files to the zip (about a minute a small section)")
+
+
+def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.ExportOptions:
+    """The checked options of an export of a stored shell: 404 for an unknown shell, 422 for an
+    unknown section (named with the shell's sections)."""
+    from core.knit.plan import section_names
+    from core.shell.pattern import strut_pattern
+
+    params = exports.design_of_shell(session, shell_id)
+    if params is None:
+        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    if body.section is not None:
+        design = store.design_from_request(params, None, None)
+        names = section_names(strut_pattern(design), design)
+        if body.section not in names:
+            raise unprocessable(store.CatalogError([("section", f"no section {body.section!r}; this shell's "
+                                                                f"sections: {', '.join(names)}")]), "query")
+    return exports.ExportOptions(format=body.format, section=body.section, validate=body.validate_knitout,
+                                 dat=body.dat if body.format == "zip" else False)
+
+
+def _queued(session: SessionDep, row: Any) -> JSONResponse:
+    """202 with the export's status and its Location (200 once it is done or failed)."""
+    view = exports.export_view(row)
+    code = 202 if row.status in (ExportStatus.QUEUED, ExportStatus.RUNNING) else 200
+    return JSONResponse(ExportOut(**view).model_dump(), status_code=code,
+                        headers={"Location": f"/api/v1/exports/{row.id}", "Retry-After": "2"})
+
+
+@router.post("/shells/{shell_id}/exports", response_model=ExportOut, status_code=202, dependencies=[ExportKey],
+             responses={200: {"description": "already done (or failed): the cached export"}, **ERRORS})
+def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request: Request) -> JSONResponse:
+    """Queue a knit export of a stored shell (or find the same one cached or under way): 202 with
+    its status and Location; poll that, then download the file."""
+    options = _options(session, shell_id, body)
+    begin_write(session)
+    row = exports.request_export(session, shell_id, options, request.state.key_id)
+    session.commit()
+    return _queued(session, row)
+
+
+@router.get("/exports/{export_id}", response_model=ExportOut, dependencies=[ExportKey], responses=ERRORS)
+def export_status(export_id: RowId, session: SessionDep) -> dict[str, Any]:
+    """An export's state, progress and stage; asking keeps it wanted (one not asked about for
+    ``export_abandon_seconds`` is cancelled)."""
+    begin_write(session)  # the poll is a write: it keeps the export wanted
+    row = exports.get_export(session, export_id, touch=True)
+    session.commit()
+    if row is None:
+        raise HTTPException(status_code=404, detail=f"no export {export_id}")
+    return exports.export_view(row)
+
+
+@router.get("/exports/{export_id}/download", dependencies=[ExportKey],
+            responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
+                                         "application/json": {}, "model/gltf-binary": {}}}, **ERRORS})
+def download_export(export_id: RowId, session: SessionDep) -> Response:
+    """A done export's file; 409 with its status while it is not done."""
+    found = exports.read_export_file(session, export_id)
+    if found is None:
+        row = exports.get_export(session, export_id)
+        if row is None:
+            raise HTTPException(status_code=404, detail=f"no export {export_id}")
+        raise HTTPException(status_code=409, detail=f"export {export_id} is {row.status}, not done"
+                                                    + (f": {row.error}" if row.error else ""))
+    row, content = found
+    return _file(row.filename or "export", row.media_type or "application/octet-stream", content, row.check)
+
+
+def _file(filename: str, media_type: str, content: bytes, check: str | None) -> Response:
+    return Response(content, media_type=media_type,
+                    headers={"Content-Disposition": f'attachment; filename="{filename}"',
+                             "X-Knitout-Check": check or "not run"})
+
+
+@router.get("/shells/{shell_id}/export",
+            responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
+                                         "application/json": {}, "model/gltf-binary": {}}},
+                       202: {"description": "queued or under way: the export's status (poll its Location)"},
+                       **ERRORS})
+def export_shell(
+    shell_id: RowId, session: SessionDep, request: Request, settings: SettingsDep,
+    format: Format = "zip",
+    section: str | None = Query(default=None, max_length=100, description="one section (knitout, stitchmap)"),
+    validate: Validate = Query(default="auto", description="run the knitout on knitout-interpreter; auto: when "
+                                                           "small enough"),
+    dat: bool = Query(default=False, description="add Shima DAT files to the zip (about a minute a small section)"),
+) -> Response:
+    """The shell's export, one URL: the file when it is cached (200), otherwise the export is
+    queued (or found under way) and the answer is a 202 with its status and Location to poll, as
+    ``POST /shells/{id}/exports``. A failed export is a 409 with its reason. One section's stitch
+    map (the dashboard's picture) is computed in the request, under one of the server's
+    ``max_concurrent_exports`` slots (503 with Retry-After when all are busy), and needs no key;
+    every other format needs one (``exports_need_key``)."""
+    picture = format == "stitchmap" and section is not None
+    if not picture:
+        exporter(request, session, settings, request.headers.get("x-api-key"))
+    options = _options(session, shell_id, ExportIn(format=format, section=section, validate=validate, dat=dat))
+    row = exports.find_export(session, shell_id, options)
+    if row is not None and row.status == ExportStatus.DONE:
+        found = exports.read_export_file(session, row.id)
+        if found is not None:
+            return _file(row.filename or "export", row.media_type or "", found[1], row.check)
+    if row is not None and row.status == ExportStatus.FAILED:
+        raise HTTPException(status_code=409, detail=row.error or "the export failed")
+    if picture:
+        return _picture(session, request, shell_id, options)
+    begin_write(session)
+    row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None))
+    session.commit()
+    return _queued(session, row)
+
+
+def _picture(session: SessionDep, request: Request, shell_id: int, options: exports.ExportOptions) -> Response:
+    """One section's stitch map, computed here (about 0.2 to 1.5 s) and cached."""
+    from core.knit.plan import KnitPlanError
+    from service.export.bundle import export_shell as run_export
+    from service.export.bundle import package
+
+    params = exports.design_of_shell(session, shell_id)
+    assert params is not None
+    design = store.design_from_request(params, None, None)
+    session.close()  # the database connection goes back to the pool before the CPU work
+    try:
+        with export_slot(request):
+            pkg = package(run_export(design, {"stitchmap"}, sections={options.section} if options.section else None,
+                                     validate=False, name=f"shell-{shell_id}"), "stitchmap", f"shell-{shell_id}")
+    except KnitPlanError as exc:
+        raise HTTPException(status_code=409, detail=str(exc)) from None
+    exports.store_export(session, shell_id, options, pkg.filename, pkg.media_type, pkg.content, pkg.check)
+    session.commit()
+    return _file(pkg.filename, pkg.media_type, pkg.content, pkg.check)
