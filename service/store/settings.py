@@ -33,8 +33,11 @@ class Settings(BaseSettings):
     max_waiting_per_key: int = Field(default=20_000, ge=1, description="designs one API key may have waiting "
                                                                        "(queued, running, not yet expanded)")
     max_campaign_budget: int = Field(default=2000, ge=1, description="evaluations one campaign may ask for")
-    server_threads: int = Field(default=8, ge=1, le=200, description="threads of one API server process for "
-                                                                     "its routes (the database calls wait there)")
+    server_threads: int = Field(
+        default=40, ge=1, le=200,
+        description="threads of one API server process for its routes (a request waiting for SQLite's write "
+                    "lock holds one: with 8, reads queued behind waiting writes, read p50 60 -> 236 ms in the "
+                    "soak); /health has two of its own")
     max_body_bytes: int = Field(default=1_000_000, ge=1024, description="largest request body, bytes")
     reads_need_key: bool = Field(default=False, description="close reads to holders of an API key")
     exports_need_key: bool = Field(default=True, description="knit exports and bulk catalog downloads (the "
