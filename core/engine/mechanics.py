@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.engine.bending import hinge_forces
 from core.engine.laws import law_forces
 from core.engine.network import Network
 from core.types import FloatArray, FloatM, FloatNx3
@@ -34,7 +35,8 @@ def member_state(net: Network, x: FloatNx3) -> tuple[FloatArray, FloatM, FloatM]
 
 
 def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
-    """Out-of-balance nodal forces (N) at positions ``x``, with member lengths and forces."""
+    """Out-of-balance nodal forces (N) at positions ``x`` (members and bent struts), with member
+    lengths and forces."""
     d, length, force = member_state(net, x)
     with np.errstate(divide="ignore", invalid="ignore"):
         pull = d * (force / np.where(length > 0.0, length, np.inf))[:, None]
@@ -43,6 +45,8 @@ def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
     for axis in range(3):
         r[:, axis] += np.bincount(net.edges[:, 0], weights=pull[:, axis], minlength=n)
         r[:, axis] -= np.bincount(net.edges[:, 1], weights=pull[:, axis], minlength=n)
+    if len(net.hinges):
+        r += hinge_forces(x, net.hinges, net.hinge_stiffness)[0]
     return r, length, force
 
 

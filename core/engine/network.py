@@ -8,16 +8,17 @@ command line and the API.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from core.engine.laws import MemberLaws
-from core.types import GRAVITY, BoolM, BoolNx3, FloatM, FloatNx3, IntMx2
+from core.types import GRAVITY, BoolM, BoolNx3, FloatArray, FloatM, FloatNx3, IntArray, IntMx2
 
 __all__ = [
+    "BendSpec",
     "MemberSpec",
     "Network",
     "NetworkError",
@@ -58,6 +59,10 @@ class Network:
     ground : one-sided contact z >= 0 for free nodes.
     laws : non-linear force-strain tables for some members (:mod:`core.engine.laws`); for those,
         ``ea`` is only a nominal stiffness (it sets the residual's force floor).
+    hinges : (H, 3) node triples (a, b, c) of a bent member: a strut made of the members a-b and
+        b-c resists the angle between them (:mod:`core.engine.bending`).
+    hinge_stiffness : (H,) k = 2 EI / (L0_ab + L0_bc), N m: the energy ``k (1 - cos theta)``,
+        the discrete elastic rod's bending (a beam's ``EI kappa^2 / 2`` over the two half segments).
     """
 
     nodes: FloatNx3
@@ -69,6 +74,8 @@ class Network:
     loads: FloatNx3
     ground: bool
     laws: MemberLaws | None = None
+    hinges: IntArray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    hinge_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_nodes(self) -> int:
@@ -100,43 +107,22 @@ class Network:
         perm = np.asarray(permutation, dtype=np.int64)
         inverse = np.empty_like(perm)
         inverse[perm] = np.arange(perm.size)
-        return Network(
-            nodes=self.nodes[inverse],
-            edges=perm[self.edges],
-            is_cable=self.is_cable,
-            rest_length=self.rest_length,
-            ea=self.ea,
-            fixed=self.fixed[inverse],
-            loads=self.loads[inverse],
-            ground=self.ground,
-            laws=self.laws,
-        )
+        return replace(self, nodes=self.nodes[inverse], edges=perm[self.edges], fixed=self.fixed[inverse],
+                       loads=self.loads[inverse], hinges=perm[self.hinges])
 
     def scaled(self, length: float = 1.0, force: float = 1.0) -> Network:
         """The same network in other units: lengths times ``length``, forces times ``force``."""
-        return Network(
-            nodes=self.nodes * length,
-            edges=self.edges,
-            is_cable=self.is_cable,
-            rest_length=self.rest_length * length,
-            ea=self.ea * force,
-            fixed=self.fixed,
-            loads=self.loads * force,
-            ground=self.ground,
-            laws=None if self.laws is None else self.laws.scaled(force),
-        )
+        return replace(self, nodes=self.nodes * length, rest_length=self.rest_length * length, ea=self.ea * force,
+                       loads=self.loads * force, laws=None if self.laws is None else self.laws.scaled(force),
+                       hinge_stiffness=self.hinge_stiffness * force * length)
 
     def with_loads(self, loads: FloatNx3) -> Network:
         """The same network under other nodal loads (N)."""
-        return Network(nodes=self.nodes, edges=self.edges, is_cable=self.is_cable, rest_length=self.rest_length,
-                       ea=self.ea, fixed=self.fixed, loads=np.asarray(loads, dtype=np.float64), ground=self.ground,
-                       laws=self.laws)
+        return replace(self, loads=np.asarray(loads, dtype=np.float64))
 
     def at(self, nodes: FloatNx3) -> Network:
         """The same network starting from other node positions (m)."""
-        return Network(nodes=np.asarray(nodes, dtype=np.float64), edges=self.edges, is_cable=self.is_cable,
-                       rest_length=self.rest_length, ea=self.ea, fixed=self.fixed, loads=self.loads,
-                       ground=self.ground, laws=self.laws)
+        return replace(self, nodes=np.asarray(nodes, dtype=np.float64))
 
 
 def _finite(name: str, values: np.ndarray) -> None:
@@ -159,11 +145,15 @@ def build_network(
     gravity: float = GRAVITY,
     ground: bool = False,
     laws: MemberLaws | None = None,
+    hinges: object | None = None,
+    hinge_ei: object | None = None,
 ) -> Network:
     """Validate the inputs and assemble a :class:`Network`.
 
     ``member_mass`` (kg per member) adds self-weight: half of each member's
-    weight to each of its end nodes, along -z.
+    weight to each of its end nodes, along -z. ``hinges`` (node triples a, b, c whose a-b and
+    b-c are members) with ``hinge_ei`` (bending stiffness EI of each, N m^2) make those members
+    one bent strut.
 
     Raises
     ------
@@ -200,8 +190,41 @@ def build_network(
         np.subtract.at(f[:, 2], e[:, 1], weight)
     if laws is not None and laws.index.shape[0] != m:
         raise NetworkError("laws", f"needs one pair of terms per member ({m}), got {laws.index.shape[0]}")
+    h, k = _hinges(hinges, hinge_ei, e, rest, n)
     return Network(nodes=x, edges=e, is_cable=cable, rest_length=rest, ea=stiff, fixed=fix, loads=f,
-                   ground=bool(ground), laws=laws)
+                   ground=bool(ground), laws=laws, hinges=h, hinge_stiffness=k)
+
+
+def _hinges(hinges: object | None, hinge_ei: object | None, e: IntMx2, rest: FloatM, n: int
+            ) -> tuple[IntArray, FloatArray]:
+    """Hinge triples and their stiffness 2 EI / (L0_ab + L0_bc), checked: nodes in range and
+    distinct, a-b and b-c members, EI finite and > 0."""
+    if hinges is None:
+        return np.zeros((0, 3), np.int64), np.zeros(0)
+    h = np.array(hinges, dtype=np.int64)
+    h = h.reshape(-1, 3) if h.size else np.zeros((0, 3), np.int64)
+    ei = np.array(hinge_ei if hinge_ei is not None else [], dtype=np.float64).reshape(-1)
+    if ei.size == 1 and len(h) > 1:
+        ei = np.full(len(h), ei[0])
+    if ei.size != len(h):
+        raise NetworkError("bending", f"needs one EI per hinge ({len(h)}), got {ei.size}")
+    member = {(int(min(i, j)), int(max(i, j))): k for k, (i, j) in enumerate(e)}
+    stiffness = np.zeros(len(h))
+    for q, (a, b, c) in enumerate(h):
+        if min(a, b, c) < 0 or max(a, b, c) >= n:
+            raise NetworkError(f"bending[{q}].nodes", f"node indices must be in 0..{n - 1}")
+        if len({int(a), int(b), int(c)}) != 3:
+            raise NetworkError(f"bending[{q}].nodes", "needs three distinct nodes")
+        if not (np.isfinite(ei[q]) and ei[q] > 0.0):
+            raise NetworkError(f"bending[{q}].ei", f"must be a finite number > 0 (got {ei[q]})")
+        lengths = []
+        for i, j in ((a, b), (b, c)):
+            k = member.get((int(min(i, j)), int(max(i, j))))
+            if k is None:
+                raise NetworkError(f"bending[{q}].nodes", f"nodes {i} and {j} are not joined by a member")
+            lengths.append(rest[k])
+        stiffness[q] = 2.0 * ei[q] / (lengths[0] + lengths[1])
+    return h, stiffness
 
 
 def _members(edges: object, n: int) -> IntMx2:
@@ -268,6 +291,11 @@ class MemberSpec(_Strict):
     mass: float = Field(default=0.0, ge=0, le=1e9, allow_inf_nan=False, description="member mass, kg")
 
 
+class BendSpec(_Strict):
+    nodes: tuple[Index, Index, Index] = Field(description="a, b, c: the members a-b and b-c are one strut bent at b")
+    ei: float = Field(gt=0, le=MAX_STIFFNESS, allow_inf_nan=False, description="bending stiffness EI, N m^2")
+
+
 class SupportSpec(_Strict):
     node: Index
     fix: tuple[bool, bool, bool] = (True, True, True)
@@ -285,6 +313,7 @@ class NetworkSpec(_Strict):
     members: list[MemberSpec] = Field(min_length=1)
     supports: list[SupportSpec] = Field(default_factory=list)
     loads: list[LoadSpec] = Field(default_factory=list)
+    bending: list[BendSpec] = Field(default_factory=list, description="struts that bend at interior nodes")
     ground: bool = False
     self_weight: bool = False
     gravity: float = Field(default=GRAVITY, ge=0, le=1e4, allow_inf_nan=False, description="m/s^2")
@@ -316,4 +345,6 @@ def network_from_spec(spec: NetworkSpec) -> Network:
         member_mass=[mb.mass for mb in spec.members] if spec.self_weight else None,
         gravity=spec.gravity,
         ground=spec.ground,
+        hinges=[b.nodes for b in spec.bending] if spec.bending else None,
+        hinge_ei=[b.ei for b in spec.bending] if spec.bending else None,
     )

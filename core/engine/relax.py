@@ -62,10 +62,57 @@ def law_force(k, length, rest, cable, idx, scl, ls, lf, ln):  # pragma: no cover
     return t, kt
 
 
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _hinge_step(x, hi, hk, r, s):  # pragma: no cover - compiled
+    """The bent struts' forces into ``r`` and their stiffness bounds into ``s``: the compiled twin of
+    :func:`core.engine.bending.hinge_forces`. The bound ``6 k (1/|u| + 1/|v|)^2`` on every axis of
+    the three nodes is at least the Gershgorin row sum of the hinge's tangent (checked in the tests)."""
+    for h in range(hi.shape[0]):
+        ia = hi[h, 0]
+        ib = hi[h, 1]
+        ic = hi[h, 2]
+        u0 = x[ib, 0] - x[ia, 0]
+        u1 = x[ib, 1] - x[ia, 1]
+        u2 = x[ib, 2] - x[ia, 2]
+        v0 = x[ic, 0] - x[ib, 0]
+        v1 = x[ic, 1] - x[ib, 1]
+        v2 = x[ic, 2] - x[ib, 2]
+        a = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        b = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        if a <= 0.0 or b <= 0.0:
+            continue
+        iab = 1.0 / (a * b)
+        c = (u0 * v0 + u1 * v1 + u2 * v2) * iab
+        ca = c / (a * a)
+        cb = c / (b * b)
+        k = hk[h]
+        gu0 = v0 * iab - ca * u0
+        gu1 = v1 * iab - ca * u1
+        gu2 = v2 * iab - ca * u2
+        gv0 = u0 * iab - cb * v0
+        gv1 = u1 * iab - cb * v1
+        gv2 = u2 * iab - cb * v2
+        r[ia, 0] -= k * gu0
+        r[ia, 1] -= k * gu1
+        r[ia, 2] -= k * gu2
+        r[ib, 0] += k * (gu0 - gv0)
+        r[ib, 1] += k * (gu1 - gv1)
+        r[ib, 2] += k * (gu2 - gv2)
+        r[ic, 0] += k * gv0
+        r[ic, 1] += k * gv1
+        r[ic, 2] += k * gv2
+        w = 1.0 / a + 1.0 / b
+        bound = 6.0 * k * w * w
+        for p in range(3):
+            s[ia, p] += bound
+            s[ib, p] += bound
+            s[ic, p] += bound
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
 def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
     x, v, ke_prev, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, free, loads, ground, tol_rel, max_iter,
-    limit, x0, floor, slack_start
+    limit, x0, floor, slack_start, hi, hk
 ):  # pragma: no cover - compiled
     n = x.shape[0]
     m = ei.shape[0]
@@ -140,6 +187,8 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
             r[j, 0] -= q * dx
             r[j, 1] -= q * dy
             r[j, 2] -= q * dz
+        if hi.shape[0]:
+            _hinge_step(x, hi, hk, r, s)
         # residual over free, unsupported directions (ground reactions excluded)
         res = 0.0
         smax = 0.0
@@ -268,5 +317,7 @@ def relax(
         state.x0,
         net.force_floor(),
         bool(slack_start),
+        net.hinges,
+        net.hinge_stiffness,
     )
     return int(it), int(code), float(res), float(tmax)

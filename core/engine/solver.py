@@ -13,7 +13,7 @@ status says how the solve ended and whose arrays are finite.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any, Protocol
 
@@ -288,8 +288,7 @@ def _softened(net: Network) -> Network:
     k_law = float(np.max(net.ea[has_law] / net.rest_length[has_law]))
     cap = RELAX_STIFFNESS_RATIO * k_law * net.rest_length
     ea = np.where(linear, np.minimum(net.ea, cap), net.ea)
-    return Network(nodes=net.nodes, edges=net.edges, is_cable=net.is_cable, rest_length=net.rest_length, ea=ea,
-                   fixed=net.fixed, loads=net.loads, ground=net.ground, laws=net.laws)
+    return replace(net, ea=ea)  # bent struts keep their bending: it is what they resist with
 
 
 def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, finish: _Finish,

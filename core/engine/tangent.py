@@ -275,9 +275,96 @@ def _state_kernel(x, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, loads): 
     return r, energy, tmax
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _hinge_kernel(x, hi, hk, hpos, r, data, with_tangent):  # noqa: C901, PLR0915  # pragma: no cover - compiled
+    """The bent struts' forces into ``r`` and (``with_tangent``) their tangent into ``data``;
+    returns their energy. The compiled twin of :func:`core.engine.bending.hinge_forces`, with
+    the Hessian of ``k (1 - cos theta)``: in (u, v) = (x_b - x_a, x_c - x_b), with a = |u|,
+    b = |v|, p = u.v, c = p / (a b),
+
+        d2c/du2  = -(v u^T + u v^T) / (a^3 b) - p I / (a^3 b) + 3 p u u^T / (a^5 b)
+        d2c/dudv = I / (a b) - v v^T / (a b^3) - u u^T / (a^3 b) + p u v^T / (a^3 b^3)
+
+    (d2c/dv2 likewise), mapped to the nodes by x_a -> -u, x_b -> u - v, x_c -> v. ``hpos`` holds,
+    per hinge, the data positions of its node pairs (a, b), (b, c), (a, c) as the members'."""
+    energy = 0.0
+    huu = np.empty((3, 3))
+    huv = np.empty((3, 3))
+    hvv = np.empty((3, 3))
+    blk = np.empty((6, 3, 3))
+    u = np.empty(3)
+    v = np.empty(3)
+    for h in range(hi.shape[0]):
+        ia = hi[h, 0]
+        ib = hi[h, 1]
+        ic = hi[h, 2]
+        for p in range(3):
+            u[p] = x[ib, p] - x[ia, p]
+            v[p] = x[ic, p] - x[ib, p]
+        a = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        b = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        if a <= 0.0 or b <= 0.0:
+            continue
+        pp = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+        c = pp / (a * b)
+        k = hk[h]
+        energy += k * (1.0 - c)
+        for p in range(3):
+            gu = v[p] / (a * b) - c * u[p] / (a * a)
+            gv = u[p] / (a * b) - c * v[p] / (b * b)
+            r[ia, p] -= k * gu
+            r[ib, p] += k * (gu - gv)
+            r[ic, p] += k * gv
+        if not with_tangent:
+            continue
+        a3b = a * a * a * b
+        ab3 = a * b * b * b
+        for p in range(3):
+            for q in range(3):
+                eye = 1.0 if p == q else 0.0
+                huu[p, q] = (-(v[p] * u[q] + u[p] * v[q]) - pp * eye) / a3b + 3.0 * pp * u[p] * u[q] / (a3b * a * a)
+                hvv[p, q] = (-(u[p] * v[q] + v[p] * u[q]) - pp * eye) / ab3 + 3.0 * pp * v[p] * v[q] / (ab3 * b * b)
+                huv[p, q] = (eye / (a * b) - v[p] * v[q] / ab3 - u[p] * u[q] / a3b
+                             + pp * u[p] * v[q] / (a3b * b * b))
+        # node blocks of -k d2c: (a,a), (b,b), (c,c), (a,b), (b,c), (a,c)
+        for p in range(3):
+            for q in range(3):
+                blk[0, p, q] = -k * huu[p, q]
+                blk[1, p, q] = -k * (huu[p, q] - huv[p, q] - huv[q, p] + hvv[p, q])
+                blk[2, p, q] = -k * hvv[p, q]
+                blk[3, p, q] = -k * (huv[p, q] - huu[p, q])
+                blk[4, p, q] = -k * (huv[p, q] - hvv[p, q])
+                blk[5, p, q] = k * huv[p, q]
+        for p in range(3):
+            for q in range(3):
+                # diagonal blocks: (a,a) and (b,b) from the pair (a,b), (c,c) from the pair (b,c)
+                e = hpos[h, 0, 0, p, q]
+                if e >= 0:
+                    data[e] += blk[0, p, q]
+                e = hpos[h, 0, 1, p, q]
+                if e >= 0:
+                    data[e] += blk[1, p, q]
+                e = hpos[h, 1, 1, p, q]
+                if e >= 0:
+                    data[e] += blk[2, p, q]
+                # off-diagonal blocks, each pair's (i, j) and its transpose (j, i)
+                for t in range(3):
+                    e = hpos[h, t, 2, p, q]
+                    if e >= 0:
+                        data[e] += blk[3 + t, p, q]
+                    e = hpos[h, t, 3, p, q]
+                    if e >= 0:
+                        data[e] += blk[3 + t, q, p]
+    return energy
+
+
+_NO_POS = np.full((0, 3, 4, 3, 3), -1, np.int64)
+
+
 class Assembler:
     """Tangent stiffness over one set of active dofs: the sparsity structure is worked out once,
-    each call only fills the numbers (upper triangle, CSC, for the LDL^T solver)."""
+    each call only fills the numbers (upper triangle, CSC, for the LDL^T solver). Bent struts'
+    hinges couple their three nodes: their node pairs join the members' in the structure."""
 
     def __init__(self, net: Network, dof: np.ndarray) -> None:
         self.net = net
@@ -285,7 +372,13 @@ class Assembler:
         self.key = dof.tobytes()
         self._ei = np.ascontiguousarray(net.edges[:, 0])
         self._ej = np.ascontiguousarray(net.edges[:, 1])
-        indptr, indices, self._pos = _pattern_kernel(self._ei, self._ej, dof)
+        m, hinges = net.n_members, net.hinges
+        pi = np.r_[self._ei, hinges[:, 0], hinges[:, 1], hinges[:, 0]]
+        pj = np.r_[self._ej, hinges[:, 1], hinges[:, 2], hinges[:, 2]]
+        indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi), np.ascontiguousarray(pj), dof)
+        self._pos = np.ascontiguousarray(pos[:m])
+        h = len(hinges)
+        self._hpos = np.ascontiguousarray(pos[m:].reshape(3, h, 4, 3, 3).transpose(1, 0, 2, 3, 4))
         self.n = len(indptr) - 1
         self._indptr = indptr.astype(np.int32)
         self._indices = indices.astype(np.int32)
@@ -298,6 +391,8 @@ class Assembler:
         net = self.net
         r, energy, data = _fill_kernel(x, self._ei, self._ej, net.rest_length, net.ea, net.is_cable,  # type: ignore[call-arg]
                                        *self._laws, net.loads, self._pos, self._nnz)
+        if len(net.hinges):
+            energy += _hinge_kernel(x, net.hinges, net.hinge_stiffness, self._hpos, r, data, True)  # type: ignore[call-arg]
         return r, float(energy), data
 
     def matrix(self, data: FloatArray) -> sp.csc_matrix:
@@ -312,6 +407,8 @@ def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, flo
     """(absolute residual N, relative residual, residual array, energy J) at ``x``, compiled."""
     r, energy, tmax = _state_kernel(x, net.edges[:, 0], net.edges[:, 1], net.rest_length, net.ea, net.is_cable,  # type: ignore[call-arg]
                                     *law_arrays(net.laws), net.loads)
+    if len(net.hinges):
+        energy += _hinge_kernel(x, net.hinges, net.hinge_stiffness, _NO_POS, r, np.zeros(0), False)  # type: ignore[call-arg]
     act = active_mask(net, x, r)
     res = float(np.max(np.abs(r[act]), initial=0.0))
     scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())

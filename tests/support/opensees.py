@@ -43,15 +43,7 @@ def solve_opensees(net: Network, x0: np.ndarray, loads: np.ndarray, steps: int =
     for k, f in enumerate(loads if held is None else loads - held):
         if np.any(f != 0.0):
             ops.load(k + 1, *map(float, f))
-    ops.constraints("Plain")
-    ops.numberer("RCM")
-    ops.system("UmfPack")
-    ops.test("NormDispIncr", 1e-12, 200)
-    ops.algorithm("Newton")
-    ops.integrator("LoadControl", 1.0 / steps)
-    ops.analysis("Static")
-    if ops.analyze(steps) != 0:
-        raise RuntimeError("OpenSees did not converge")
+    _analyze(ops, steps, "UmfPack", 200)
     ops.reactions()
     n = len(x0)
     x = np.array([[ops.nodeCoord(k + 1, a) + ops.nodeDisp(k + 1, a) for a in (1, 2, 3)] for k in range(n)])
@@ -59,6 +51,19 @@ def solve_opensees(net: Network, x0: np.ndarray, loads: np.ndarray, steps: int =
     reactions = np.array([[ops.nodeReaction(k + 1, a) for a in (1, 2, 3)] for k in range(n)])
     ops.wipe()
     return x, forces, reactions
+
+
+def _analyze(ops: Any, steps: int, system: str, iterations: int) -> None:
+    """A static analysis: Newton at each of ``steps`` load steps, displacement increments to 1e-12."""
+    ops.constraints("Plain")
+    ops.numberer("RCM")
+    ops.system(system)
+    ops.test("NormDispIncr", 1e-12, iterations)
+    ops.algorithm("Newton")
+    ops.integrator("LoadControl", 1.0 / steps)
+    ops.analysis("Static")
+    if ops.analyze(steps) != 0:
+        raise RuntimeError("OpenSees did not converge")
 
 
 def _members(ops: Any, net: Network, x0: np.ndarray) -> None:
@@ -89,3 +94,30 @@ def _law_points(laws: Any, k: int) -> tuple[np.ndarray, np.ndarray]:
             slope = (f[-1] - f[-2]) / (s[-1] - s[-2])
             force += laws.scale[k, term] * np.where(grid > s[-1], f[-1] + slope * (grid - s[-1]), np.interp(grid, s, f))
     return grid, force
+
+
+def strut_opensees(n: int, length: float, ea: float, ei: float, axial: float, lateral: float,
+                   steps: int = 40) -> np.ndarray:
+    """A pinned-roller strut in OpenSees' plane frame: ``n`` elastic beam-columns with the
+    corotational transformation (large displacements), compressed by ``axial`` N at the roller and
+    pressed by ``lateral`` N at mid-span, both applied in ``steps`` load steps. Returns the
+    nodes' (x, z) positions."""
+    import openseespy.opensees as ops
+
+    ops.wipe()
+    ops.model("basic", "-ndm", 2, "-ndf", 3)
+    for k in range(n + 1):
+        ops.node(k + 1, length * k / n, 0.0)
+    ops.fix(1, 1, 1, 0)
+    ops.fix(n + 1, 0, 1, 0)
+    ops.geomTransf("Corotational", 1)
+    for k in range(n):
+        ops.element("elasticBeamColumn", k + 1, k + 1, k + 2, float(ea), 1.0, float(ei), 1)
+    ops.timeSeries("Linear", 1)
+    ops.pattern("Plain", 1, 1)
+    ops.load(n + 1, -float(axial), 0.0, 0.0)
+    ops.load(n // 2 + 1, 0.0, -float(lateral), 0.0)
+    _analyze(ops, steps, "BandGeneral", 100)
+    x = np.array([[ops.nodeCoord(k + 1, a) + ops.nodeDisp(k + 1, a) for a in (1, 2)] for k in range(n + 1)])
+    ops.wipe()
+    return x
