@@ -130,13 +130,16 @@ def test_workers_survive_a_sqlite_write_lock_past_their_busy_timeout(sqlite_url:
 
 
 def test_a_killed_worker_is_respawned_and_its_jobs_redone_within_seconds(database_url: str, tmp_path: Path) -> None:
-    """SIGKILL one of two worker processes while it holds jobs, under a 120 s lease: the parent
-    starts a new one, and its jobs are claimed again once it is seen dead (3 s here), not when the
-    lease ends; the sweep completes with one result per design."""
+    """SIGKILL one of two worker processes while it holds a job, under a 120 s lease: the parent
+    starts a new one, and the job is claimed again once its worker is seen dead (3 s here), not
+    when the lease ends, and done again within 15 s of the kill; the sweep completes with one
+    result per design. One job a claim: the time measured is the reclaim's and that job's own
+    (about 1.7 s), not the rest of the sweep's (with three a claim, the survivor's own batch came
+    first and the figure was 10-17 s on a loaded machine)."""
     upgrade(database_url)
     n = 6
     env = env_for(database_url, KNITSHELL_LEASE_SECONDS="120", KNITSHELL_DEAD_AFTER_SECONDS="3",
-                  KNITSHELL_CLAIM_BATCH="3")
+                  KNITSHELL_CLAIM_BATCH="1")
     log = tmp_path / "workers.log"
     workers = start(["worker", "--processes", "2"], env, log)
     try:
@@ -156,13 +159,20 @@ def test_a_killed_worker_is_respawned_and_its_jobs_redone_within_seconds(databas
         killed_at = time.monotonic()
         with Session(engine) as s:
             held = set(s.scalars(select(Job.id).where(Job.lease_owner == victim)).all())
+        took = None
+        while took is None and time.monotonic() < deadline:
+            with Session(engine) as s:
+                redone = s.scalar(select(func.count()).select_from(Job).where(
+                    Job.id.in_(held), Job.status == JobStatus.DONE))
+            if held and redone == len(held):
+                took = time.monotonic() - killed_at
+            time.sleep(0.1)
         engine.dispose()
         status = _wait(database_url, n, 90)
-        took = time.monotonic() - killed_at
         assert status == {"done": n}, status
         _, per_design = _status(database_url)
         assert len(per_design) == n and set(per_design) == {1}
-        assert held and took < 15.0, f"{len(held)} held jobs redone {took:.1f} s after the kill"
+        assert held and took is not None and took < 15.0, f"{len(held)} held jobs redone {took} s after the kill"
         respawned = threading.Event()
         deadline = time.monotonic() + 60
         while not respawned.is_set() and time.monotonic() < deadline:
