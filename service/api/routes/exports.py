@@ -62,7 +62,7 @@ def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.Expo
                                  dat=body.dat if body.format == "zip" else False)
 
 
-def _queued(session: SessionDep, row: Any) -> JSONResponse:
+def _queued(row: Any) -> JSONResponse:
     """202 with the export's status and its Location (200 once it is done or failed)."""
     view = exports.export_view(row)
     code = 202 if row.status in (ExportStatus.QUEUED, ExportStatus.RUNNING) else 200
@@ -79,7 +79,7 @@ def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request
     begin_write(session)
     row = exports.request_export(session, shell_id, options, request.state.key_id)
     session.commit()
-    return _queued(session, row)
+    return _queued(row)
 
 
 @router.get("/exports/{export_id}", response_model=ExportOut, dependencies=[ExportKey], responses=ERRORS)
@@ -151,7 +151,7 @@ def export_shell(
     begin_write(session)
     row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None))
     session.commit()
-    return _queued(session, row)
+    return _queued(row)
 
 
 def _picture(session: SessionDep, request: Request, shell_id: int, options: exports.ExportOptions) -> Response:
