@@ -66,7 +66,7 @@ check: lint
 
 # everything: unit, integration (SQLite and PostgreSQL, real processes) and e2e (chromium, compose, DAT)
 test: lint $(DAT_STAMP) $(DASH_STAMP) chromium
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=25
 
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10

@@ -33,10 +33,10 @@ def run_design(params: dict[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {k: metrics.get(k) for k in METRIC_COLUMNS}
     form = None
     if ev.result is not None and ev.model is not None:
-        net = ev.model.network
         found = ev.structure
-        form = pack_form(nodes=ev.result.nodes, edges=net.edges, forces=ev.result.forces,
-                         rest_length=net.rest_length, feet=ev.pattern.feet, n_struts=ev.model.n_struts,
+        edges, forces, rest = ev.model.drawn_members(ev.result.forces)
+        form = pack_form(nodes=ev.result.nodes, edges=edges, forces=forces,
+                         rest_length=rest, feet=ev.pattern.feet, n_struts=ev.model.n_struts,
                          status=ev.result.status.value,
                          strut_utilization=None if found is None else found.strut_utilization(),
                          cases=None if found is None else {c.name: c.nodes for c in found.cases})

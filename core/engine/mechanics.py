@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.engine.bending import hinge_forces
+from core.engine.contact import contact_forces
 from core.engine.laws import law_forces
 from core.engine.network import Network
 from core.types import FloatArray, FloatM, FloatNx3
@@ -35,7 +36,7 @@ def member_state(net: Network, x: FloatNx3) -> tuple[FloatArray, FloatM, FloatM]
 
 
 def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
-    """Out-of-balance nodal forces (N) at positions ``x`` (members and bent struts), with member
+    """Out-of-balance nodal forces (N) at positions ``x`` (members, bent struts, contacts), with member
     lengths and forces."""
     d, length, force = member_state(net, x)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -47,6 +48,8 @@ def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
         r[:, axis] -= np.bincount(net.edges[:, 1], weights=pull[:, axis], minlength=n)
     if len(net.hinges):
         r += hinge_forces(x, net.hinges, net.hinge_stiffness)[0]
+    if len(net.contacts):
+        r += contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[0]
     return r, length, force
 
 

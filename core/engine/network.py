@@ -9,7 +9,7 @@ command line and the API.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -19,6 +19,7 @@ from core.types import GRAVITY, BoolM, BoolNx3, FloatArray, FloatM, FloatNx3, In
 
 __all__ = [
     "BendSpec",
+    "ContactSpec",
     "MemberSpec",
     "Network",
     "NetworkError",
@@ -30,6 +31,9 @@ __all__ = [
 ]
 
 
+CONTACT_PENALTY = 100.0
+"""A contact's default penalty stiffness over the stiffest member at its two crossing nodes (EA / L0):
+the overlap under a contact force is a hundredth of that member's own shortening under it."""
 FORCE_FLOOR_STRAIN = 1e-6
 """Strain of the softest member whose force is the smallest relative-residual denominator."""
 
@@ -63,6 +67,12 @@ class Network:
         b-c resists the angle between them (:mod:`core.engine.bending`).
     hinge_stiffness : (H,) k = 2 EI / (L0_ab + L0_bc), N m: the energy ``k (1 - cos theta)``,
         the discrete elastic rod's bending (a beam's ``EI kappa^2 / 2`` over the two half segments).
+    contacts : (C, 6) node rows (a0, a, a1, b0, b, b1) of crossing struts that bear on each other
+        (:mod:`core.engine.contact`): node a of the strut a0-a1 stays at least ``contact_gap`` from
+        node b of the strut b0-b1 along their common normal, on the side ``contact_sign``.
+    contact_gap : (C,) least distance of the two axes, m.
+    contact_sign : (C,) +-1: the first strut lies on the side ``sign (u x w)`` of the second.
+    contact_stiffness : (C,) penalty stiffness, N/m.
     """
 
     nodes: FloatNx3
@@ -76,6 +86,10 @@ class Network:
     laws: MemberLaws | None = None
     hinges: IntArray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
     hinge_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
+    contacts: IntArray = field(default_factory=lambda: np.zeros((0, 6), np.int64))
+    contact_gap: FloatArray = field(default_factory=lambda: np.zeros(0))
+    contact_sign: FloatArray = field(default_factory=lambda: np.zeros(0))
+    contact_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_nodes(self) -> int:
@@ -108,13 +122,15 @@ class Network:
         inverse = np.empty_like(perm)
         inverse[perm] = np.arange(perm.size)
         return replace(self, nodes=self.nodes[inverse], edges=perm[self.edges], fixed=self.fixed[inverse],
-                       loads=self.loads[inverse], hinges=perm[self.hinges])
+                       loads=self.loads[inverse], hinges=perm[self.hinges], contacts=perm[self.contacts])
 
     def scaled(self, length: float = 1.0, force: float = 1.0) -> Network:
         """The same network in other units: lengths times ``length``, forces times ``force``."""
         return replace(self, nodes=self.nodes * length, rest_length=self.rest_length * length, ea=self.ea * force,
                        loads=self.loads * force, laws=None if self.laws is None else self.laws.scaled(force),
-                       hinge_stiffness=self.hinge_stiffness * force * length)
+                       hinge_stiffness=self.hinge_stiffness * force * length,
+                       contact_gap=self.contact_gap * length,
+                       contact_stiffness=self.contact_stiffness * force / length)
 
     def with_loads(self, loads: FloatNx3) -> Network:
         """The same network under other nodal loads (N)."""
@@ -147,13 +163,20 @@ def build_network(
     laws: MemberLaws | None = None,
     hinges: object | None = None,
     hinge_ei: object | None = None,
+    contacts: object | None = None,
+    contact_gap: object | None = None,
+    contact_side: object | None = None,
+    contact_stiffness: object | None = None,
 ) -> Network:
     """Validate the inputs and assemble a :class:`Network`.
 
     ``member_mass`` (kg per member) adds self-weight: half of each member's
     weight to each of its end nodes, along -z. ``hinges`` (node triples a, b, c whose a-b and
     b-c are members) with ``hinge_ei`` (bending stiffness EI of each, N m^2) make those members
-    one bent strut.
+    one bent strut. ``contacts`` (rows a0, a, a1, b0, b, b1) keep node a of the strut a0-a1 at
+    least ``contact_gap`` (m) from node b of the strut b0-b1 along their common normal, the first
+    strut on the side ``contact_side`` (a vector, or one per contact) of the second, with a penalty
+    ``contact_stiffness`` (N/m; default CONTACT_PENALTY times the stiffest member at a or b).
 
     Raises
     ------
@@ -191,8 +214,69 @@ def build_network(
     if laws is not None and laws.index.shape[0] != m:
         raise NetworkError("laws", f"needs one pair of terms per member ({m}), got {laws.index.shape[0]}")
     h, k = _hinges(hinges, hinge_ei, e, rest, n)
+    ci, cd, cs, ck = _contacts(contacts, contact_gap, contact_side, contact_stiffness, x, e, rest, stiff)
     return Network(nodes=x, edges=e, is_cable=cable, rest_length=rest, ea=stiff, fixed=fix, loads=f,
-                   ground=bool(ground), laws=laws, hinges=h, hinge_stiffness=k)
+                   ground=bool(ground), laws=laws, hinges=h, hinge_stiffness=k,
+                   contacts=ci, contact_gap=cd, contact_sign=cs, contact_stiffness=ck)
+
+
+def _contacts(  # noqa: C901 - one check per rule, each naming its field
+    contacts: object | None, gap: object | None, side: object | None, stiffness: object | None,
+    x: FloatNx3, e: IntMx2, rest: FloatM, ea: FloatM,
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """Contact rows, gaps, sides and stiffnesses, checked: six distinct nodes in range, gap finite
+    and > 0, the two struts not parallel and the side not in their plane at the start."""
+    if contacts is None:
+        return np.zeros((0, 6), np.int64), np.zeros(0), np.zeros(0), np.zeros(0)
+    c = np.array(contacts, dtype=np.int64)
+    c = c.reshape(-1, 6) if c.size else np.zeros((0, 6), np.int64)
+    count = len(c)
+    n = len(x)
+
+    if not count:
+        return c, np.zeros(0), np.zeros(0), np.zeros(0)
+
+    def per_contact(name: str, values: object, width: int) -> FloatArray:
+        arr = np.array(values, dtype=np.float64)
+        arr = arr.reshape(-1, width) if width > 1 else arr.reshape(-1)
+        if len(arr) == 1 and count > 1:
+            arr = np.repeat(arr, count, axis=0)
+        if len(arr) != count:
+            raise NetworkError(name, f"needs one value per contact ({count}), got {len(arr)}")
+        return arr
+
+    d = per_contact("contact_gap", [] if gap is None else gap, 1)
+    sides = per_contact("contact_side", side if side is not None else [0.0, 0.0, 1.0], 3)
+    member_k = ea / rest
+    node_k = np.zeros(n)
+    np.maximum.at(node_k, e[:, 0], member_k)
+    np.maximum.at(node_k, e[:, 1], member_k)
+    if stiffness is None:
+        k = CONTACT_PENALTY * np.maximum(node_k[np.clip(c[:, 1], 0, n - 1)], node_k[np.clip(c[:, 4], 0, n - 1)])
+    else:
+        k = per_contact("contact_stiffness", stiffness, 1)
+    sign = np.zeros(count)
+    for q, row in enumerate(c):
+        where = f"contacts[{q}]"
+        if row.min() < 0 or row.max() >= n:
+            raise NetworkError(f"{where}.nodes", f"node indices must be in 0..{n - 1}")
+        if len(set(row.tolist())) != 6:
+            raise NetworkError(f"{where}.nodes",
+                               "needs six distinct nodes (a0, a, a1 of one strut, b0, b, b1 of the other)")
+        if not (np.isfinite(d[q]) and d[q] > 0.0):
+            raise NetworkError(f"{where}.gap", f"must be a finite number > 0 (got {d[q]})")
+        if not (np.isfinite(k[q]) and k[q] > 0.0):
+            raise NetworkError(f"{where}.stiffness", f"must be a finite number > 0 (got {k[q]})")
+        u, w = x[row[2]] - x[row[0]], x[row[5]] - x[row[3]]
+        cross = np.cross(u, w)
+        size = float(np.linalg.norm(u) * np.linalg.norm(w))
+        if not size > 0 or float(np.linalg.norm(cross)) <= 1e-6 * size:
+            raise NetworkError(f"{where}.nodes", "the two struts are parallel: their common normal is undefined")
+        along = float(cross @ sides[q]) / (float(np.linalg.norm(cross)) * max(float(np.linalg.norm(sides[q])), 1e-300))
+        if not abs(along) >= 1e-3:
+            raise NetworkError(f"{where}.side", "must point out of the plane of the two struts")
+        sign[q] = 1.0 if along > 0 else -1.0
+    return c, d, sign, k
 
 
 def _hinges(hinges: object | None, hinge_ei: object | None, e: IntMx2, rest: FloatM, n: int
@@ -296,6 +380,18 @@ class BendSpec(_Strict):
     ei: float = Field(gt=0, le=MAX_STIFFNESS, allow_inf_nan=False, description="bending stiffness EI, N m^2")
 
 
+class ContactSpec(_Strict):
+    first: tuple[Index, Index, Index] = Field(description="a0, a, a1: the strut that lies on the given side, "
+                                                         "a its node at the crossing")
+    second: tuple[Index, Index, Index] = Field(description="b0, b, b1: the strut it bears on")
+    gap: float = Field(gt=0, le=MAX_COORDINATE, allow_inf_nan=False,
+                       description="least distance of the two axes, m (the tubes' radii and what lies between)")
+    side: tuple[Coordinate, Coordinate, Coordinate] = Field(
+        default=(0.0, 0.0, 1.0), description="direction from the second strut to the first at the start")
+    stiffness: float | None = Field(default=None, gt=0, le=MAX_STIFFNESS, allow_inf_nan=False,
+                                    description="penalty, N/m (default: 100 times the stiffest member there)")
+
+
 class SupportSpec(_Strict):
     node: Index
     fix: tuple[bool, bool, bool] = (True, True, True)
@@ -314,6 +410,7 @@ class NetworkSpec(_Strict):
     supports: list[SupportSpec] = Field(default_factory=list)
     loads: list[LoadSpec] = Field(default_factory=list)
     bending: list[BendSpec] = Field(default_factory=list, description="struts that bend at interior nodes")
+    contacts: list[ContactSpec] = Field(default_factory=list, description="crossing struts that bear on each other")
     ground: bool = False
     self_weight: bool = False
     gravity: float = Field(default=GRAVITY, ge=0, le=1e4, allow_inf_nan=False, description="m/s^2")
@@ -347,4 +444,16 @@ def network_from_spec(spec: NetworkSpec) -> Network:
         ground=spec.ground,
         hinges=[b.nodes for b in spec.bending] if spec.bending else None,
         hinge_ei=[b.ei for b in spec.bending] if spec.bending else None,
+        **_contact_arguments(spec),
     )
+
+
+def _contact_arguments(spec: NetworkSpec) -> dict[str, Any]:
+    if not spec.contacts:
+        return {}
+    given = [c.stiffness for c in spec.contacts]
+    if any(k is not None for k in given) and not all(k is not None for k in given):
+        raise NetworkError("contacts", "give a stiffness for every contact or for none")
+    return dict(contacts=[(*c.first, *c.second) for c in spec.contacts], contact_gap=[c.gap for c in spec.contacts],
+                contact_side=[c.side for c in spec.contacts],
+                contact_stiffness=given if given[0] is not None else None)

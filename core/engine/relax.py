@@ -19,6 +19,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from core.engine.contact import gap_gradient
 from core.engine.laws import law_arrays
 from core.engine.network import Network
 from core.types import FloatNx3
@@ -109,10 +110,82 @@ def _hinge_step(x, hi, hk, r, s):  # pragma: no cover - compiled
             s[ic, p] += bound
 
 
+CONTACT_TOUCH = 1e-9
+"""A contact counts as touching (its reaction is taken) while its gap is below this share of d."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _mass_floor(s):  # pragma: no cover - compiled
+    """The relaxation's smallest mass, as its integration step sets it."""
+    smax = 0.0
+    for a in range(s.shape[0]):
+        for c in range(3):
+            if s[a, c] > smax:
+                smax = s[a, c]
+    return 1e-9 * smax if smax > 0.0 else 1.0
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _contact_masses(s, free, ci, q, mfloor, minv):  # pragma: no cover - compiled
+    """The inverse masses (6, 3) of contact row ``q``'s nodes, 0 on held dofs."""
+    for k in range(6):
+        node = ci[q, k]
+        for p in range(3):
+            ma = 0.5 * MASS_SAFETY * s[node, p]
+            minv[k, p] = 1.0 / (ma if ma > mfloor else mfloor) if free[node, p] else 0.0
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragma: no cover - compiled
+    """Crossing struts in the relaxation (:mod:`core.engine.contact`), held like the ground.
+
+    ``project`` False: a touching contact's reaction ``lambda grad g`` is added to ``r``, with
+    ``lambda >= 0`` the least that keeps the next velocity step from pushing the pair together
+    (mass-weighted). True: an overlapping pair is moved apart along ``M^-1 grad g`` by one
+    linearized step onto g = 0, and its approach velocity is removed."""
+    grad = np.empty((6, 3))
+    minv = np.empty((6, 3))
+    mfloor = -1.0
+    for q in range(ci.shape[0]):
+        g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
+        if not np.isfinite(g) or g >= CONTACT_TOUCH * cd[q]:
+            continue
+        if mfloor < 0.0:
+            mfloor = _mass_floor(s)
+        _contact_masses(s, free, ci, q, mfloor, minv)
+        gmg = 0.0
+        push = 0.0
+        vel = 0.0
+        for k in range(6):
+            node = ci[q, k]
+            for p in range(3):
+                gmg += grad[k, p] * grad[k, p] * minv[k, p]
+                push += grad[k, p] * minv[k, p] * r[node, p]
+                vel += grad[k, p] * v[node, p]
+        if gmg <= 0.0:
+            continue
+        if not project:
+            lam = -push / gmg
+            if lam > 0.0:
+                for k in range(6):
+                    node = ci[q, k]
+                    for p in range(3):
+                        r[node, p] += lam * grad[k, p]
+            continue
+        if g < 0.0:
+            step = -g / gmg
+            back = vel / gmg if vel < 0.0 else 0.0
+            for k in range(6):
+                node = ci[q, k]
+                for p in range(3):
+                    x[node, p] += step * minv[k, p] * grad[k, p]
+                    v[node, p] -= back * minv[k, p] * grad[k, p]
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
 def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
     x, v, ke_prev, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, free, loads, ground, tol_rel, max_iter,
-    limit, x0, floor, slack_start, hi, hk
+    limit, x0, floor, slack_start, hi, hk, ci, cd, cs
 ):  # pragma: no cover - compiled
     n = x.shape[0]
     m = ei.shape[0]
@@ -189,6 +262,8 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
             r[j, 2] -= q * dz
         if hi.shape[0]:
             _hinge_step(x, hi, hk, r, s)
+        if ci.shape[0]:
+            _contact_step(x, v, r, s, free, ci, cd, cs, False)
         # residual over free, unsupported directions (ground reactions excluded)
         res = 0.0
         smax = 0.0
@@ -251,6 +326,8 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
                     x[a, 2] = 0.0
                     if v[a, 2] < 0.0:
                         v[a, 2] = 0.0
+        if ci.shape[0]:
+            _contact_step(x, v, r, s, free, ci, cd, cs, True)
         if it % 64 == 0:
             for a in range(n):
                 for c in range(3):
@@ -319,5 +396,8 @@ def relax(
         bool(slack_start),
         net.hinges,
         net.hinge_stiffness,
+        net.contacts,
+        net.contact_gap,
+        net.contact_sign,
     )
     return int(it), int(code), float(res), float(tmax)

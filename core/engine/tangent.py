@@ -13,6 +13,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from core.engine.contact import CONTACT_HOLD, gap_gradient
 from core.engine.laws import law_arrays
 from core.engine.mechanics import residual
 from core.engine.network import Network
@@ -358,7 +359,74 @@ def _hinge_kernel(x, hi, hk, hpos, r, data, with_tangent):  # noqa: C901, PLR091
     return energy
 
 
+CONTACT_FD_STEP = 1e-7
+"""Step of the central differences of a contact's gap gradient, in units of its struts' length."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _contact_kernel(x, ci, cd, cs, ck, cpos, r, data, with_tangent):  # noqa: C901  # pragma: no cover - compiled
+    """The contacts' penalty ``k g^2 / 2`` (g < 0) into ``r`` (forces ``-k g grad g``) and
+    (``with_tangent``) ``k (grad g grad g^T + g d2g)`` into ``data``; returns the energy. A contact
+    that touches without pressing (0 <= g < CONTACT_HOLD d, where relaxation leaves it) is held in
+    the tangent, so that Newton's first step does not pass the struts through each other. ``d2g`` is
+    the central difference of the exact gradient (:func:`core.engine.contact.gap_gradient`), an
+    18 x 18 block per active contact. ``cpos[q, P, Q]``: data positions of the block of row q's
+    nodes P and Q (-1: lower triangle or held)."""
+    energy = 0.0
+    grad = np.empty((6, 3))
+    gp = np.empty((6, 3))
+    gm = np.empty((6, 3))
+    hess = np.empty((18, 18))
+    for q in range(ci.shape[0]):
+        g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
+        if not (g < CONTACT_HOLD * cd[q]):
+            continue
+        if g > 0.0:
+            g = 0.0  # touching, not pressed: no force, but held in the tangent
+        k = ck[q]
+        energy += 0.5 * k * g * g
+        for a in range(6):
+            node = ci[q, a]
+            for p in range(3):
+                r[node, p] -= k * g * grad[a, p]
+        if not with_tangent:
+            continue
+        span = 0.0
+        for a in range(3):
+            du = x[ci[q, 2], a] - x[ci[q, 0], a]
+            dw = x[ci[q, 5], a] - x[ci[q, 3], a]
+            span += du * du + dw * dw
+        h = CONTACT_FD_STEP * np.sqrt(span)
+        for b in range(6):
+            node = ci[q, b]
+            for p in range(3):
+                keep = x[node, p]
+                x[node, p] = keep + h
+                gap_gradient(x, ci, q, cd[q], cs[q], gp)
+                x[node, p] = keep - h
+                gap_gradient(x, ci, q, cd[q], cs[q], gm)
+                x[node, p] = keep
+                for a in range(6):
+                    for c in range(3):
+                        hess[3 * a + c, 3 * b + p] = (gp[a, c] - gm[a, c]) / (2.0 * h)
+        for i in range(18):
+            for j in range(i + 1, 18):
+                mean = 0.5 * (hess[i, j] + hess[j, i])
+                hess[i, j] = mean
+                hess[j, i] = mean
+        for a in range(6):
+            for b in range(6):
+                for p in range(3):
+                    for c in range(3):
+                        e = cpos[q, a, b, p, c]
+                        if e >= 0:
+                            data[e] += k * (grad[a, p] * grad[b, c] + g * hess[3 * a + p, 3 * b + c])
+    return energy
+
+
 _NO_POS = np.full((0, 3, 4, 3, 3), -1, np.int64)
+_NO_CPOS = np.full((0, 6, 6, 3, 3), -1, np.int64)
+_PAIRS = [(p, q) for p in range(6) for q in range(p + 1, 6)]
 
 
 class Assembler:
@@ -372,13 +440,21 @@ class Assembler:
         self.key = dof.tobytes()
         self._ei = np.ascontiguousarray(net.edges[:, 0])
         self._ej = np.ascontiguousarray(net.edges[:, 1])
-        m, hinges = net.n_members, net.hinges
-        pi = np.r_[self._ei, hinges[:, 0], hinges[:, 1], hinges[:, 0]]
-        pj = np.r_[self._ej, hinges[:, 1], hinges[:, 2], hinges[:, 2]]
-        indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi), np.ascontiguousarray(pj), dof)
+        m, hinges, contacts = net.n_members, net.hinges, net.contacts
+        pi = np.r_[self._ei, hinges[:, 0], hinges[:, 1], hinges[:, 0], *(contacts[:, p] for p, _ in _PAIRS)]
+        pj = np.r_[self._ej, hinges[:, 1], hinges[:, 2], hinges[:, 2], *(contacts[:, q] for _, q in _PAIRS)]
+        indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi, dtype=np.int64),
+                                               np.ascontiguousarray(pj, dtype=np.int64), dof)
         self._pos = np.ascontiguousarray(pos[:m])
         h = len(hinges)
-        self._hpos = np.ascontiguousarray(pos[m:].reshape(3, h, 4, 3, 3).transpose(1, 0, 2, 3, 4))
+        self._hpos = np.ascontiguousarray(pos[m:m + 3 * h].reshape(3, h, 4, 3, 3).transpose(1, 0, 2, 3, 4))
+        c = len(contacts)
+        cpos = np.full((c, 6, 6, 3, 3), -1, np.int64)
+        at = pos[m + 3 * h:].reshape(len(_PAIRS), c, 4, 3, 3)
+        for t, (p, q) in enumerate(_PAIRS):
+            cpos[:, p, p], cpos[:, q, q] = at[t, :, 0], at[t, :, 1]
+            cpos[:, p, q], cpos[:, q, p] = at[t, :, 2], at[t, :, 3]
+        self._cpos = cpos
         self.n = len(indptr) - 1
         self._indptr = indptr.astype(np.int32)
         self._indices = indices.astype(np.int32)
@@ -393,6 +469,9 @@ class Assembler:
                                        *self._laws, net.loads, self._pos, self._nnz)
         if len(net.hinges):
             energy += _hinge_kernel(x, net.hinges, net.hinge_stiffness, self._hpos, r, data, True)  # type: ignore[call-arg]
+        if len(net.contacts):
+            energy += _contact_kernel(x.copy(), net.contacts, net.contact_gap, net.contact_sign,  # type: ignore[call-arg]
+                                      net.contact_stiffness, self._cpos, r, data, True)
         return r, float(energy), data
 
     def matrix(self, data: FloatArray) -> sp.csc_matrix:
@@ -409,6 +488,9 @@ def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, flo
                                     *law_arrays(net.laws), net.loads)
     if len(net.hinges):
         energy += _hinge_kernel(x, net.hinges, net.hinge_stiffness, _NO_POS, r, np.zeros(0), False)  # type: ignore[call-arg]
+    if len(net.contacts):
+        energy += _contact_kernel(x, net.contacts, net.contact_gap, net.contact_sign,  # type: ignore[call-arg]
+                                  net.contact_stiffness, _NO_CPOS, r, np.zeros(0), False)
     act = active_mask(net, x, r)
     res = float(np.max(np.abs(r[act]), initial=0.0))
     scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,28 +65,42 @@ def footings_csv(pattern: StrutPattern, nodes: FloatArray) -> str:
     return _csv(rows)
 
 
-def insertion_order(pattern: StrutPattern) -> list[int]:
-    """Strut indices in the order the crew inserts them."""
-    return sorted(range(pattern.n_struts), key=lambda s: (int(pattern.row[s]), int(pattern.kind[s] != COURSE),
+FirstKind = Callable[[int, int], str]
+"""(row, column) -> 'course' or 'wale': the strut of that unit inserted first (Design.first_kind)."""
+
+
+def _course_first(row: int, column: int) -> str:
+    return "course"
+
+
+def insertion_order(pattern: StrutPattern, first_kind: FirstKind = _course_first) -> list[int]:
+    """Strut indices in the order the crew inserts them: the innermost units first (paper Sec. 4.3),
+    in each unit the strut the design puts on the membrane side first (the shell model's contacts
+    read the same ``first_kind``)."""
+    def first(s: int) -> int:
+        kind = COURSE if first_kind(int(pattern.row[s]), int(pattern.column[s])) == "course" else 1 - COURSE
+        return int(pattern.kind[s] != kind)
+
+    return sorted(range(pattern.n_struts), key=lambda s: (int(pattern.row[s]), first(s),
                                                           int(pattern.petal[s]), int(pattern.column[s])))
 
 
-def insertion_order_csv(pattern: StrutPattern) -> str:
+def insertion_order_csv(pattern: StrutPattern, first_kind: FirstKind = _course_first) -> str:
     rows: list[list[object]] = [["step", "strut", "kind", "petal", "row", "column", "length_m", "pockets"]]
-    for step, s in enumerate(insertion_order(pattern), start=1):
+    for step, s in enumerate(insertion_order(pattern, first_kind), start=1):
         rows.append([step, s, "course" if pattern.kind[s] == COURSE else "wale", int(pattern.petal[s]) + 1,
                      int(pattern.row[s]) + 1, int(pattern.column[s]) + 1, f"{pattern.physical_length[s]:.4f}",
                      f"{2 * s} {2 * s + 1}"])
     return _csv(rows)
 
 
-def assembly_png(pattern: StrutPattern, title: str = "") -> bytes:
+def assembly_png(pattern: StrutPattern, title: str = "", first_kind: FirstKind = _course_first) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    order = insertion_order(pattern)
+    order = insertion_order(pattern, first_kind)
     step = {s: k + 1 for k, s in enumerate(order)}
     fig, ax = plt.subplots(figsize=(10, 10))
     for o in pattern.outlines:

@@ -99,8 +99,8 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
         assert evaluation is not None and evaluation.result is not None
         files["struts.csv"] = struts_csv(pattern, assembly).encode()
         files["footings.csv"] = footings_csv(pattern, evaluation.result.nodes).encode()
-        files["insertion-order.csv"] = insertion_order_csv(pattern).encode()
-        files["assembly.png"] = assembly_png(pattern, title=f"{name}: insertion order")
+        files["insertion-order.csv"] = insertion_order_csv(pattern, design.first_kind).encode()
+        files["assembly.png"] = assembly_png(pattern, title=f"{name}: insertion order", first_kind=design.first_kind)
         step("wrote the assembly documents")
     if formats & {"obj", "glb", "3dm"}:
         assert evaluation is not None

@@ -169,6 +169,21 @@ class Design(_Strict):
                                   description="strut length over its drawn pocket-to-pocket distance")
     wale_stretch: float = Field(default=2.0, ge=1.0, le=3.0,
                                 description="strut length over its drawn pocket-to-pocket distance")
+    # crossings ----------------------------------------------------------------------------
+    crossing_contact: bool = Field(
+        default=False,
+        description="the two struts of a unit bear on each other where they cross (core.engine.contact) and "
+                    "bend there (EI of strut_section with its sleeve's knock-down); false lets them pass "
+                    "through each other as axial members (faster: a sweep that needs only shapes)")
+    insertion_order: Literal["course_first", "wale_first"] | tuple[Literal["course_first", "wale_first"], ...] = Field(
+        default="course_first",
+        description="which strut of each unit goes into its pockets first and so lies on the membrane side; "
+                    "one value for every unit or one per unit of a petal (rows x columns, row by row). The "
+                    "pavilion's is course_first (paper Sec. 4.1). The assembly documents follow it")
+    crossing_gap: float | None = Field(
+        default=None, gt=0.0, le=0.5,
+        description="least distance of crossing struts' axes, m; unset: the strut section's outer diameter "
+                    "(two radii: the pockets hold the struts at their ends, nothing lies between them at the crossing)")
     # supports -----------------------------------------------------------------------------
     feet: Literal["outer_row"] = Field(default="outer_row",
                                        description="which strut ends stand on the ground")
@@ -244,8 +259,22 @@ class Design(_Strict):
         """The structure stage is wanted: as set, or by default in the physical model."""
         return self.membrane_model == "physical" if self.check_structure is None else self.check_structure
 
+    def first_kind(self, row: int, column: int) -> str:
+        """'course' or 'wale': the strut of unit (row, column) inserted first (on the membrane side)."""
+        order = self.insertion_order if isinstance(self.insertion_order, str) \
+            else self.insertion_order[row * self.columns + column]
+        return "course" if order == "course_first" else "wale"
+
+    @property
+    def contact_gap(self) -> float:
+        """m: the least distance of crossing struts' axes."""
+        return self.strut_section.outer_diameter if self.crossing_gap is None else self.crossing_gap
+
     @model_validator(mode="after")
     def _consistent(self) -> Design:
+        if not isinstance(self.insertion_order, str) and len(self.insertion_order) != self.rows * self.columns:
+            raise ValueError(f"insertion_order: needs one order per unit of a petal (rows x columns = "
+                             f"{self.rows * self.columns}), got {len(self.insertion_order)}")
         for k, length in enumerate(self.wale_strut_lengths):
             if not (0.005 < length <= 10.0 and math.isfinite(length)):
                 raise ValueError(f"wale_strut_lengths[{k}] must be in (0.005, 10] m, got {length}")

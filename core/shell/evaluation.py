@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -68,11 +68,10 @@ class Evaluation:
         if self.result is None or self.model is None:
             return {}
         x = self.result.nodes
-        net = self.model.network
         s = self.model.n_struts
         members = [
             {"i": int(i), "j": int(j), "force": float(f), "rest_length": float(r)}
-            for (i, j), f, r in zip(net.edges, self.result.forces, net.rest_length, strict=True)
+            for (i, j), f, r in zip(*self.model.drawn_members(self.result.forces), strict=True)
         ]
         return {"nodes": x.tolist(), "struts": members[:s], "cables": members[s:],
                 "feet": self.pattern.feet.tolist(), "status": self.result.status.value}
@@ -94,8 +93,9 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
     net = cable_net(pattern, design)
     model = shell_network(pattern, net, design)
     opts = SolverOptions(**{**solver.__dict__, "perturbation": model.perturbation})
-    result = solve(model.network, options=opts)
-    metrics.update(form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height))
+    result = _form(design, pattern, net, model, opts)
+    metrics.update(form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
+                                model.strut_forces(result.forces), result.forces[model.cables]))
     metrics.update({
         "converged": result.converged, "status": result.status.value, "residual_rel": result.residual_rel,
         "solve_ms": result.solve_ms, "stable": result.stable,
@@ -126,6 +126,27 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
             metrics[key] = None
     return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model,
                       result=result, metrics=metrics, reasons=reasons, structure=found)
+
+
+def _form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions) -> SolveResult:
+    """Form-find. With crossing contact in two steps, as the shell is built: the struts first as straight
+    axial members from the flat start (a strut hinged at its crossing would fold at half its length,
+    where the flat start holds it), then from that form with the crossings bending and bearing."""
+    if not design.crossing_contact:
+        return solve(model.network, options=opts)
+    plain = shell_network(pattern, net, design.model_copy(update={"crossing_contact": False}))
+    first = solve(plain.network, options=replace(opts, perturbation=plain.perturbation))
+    if not first.converged:
+        members = model.network.n_members  # the failure, on the crossing model's nodes and members
+        return replace(first, nodes=model.crossing_start(first.nodes), forces=np.zeros(members),
+                       lengths=np.zeros(members))
+    start = model.network.at(model.crossing_start(first.nodes))
+    t0 = first.solve_ms
+    # from near an equilibrium Newton goes first: relaxation crawls along the struts' bending
+    second = solve(start, options=replace(opts, perturbation=None, newton_start=1.0,
+                                          max_newton_iterations=max(opts.max_newton_iterations, 40)))
+    return replace(second, solve_ms=second.solve_ms + t0, iterations=second.iterations + first.iterations,
+                   newton_iterations=second.newton_iterations + first.newton_iterations)
 
 
 def _structure_stage(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, result: SolveResult,

@@ -86,6 +86,12 @@ class StrutSection(_Strict):
         return np.asarray(math.pi**2 * self.sleeve_knockdown * self.ei / np.asarray(length, float) ** 2)
 
     @property
+    def elastic_moment(self) -> float:
+        """Bending moment at which the extreme fibre reaches the compressive strength, N m
+        (``f W``, W = 2 I / D the elastic section modulus)."""
+        return self.compressive_strength * 2.0 * self.second_moment / self.outer_diameter
+
+    @property
     def crushing_load(self) -> float:
         """Axial compressive strength times area, N."""
         return self.compressive_strength * self.area

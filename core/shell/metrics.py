@@ -182,7 +182,10 @@ def _sagging_edges(x: FloatArray, pattern: StrutPattern, net: CableNet, forces: 
 
 
 def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_struts: int,
-                 hub_radius: float, head_height: float = 2.0) -> dict[str, Any]:
+                 hub_radius: float, head_height: float = 2.0, strut_forces: FloatArray | None = None,
+                 cable_forces: FloatArray | None = None) -> dict[str, Any]:
+    """The form's metrics. ``strut_forces`` / ``cable_forces``: one per strut and per cable when the
+    struts are split at crossings (default: the members after the first ``n_struts``)."""
     x = result.nodes
     n_petals = len(pattern.axes)
     feet = pattern.feet
@@ -207,22 +210,23 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
         kw += wale
         kc += course
     forces = result.forces
-    strut_f = forces[:n_struts]
-    cable_f = forces[n_struts:]
+    strut_f = forces[:n_struts] if strut_forces is None else strut_forces
+    cable_f = forces[n_struts:] if cable_forces is None else cable_forces
     tri = net.triangles
     area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1).sum()
     free = np.ones(len(x), dtype=bool)
     free[feet] = False
-    k1, k2 = _apex_curvatures(x, 0.25 * float(np.ptp(x[:, 0])))
+    skin = x[:len(pattern.ends)]  # the membrane's nodes (crossing nodes lie inside it)
+    k1, k2 = _apex_curvatures(skin, 0.25 * float(np.ptp(skin[:, 0])))
     return {
-        "apex_height": float(x[:, 2].max()),
+        "apex_height": float(skin[:, 2].max()),
         "footprint_diameter": float(2 * np.linalg.norm(x[feet, :2], axis=1).max()) if len(feet) else 0.0,
         "opening_heights": heights,
         "min_opening_height": float(min(heights)) if heights else 0.0,
         "opening_widths": widths,
         "opening_clear_widths": clear,
         "min_opening_clear_width": float(min(clear)) if clear else 0.0,
-        "overhang_diameter": float(2 * np.linalg.norm(x[:, :2], axis=1).max()),
+        "overhang_diameter": float(2 * np.linalg.norm(skin[:, :2], axis=1).max()),
         "max_free_edge_sag": float(sags.max()) if sags.size else 0.0,
         "curvature_wale": float(np.mean(kw)) if kw else 0.0,
         "curvature_course": float(np.mean(kc)) if kc else 0.0,

@@ -21,7 +21,8 @@ import numpy as np
 from core.types import FloatArray, IntArray
 
 __all__ = [
-    "COURSE", "WALE", "Layout", "StrutPattern", "inside_convex", "outline_violations", "petal_piece", "strut_pattern",
+    "COURSE", "WALE", "Layout", "StrutPattern", "crossings", "inside_convex", "outline_violations", "petal_piece",
+    "strut_pattern",
     "to_local",
 ]
 
@@ -173,6 +174,29 @@ def strut_pattern(design: Layout) -> StrutPattern:
     for arr in arrays.values():
         arr.flags.writeable = False  # shared through the cache
     return StrutPattern(**arrays)
+
+
+def crossings(pattern: StrutPattern) -> tuple[IntArray, FloatArray]:
+    """Pairs of struts of one petal whose flat lines cross: (K, 2) strut indices (the lower first) and
+    (K, 2) the crossing's place along each, 0 at its start end and 1 at its other end."""
+    pairs, where = [], []
+    ends = pattern.ends
+    for p in range(len(pattern.axes)):
+        struts = np.flatnonzero(pattern.petal == p)
+        for n, i in enumerate(struts):
+            a0, a1 = ends[2 * i], ends[2 * i + 1]
+            for j in struts[n + 1:]:
+                b0, b1 = ends[2 * j], ends[2 * j + 1]
+                u, w, e = a1 - a0, b1 - b0, b0 - a0
+                den = u[0] * w[1] - u[1] * w[0]
+                if abs(den) <= 1e-12 * float(np.linalg.norm(u) * np.linalg.norm(w)):
+                    continue  # parallel
+                s = (e[0] * w[1] - e[1] * w[0]) / den
+                t = (e[0] * u[1] - e[1] * u[0]) / den
+                if 0.0 < s < 1.0 and 0.0 < t < 1.0:
+                    pairs.append((int(i), int(j)))
+                    where.append((float(s), float(t)))
+    return np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(where, dtype=float).reshape(-1, 2)
 
 
 def inside_convex(points: FloatArray, poly: FloatArray, tol: float) -> np.ndarray:

@@ -48,6 +48,25 @@ PAVILION_PHYSICAL: dict[str, Any] = {
     **PAVILION, "membrane_model": "physical", "required_opening_height": 2.5,
 }
 
+STUDY_1_20: dict[str, Any] = dict(
+    # The paper's 1:20 study models (Sec. 4.3, Fig. 10): 8 strut units of laser-cut acrylic struts of
+    # 60 mm in a piquet lacoste knit. Published: the scale, the 8 units, the 60 mm struts, the stitch
+    # pattern. Assumed: two petals of 2 x 2 units back to back across a hub panel (a 4 x 2 grid of
+    # units with a wider middle, 2 feet at each end), the spacing (units 40 mm apart wale-wise, 30 mm
+    # course-wise), the pavilion's stretches, and
+    # the struts: 3 mm strips cut from acrylic sheet, as a round section of the same area's order
+    # (E 3.2 GPa, 1190 kg/m^3, 100 MPa: PMMA datasheet values), one piece (no sleeve).
+    n_petals=2, rows=2, columns=2, hub_radius=0.033, petal_length=0.08, petal_base_width=0.066,
+    petal_tip_width=0.07, row_spacing=0.04, column_spacing=0.03, stagger=0.0, column_offset=0.0,
+    cross_angle=0.0, course_strut_length=0.06, wale_strut_lengths=(0.06,), course_stretch=1.9,
+    wale_stretch=2.0, footprint_contraction=0.6, upward_bias=0.015, min_apex_height=0.005, head_height=0.1,
+    membrane_model="physical", crossing_contact=True, check_structure=False,
+    strut_section=dict(outer_diameter=0.003, wall=0.00149, youngs_modulus=3.2e9, density=1190.0,
+                       compressive_strength=100e6, sleeve_knockdown=1.0, sleeve_mass=0.0),
+    machine={"pocket_length": 0.002, "pocket_width": 0.0015, "pocket_clearance": 0.00025,
+             "reinforcement_margin": 0.0005, "seam_allowance": 0.001},
+)
+
 PRESETS: dict[str, dict[str, Any]] = {
     "pavilion-2019-linear": PAVILION,
     "pavilion-2019": PAVILION_PHYSICAL,
@@ -69,6 +88,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "machine": {"pocket_length": 0.004, "pocket_width": 0.0025, "pocket_clearance": 0.0005,
                     "reinforcement_margin": 0.0005, "seam_allowance": 0.001},
     },
+    "study-1-20-course-first": {**STUDY_1_20, "insertion_order": "course_first"},
+    "study-1-20-wale-first": {**STUDY_1_20, "insertion_order": "wale_first"},
 }
 
 

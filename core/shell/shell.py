@@ -9,7 +9,8 @@ contact; the start is the flat pattern lifted by a dome-shaped ``upward_bias``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -17,8 +18,8 @@ from core.engine.laws import make_laws
 from core.engine.network import Network, build_network
 from core.shell.cable_net import CableNet
 from core.shell.design import Design
-from core.shell.pattern import StrutPattern
-from core.types import GRAVITY, FloatArray, FloatM, FloatNx3
+from core.shell.pattern import COURSE, StrutPattern, crossings
+from core.types import GRAVITY, FloatArray, FloatM, FloatNx3, IntArray
 
 __all__ = ["ShellModel", "edge_index", "shell_network", "triangle_areas", "tributary_widths"]
 
@@ -28,8 +29,42 @@ class ShellModel:
     network: Network
     perturbation: FloatNx3
     n_struts: int
-    """Members 0..n_struts-1 are struts (strut k joins ends 2k, 2k+1); the rest are cables: first the
-    cable net's edges, then (physical model) one knit strip along each strut."""
+    """Members 0..n_struts-1 are struts (strut k joins ends 2k, 2k+1, or with crossing contact end 2k to
+    its first crossing node); then the cables: first the cable net's edges, then (physical model) one
+    knit strip along each strut; then (crossing contact) the struts' further segments."""
+    n_cables: int = -1
+    """Cable members, after the struts (-1: all the rest)."""
+    segment_strut: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Crossing contact: the strut of each member after the cables (its further segments)."""
+    contact_struts: IntArray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """(C, 2) the first-inserted and the second strut of each contact (network.contacts, same order)."""
+    crossing_strut: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Crossing contact: the strut of each node after the strut ends (its crossing nodes)..."""
+    crossing_at: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """...and where along it the node lies, 0 at end 2k, 1 at end 2k + 1."""
+
+    def crossing_start(self, ends: FloatNx3) -> FloatNx3:
+        """A start for the crossing model from a form of the struts as straight axial members (the
+        strut-end nodes ``ends``): each crossing node on its strut's line; where the two struts of a
+        contact pass through each other there (the first strut not on its side by the least gap),
+        both crossing nodes moved apart along their common normal until it is."""
+        n_ends = self.network.n_nodes - len(self.crossing_strut)
+        x = np.array(self.network.nodes, dtype=float)
+        x[:n_ends] = ends[:n_ends]
+        k = self.crossing_strut
+        a, b = x[2 * k], x[2 * k + 1]
+        x[n_ends:] = a + self.crossing_at[:, None] * (b - a)
+        net = self.network
+        if len(net.contacts):
+            c = net.contacts
+            n = np.cross(x[c[:, 2]] - x[c[:, 0]], x[c[:, 5]] - x[c[:, 3]])
+            n /= np.linalg.norm(n, axis=1)[:, None]
+            apart = net.contact_sign * np.einsum("ij,ij->i", n, x[c[:, 1]] - x[c[:, 4]])
+            overlap = np.maximum(net.contact_gap - apart, 0.0)
+            shift = (0.5 * overlap * net.contact_sign)[:, None] * n
+            x[c[:, 1]] += shift
+            x[c[:, 4]] -= shift
+        return x
     width: FloatM | None = None
     """Physical model: tributary width (m) of every cable member (the knit strip it stands for)."""
     wale_angle: FloatM | None = None
@@ -37,6 +72,31 @@ class ShellModel:
     node_mass: FloatM | None = None
     """kg at each node (struts, membrane, sleeves): always in the physical model, in the linear one
     when self-weight is on."""
+
+    @property
+    def cables(self) -> slice:
+        """The cable members."""
+        s = self.n_struts
+        return slice(s, self.network.n_members if self.n_cables < 0 else s + self.n_cables)
+
+    def strut_forces(self, forces: FloatM) -> FloatM:
+        """(S,) each strut's axial force, N: its most compressed segment's."""
+        out = np.array(forces[:self.n_struts], dtype=float)
+        if len(self.segment_strut):
+            np.minimum.at(out, self.segment_strut, forces[self.cables.stop:])
+        return out
+
+    def drawn_members(self, forces: FloatM) -> tuple[np.ndarray, FloatM, FloatM]:
+        """(edges, forces, rest lengths) of the struts end to end and the cables: the members as a
+        drawing or a stored form lists them (a strut's segments as one)."""
+        s = self.n_struts
+        net = self.network
+        struts = np.c_[np.arange(0, 2 * s, 2), np.arange(1, 2 * s, 2)]
+        rest = net.rest_length[:s].copy()
+        if len(self.segment_strut):
+            np.add.at(rest, self.segment_strut, net.rest_length[self.cables.stop:])
+        edges = np.vstack([struts, net.edges[self.cables]])
+        return edges, np.r_[self.strut_forces(forces), forces[self.cables]], np.r_[rest, net.rest_length[self.cables]]
 
 
 def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> ShellModel:
@@ -71,14 +131,23 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         areal = design.knit.areal_mass if design.membrane_mass_per_area is None else design.membrane_mass_per_area
         # membrane weight: each triangle's flat area shared by its three corners
         node_mass = _corner_shares(pattern.ends, net.triangles, n_ends) * areal
+    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, mass, None, None) \
+        if design.crossing_contact else None
+    if cross is not None:
+        nodes, lift, edges, rest, ea, mass = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea, cross.mass
+        cable = np.r_[cable, np.zeros(len(cross.segment_strut), bool)]
+        fixed = np.r_[fixed, np.zeros((len(nodes) - n_ends, 3), bool)]
+        if node_mass is not None:
+            node_mass = np.r_[node_mass, np.zeros(len(nodes) - n_ends)]
     network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea,
-                            fixed=fixed, member_mass=mass, ground=True)
+                            fixed=fixed, member_mass=mass, ground=True, **(cross.engine if cross else {}))
     if node_mass is not None:
         loads = network.loads.copy()
         loads[:, 2] -= GRAVITY * node_mass
         network = network.with_loads(loads)
-        node_mass = node_mass + _end_shares(mass, edges, n_ends)
-    return ShellModel(network=network, perturbation=lift, n_struts=s, node_mass=node_mass)
+        node_mass = node_mass + _end_shares(mass, edges, len(nodes))
+    return ShellModel(network=network, perturbation=lift, n_struts=s, node_mass=node_mass,
+                      n_cables=len(net.edges), **(cross.model if cross else {}))
 
 
 def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: FloatNx3, fixed: np.ndarray,
@@ -108,20 +177,124 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     knit = design.knit
     index = np.r_[np.full((s, 2), -1), np.tile([0, 1], (c, 1))]
     scale = np.r_[np.zeros((s, 2)), np.c_[width * np.cos(phi) ** 2, width * np.sin(phi) ** 2]]
-    laws = make_laws([(knit.wale.strain, knit.wale.net_tension), (knit.course.strain, knit.course.net_tension)],
-                     index, scale)
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
     ea = np.r_[np.full(s, section.ea), np.maximum(nominal, 1e-9)]
-    strut_mass = section.mass_per_length * pattern.physical_length + section.sleeve_mass
-    node_mass = _corner_shares(pattern.ends, net.triangles, n_ends) * knit.areal_mass
-    node_mass += _end_shares(np.r_[strut_mass, np.zeros(c)], edges, n_ends)
-    loads = np.zeros((n_ends, 3))
+    strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(c)]
+    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale) \
+        if design.crossing_contact else None
+    n = n_ends
+    if cross is not None:
+        nodes, lift, edges, rest, ea = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea
+        strut_mass = cross.mass
+        index, scale = cross.index, cross.scale
+        cable = np.r_[cable, np.zeros(len(cross.segment_strut), bool)]
+        n = len(nodes)
+        fixed = np.r_[fixed, np.zeros((n - n_ends, 3), bool)]
+    laws = make_laws([(knit.wale.strain, knit.wale.net_tension), (knit.course.strain, knit.course.net_tension)],
+                     index, scale)
+    node_mass = np.r_[_corner_shares(pattern.ends, net.triangles, n_ends) * knit.areal_mass, np.zeros(n - n_ends)]
+    node_mass += _end_shares(strut_mass, edges, n)
+    loads = np.zeros((n, 3))
     if design.weighted:
         loads[:, 2] = -GRAVITY * node_mass
     network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
-                            loads=loads, ground=True, laws=laws)
+                            loads=loads, ground=True, laws=laws, **(cross.engine if cross else {}))
     return ShellModel(network=network, perturbation=lift, n_struts=s, width=width, wale_angle=phi,
-                      node_mass=node_mass)
+                      node_mass=node_mass, n_cables=c, **(cross.model if cross else {}))
+
+
+@dataclass(frozen=True, eq=False)
+class _Crossed:
+    """The network's arrays with every crossing strut split at its crossings."""
+
+    nodes: FloatNx3
+    lift: FloatNx3
+    edges: np.ndarray
+    rest: FloatM
+    ea: FloatM
+    mass: FloatM | None
+    index: np.ndarray | None
+    scale: np.ndarray | None
+    segment_strut: IntArray
+    engine: dict[str, Any]
+    model: dict[str, Any]
+
+
+def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: FloatNx3, edges: np.ndarray,
+             rest: FloatM, ea: FloatM, mass: FloatM | None, index: np.ndarray | None, scale: np.ndarray | None
+             ) -> _Crossed:
+    """Split each strut at its crossings: a node on each strut at each crossing (at the flat crossing
+    point, lifted like the ends), member k from end 2k to the first, further segments after the cables,
+    a hinge of EI (with the sleeve's knock-down) at each crossing node, and a contact per crossing with
+    the first-inserted strut on the membrane side: up at the start (the membrane is knitted flat, the
+    struts go in on top of it, and the shell is then turned over: the membrane is outside, paper
+    Sec. 4.3), at least ``design.contact_gap`` from the second."""
+    pairs, where = crossings(pattern)
+    n0 = len(nodes)
+    start = pattern.ends[2 * pairs[:, 0]]
+    points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
+    radius = np.linalg.norm(pattern.ends, axis=1)
+    r_point = np.linalg.norm(points, axis=1)
+    extra = np.c_[np.repeat(points, 2, axis=0), np.zeros(2 * len(points))]
+    lift_extra = np.zeros_like(extra)
+    dome = np.clip(1.0 - (r_point / float(radius.max())) ** 2, 0.0, None)
+    lift_extra[:, 2] = np.repeat(design.upward_bias * dome, 2)
+    node_of = {}  # (strut, crossing) -> node
+    chain: dict[int, list[tuple[float, int]]] = {}
+    for q, (i, j) in enumerate(pairs):
+        for side, strut in enumerate((i, j)):
+            node = n0 + 2 * q + side
+            node_of[(int(strut), q)] = node
+            chain.setdefault(int(strut), []).append((float(where[q, side]), node))
+    edges, rest, ea = edges.copy(), rest.copy(), ea.copy()
+    mass = None if mass is None else mass.copy()
+    new_edges, new_rest, new_ea, new_mass, owner, hinges = [], [], [], [], [], []
+    length = pattern.physical_length
+    for strut, stops in sorted(chain.items()):
+        stops.sort()
+        ts = [0.0] + [t for t, _ in stops] + [1.0]
+        ids = [2 * strut] + [node for _, node in stops] + [2 * strut + 1]
+        whole = None if mass is None else float(mass[strut])
+        edges[strut] = (ids[0], ids[1])
+        rest[strut] = length[strut] * ts[1]
+        if mass is not None and whole is not None:
+            mass[strut] = whole * ts[1]
+        for k in range(1, len(ids) - 1):
+            new_edges.append((ids[k], ids[k + 1]))
+            new_rest.append(length[strut] * (ts[k + 1] - ts[k]))
+            new_ea.append(ea[strut])
+            new_mass.append(0.0 if whole is None else whole * (ts[k + 1] - ts[k]))
+            owner.append(strut)
+            hinges.append((ids[k - 1], ids[k], ids[k + 1]))
+    contacts, firsts = [], []
+    for q, (i, j) in enumerate(pairs):
+        first, second = int(i), int(j)
+        if pattern.row[i] == pattern.row[j] and pattern.column[i] == pattern.column[j]:
+            kind = design.first_kind(int(pattern.row[i]), int(pattern.column[i]))
+            wanted = COURSE if kind == "course" else 1 - COURSE
+            if pattern.kind[first] != wanted:
+                first, second = second, first
+        elif pattern.row[j] < pattern.row[i]:  # units go in from the innermost row out (paper Sec. 4.3)
+            first, second = second, first
+        contacts.append((2 * first, node_of[(first, q)], 2 * first + 1,
+                         2 * second, node_of[(second, q)], 2 * second + 1))
+        firsts.append((first, second))
+    e = len(new_edges)
+    section = design.strut_section
+    engine: dict[str, Any] = dict(
+        hinges=hinges, hinge_ei=section.ei * section.sleeve_knockdown,
+        contacts=contacts, contact_gap=design.contact_gap, contact_side=(0.0, 0.0, 1.0))
+    return _Crossed(
+        nodes=np.r_[nodes, extra], lift=np.r_[lift, lift_extra],
+        edges=np.vstack([edges, np.array(new_edges, dtype=np.int64).reshape(-1, 2)]),
+        rest=np.r_[rest, new_rest], ea=np.r_[ea, new_ea],
+        mass=None if mass is None else np.r_[mass, new_mass],
+        index=None if index is None else np.r_[index, np.full((e, 2), -1)],
+        scale=None if scale is None else np.r_[scale, np.zeros((e, 2))],
+        segment_strut=np.array(owner, dtype=np.int64), engine=engine,
+        model=dict(segment_strut=np.array(owner, dtype=np.int64),
+                   contact_struts=np.array(firsts, dtype=np.int64).reshape(-1, 2),
+                   crossing_strut=pairs.reshape(-1), crossing_at=where.reshape(-1)))
 
 
 def tributary_widths(xy: FloatArray, edges: np.ndarray, triangles: np.ndarray) -> FloatM:

@@ -13,8 +13,12 @@ Each load case is a non-linear static solve from the form-found state with the s
   opening's crown, pushing into the shell;
 - ``apex_load``: gamma_G G + gamma_Q P, P down at the apex.
 
-Checks per case: each strut's compression over its design capacity min(Euler with the sleeve's
-knock-down, crushing) / gamma_strut, and over its pocket's bearing capacity; each knit edge's
+Checks per case: each strut as a beam-column, its compression over its design capacity min(Euler
+with the sleeve's knock-down, crushing) / gamma_strut plus (crossing contact: struts that bend) its
+largest bending moment over the elastic moment f W / gamma_strut, the linear interaction of
+EN 1993-1-1 eq. 6.61 / AISC 360 eq. H1-1a with k = 1 on the moment, which the non-linear solve
+already gives at second order; and its compression over its pocket's bearing capacity; the
+crossing struts' contact forces; each knit edge's
 tension per width over its strength / gamma_membrane; the slack (wrinkled) share of the membrane
 area; the largest displacement over the footprint; the foot reactions (uplift, horizontal). A
 case does not stand when it finds no equilibrium, when its equilibrium is unstable, when a free
@@ -33,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from core.engine.bending import hinge_moments
+from core.engine.contact import contact_forces
 from core.engine.mechanics import residual
 from core.engine.network import Network
 from core.engine.solver import SolveResult, SolverOptions, solve
@@ -75,6 +81,10 @@ class LoadCase:
     max_displacement: float
     slack_fraction: float
     why: str = ""
+    strut_moment: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(S,) each strut's largest bending moment, N m (0 without crossing contact)."""
+    contact_force: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(C,) the crossing struts' contact forces, N."""
 
     def summary(self) -> dict[str, Any]:
         return {
@@ -82,6 +92,8 @@ class LoadCase:
             "max_displacement": self.max_displacement, "slack_fraction": self.slack_fraction,
             "max_strut_utilization": _max(self.strut_utilization),
             "max_membrane_utilization": _max(self.membrane_utilization),
+            "max_strut_moment": _max(self.strut_moment),
+            "max_contact_force": _max(self.contact_force),
             "max_pocket_utilization": _max(self.pocket_utilization),
             "max_uplift": float(max(0.0, -self.reactions[:, 2].min(initial=0.0))),
             "max_foot_horizontal": float(np.hypot(self.reactions[:, 0], self.reactions[:, 1]).max(initial=0.0)),
@@ -108,10 +120,10 @@ class _Checks:
 
     def __init__(self, design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel) -> None:
         self.design, self.pattern, self.net, self.model = design, pattern, net, model
-        s = model.n_struts
         section, safety = design.strut_section, design.safety
-        length = model.network.rest_length[:s]
+        length = pattern.physical_length
         self.strut_capacity = np.minimum(section.euler_load(length), section.crushing_load) / safety.strut
+        self.moment_capacity = section.elastic_moment / safety.strut
         pocket = design.pocket_yarn
         self.pocket_capacity = design.machine.pocket_width * min(pocket.strength_wale, pocket.strength_course) \
             / safety.pocket
@@ -126,15 +138,21 @@ class _Checks:
             self.membrane_capacity = np.zeros(0)
         # triangles -> cable members, for the slack share
         tri = net.triangles
-        cables = model.network.edges[s:]
+        cables = model.network.edges[model.cables]
         self.tri_members = np.stack([edge_index(cables, tri[:, [a, b]]) for a, b in ((0, 1), (1, 2), (2, 0))], axis=1)
         self.tri_area = triangle_areas(pattern.ends, tri)
 
     def case(self, name: str, net: Network, form: FloatNx3, result: SolveResult, why: str = "") -> LoadCase:
-        s = self.model.n_struts
+        model = self.model
         x, f = result.nodes, result.forces
-        comp = np.maximum(-f[:s], 0.0)
-        cables = f[s:]
+        comp = np.maximum(-model.strut_forces(f), 0.0)
+        cables = f[model.cables]
+        moment = np.zeros(model.n_struts)
+        contact = np.zeros(0)
+        if len(net.hinges):
+            np.maximum.at(moment, model.segment_strut, hinge_moments(x, net.hinges, net.hinge_stiffness))
+        if len(net.contacts):
+            contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
         slack = cables <= 0.0
         on = self.tri_members >= 0
         tri_slack = np.any(on & slack[np.where(on, self.tri_members, 0)], axis=1)
@@ -165,7 +183,8 @@ class _Checks:
         membrane = np.where(cap > 0, cables / np.where(cap > 0, cap, 1.0), 0.0) if self.physical else np.zeros(0)
         return LoadCase(
             name=name, status=result.status.value, message=result.message, stands=stands, nodes=x, forces=f,
-            reactions=reactions, strut_utilization=comp / self.strut_capacity,
+            reactions=reactions, strut_utilization=comp / self.strut_capacity + moment / self.moment_capacity,
+            strut_moment=moment, contact_force=contact,
             membrane_utilization=np.maximum(membrane, 0.0), pocket_utilization=comp / self.pocket_capacity,
             max_displacement=moved, slack_fraction=slack_fraction,
             why=why)
@@ -283,6 +302,8 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         "max_strut_utilization": worst("max_strut_utilization"),
         "max_membrane_utilization": worst("max_membrane_utilization"),
         "max_pocket_utilization": worst("max_pocket_utilization"),
+        "max_strut_moment": worst("max_strut_moment"),
+        "max_contact_force": worst("max_contact_force"),
         "max_displacement": worst("max_displacement"),
         "max_uplift": worst("max_uplift"),
         "max_foot_horizontal": worst("max_foot_horizontal"),
@@ -297,7 +318,7 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         reasons.append("membrane_model 'linear': abstract stiffnesses give no physical forces, no structural verdict")
     if not design.weighted:
         reasons.append("self_weight off: the form was found without the weight it must carry")
-    for key, label in (("max_strut_utilization", "strut buckling or crushing"),
+    for key, label in (("max_strut_utilization", "strut buckling, crushing or bending"),
                        ("max_pocket_utilization", "pocket bearing"),
                        ("max_membrane_utilization", "knit tension")):
         if metrics[key] > 1.0:

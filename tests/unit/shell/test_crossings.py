@@ -1,0 +1,74 @@
+"""The shell model's crossings (issue 16, items 1 and 3): split struts, hinges, contacts, and the
+insertion order as one source of truth for the model and the assembly documents."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from core.engine.contact import contact_gaps
+from core.knit.assembly import insertion_order
+from core.shell.cable_net import cable_net
+from core.shell.design import Design
+from core.shell.pattern import COURSE, crossings, strut_pattern
+from core.shell.presets import preset
+from core.shell.shell import shell_network
+
+
+def _model(**update: object):
+    design = preset("pavilion-2019").model_copy(update=update)
+    pattern = strut_pattern(design)
+    return design, pattern, shell_network(pattern, cable_net(pattern, design), design)
+
+
+def test_every_unit_crosses_once_at_its_struts_middles() -> None:
+    pattern = strut_pattern(preset("pavilion-2019"))
+    pairs, where = crossings(pattern)
+    assert len(pairs) == pattern.n_struts // 2  # 45: one crossing per unit, none between units
+    assert np.all(pattern.row[pairs[:, 0]] == pattern.row[pairs[:, 1]])
+    assert np.all(pattern.kind[pairs[:, 0]] != pattern.kind[pairs[:, 1]])
+    np.testing.assert_allclose(where, 0.5, atol=1e-12)  # a unit's struts share their midpoint
+
+
+def test_contact_off_leaves_the_network_as_it_was() -> None:
+    _, _, off = _model()
+    assert off.network.n_nodes == 180 and len(off.network.contacts) == 0 and len(off.network.hinges) == 0
+
+
+@pytest.mark.parametrize("order", ["course_first", "wale_first"])
+def test_the_order_sets_which_strut_lies_on_the_membrane_side(order: str) -> None:
+    design, pattern, model = _model(crossing_contact=True, insertion_order=order)
+    net = model.network
+    assert net.n_nodes == 180 + 90 and len(net.hinges) == 90 and len(net.contacts) == 45
+    first = model.contact_struts[:, 0]
+    wanted = COURSE if order == "course_first" else 1 - COURSE
+    assert np.all(pattern.kind[first] == wanted)
+    # the assembly documents insert that strut first in every unit
+    step = {s: k for k, s in enumerate(insertion_order(pattern, design.first_kind))}
+    assert all(step[int(a)] < step[int(b)] for a, b in model.contact_struts)
+    # segments: a strut's pieces add up to its length; masses and loads to the same weight
+    s = pattern.n_struts
+    total = net.rest_length[:s].copy()
+    np.add.at(total, model.segment_strut, net.rest_length[model.cables.stop:])
+    np.testing.assert_allclose(total, pattern.physical_length)
+    _, _, off = _model()
+    assert net.loads[:, 2].sum() == pytest.approx(off.network.loads[:, 2].sum(), rel=1e-12)
+
+
+def test_the_start_puts_every_first_strut_on_its_side() -> None:
+    _, _, model = _model(crossing_contact=True)
+    _, _, off = _model()
+    ends = off.network.nodes + off.perturbation
+    x = model.crossing_start(ends)
+    net = model.network
+    assert contact_gaps(x, net.contacts, net.contact_gap, net.contact_sign).min() >= -1e-12
+
+
+def test_per_unit_orders_are_checked_and_read_row_by_row() -> None:
+    base = preset("pavilion-2019")
+    with pytest.raises(ValidationError, match="insertion_order: needs one order per unit of a petal"):
+        Design(**{**base.model_dump(), "insertion_order": ("course_first",) * 3})
+    mixed = ("course_first",) * 14 + ("wale_first",)
+    design = Design(**{**base.model_dump(), "insertion_order": mixed})
+    assert design.first_kind(4, 2) == "wale" and design.first_kind(0, 0) == "course"
