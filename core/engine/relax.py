@@ -148,7 +148,7 @@ def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragm
     mfloor = -1.0
     for q in range(ci.shape[0]):
         g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
-        if not np.isfinite(g) or g >= CONTACT_TOUCH * cd[q]:
+        if not np.isfinite(g) or g >= CONTACT_TOUCH * abs(cd[q]):
             continue
         if mfloor < 0.0:
             mfloor = _mass_floor(s)

@@ -379,7 +379,7 @@ def _contact_kernel(x, ci, cd, cs, ck, cpos, r, data, with_tangent):  # noqa: C9
     hess = np.empty((18, 18))
     for q in range(ci.shape[0]):
         g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
-        if not (g < CONTACT_HOLD * cd[q]):
+        if not (g < CONTACT_HOLD * abs(cd[q])):
             continue
         if g > 0.0:
             g = 0.0  # touching, not pressed: no force, but held in the tangent

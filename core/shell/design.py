@@ -185,17 +185,21 @@ class Design(_Strict):
         description="least distance of crossing struts' axes, m; unset: the strut section's outer diameter "
                     "(two radii: the pockets hold the struts at their ends, nothing lies between them at the crossing)")
     # supports -----------------------------------------------------------------------------
-    feet: Literal["outer_row"] = Field(default="outer_row",
-                                       description="which strut ends stand on the ground")
+    feet: Literal["outer_row", "table", "none"] = Field(
+        default="outer_row",
+        description="which strut ends stand on the ground: 'outer_row' pins the outer wale struts' outer ends; "
+                    "'table': none pinned, the piece rests on the ground where it touches (a study model on a "
+                    "table); 'none': a free piece, no supports and no ground (only its prestress shapes it)")
     footprint_radius: float | None = Field(
         default=None, gt=0.0, le=50.0,
         description="radius the feet stand on, m; when set it replaces footprint_contraction")
     footprint_contraction: float = Field(
         default=0.55, gt=0.05, le=1.0, description="foot radius on the ground over its flat radius")
     upward_bias: float = Field(
-        default=0.3, ge=0.0, le=10.0,
+        default=0.3, ge=-10.0, le=10.0,
         description="initial lift of the flat membrane at the centre, m (the seed's upward momentum: "
-                    "a dome-shaped displacement that lets the shell rise rather than fold down)")
+                    "a dome-shaped displacement that lets the shell rise rather than fold down); negative "
+                    "lowers the centre (a bowl), the other way a loose piece can curl")
     min_apex_height: float = Field(default=0.5, ge=0.0, le=50.0,
                                    description="apex height below which the shell did not rise, m")
     # membrane and materials ---------------------------------------------------------------

@@ -205,6 +205,8 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
             clear.append(_clear_width(drawn, edges, fp[i], fq[j], head_height))
         else:
             clear.append(0.0)
+        if not np.any(foot_petal == p):
+            continue  # a loose piece: no feet to measure the arches from
         wale, course = _petal_curvatures(x, pattern, p, x[feet[foot_petal == p]].mean(axis=0), hub_radius,
                                          centre, drawn, edges)
         kw += wale

@@ -59,7 +59,10 @@ STUDY_1_20: dict[str, Any] = dict(
     n_petals=2, rows=2, columns=2, hub_radius=0.033, petal_length=0.08, petal_base_width=0.066,
     petal_tip_width=0.07, row_spacing=0.04, column_spacing=0.03, stagger=0.0, column_offset=0.0,
     cross_angle=0.0, course_strut_length=0.06, wale_strut_lengths=(0.06,), course_stretch=1.9,
-    wale_stretch=2.0, footprint_contraction=0.6, upward_bias=0.015, min_apex_height=0.005, head_height=0.1,
+    wale_stretch=2.0, upward_bias=0.01, min_apex_height=0.0, head_height=0.1,
+    # a loose piece (no feet, no ground) whose own weight is negligible (an acrylic strut weighs
+    # 0.03 N against knit tensions of newtons): only the prestress and the crossings shape it
+    feet="none", self_weight=False,
     membrane_model="physical", crossing_contact=True, check_structure=False,
     strut_section=dict(outer_diameter=0.003, wall=0.00149, youngs_modulus=3.2e9, density=1190.0,
                        compressive_strength=100e6, sleeve_knockdown=1.0, sleeve_mass=0.0),

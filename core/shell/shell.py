@@ -139,8 +139,8 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         fixed = np.r_[fixed, np.zeros((len(nodes) - n_ends, 3), bool)]
         if node_mass is not None:
             node_mass = np.r_[node_mass, np.zeros(len(nodes) - n_ends)]
-    network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea,
-                            fixed=fixed, member_mass=mass, ground=True, **(cross.engine if cross else {}))
+    network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
+                            member_mass=mass, ground=design.feet != "none", **(cross.engine if cross else {}))
     if node_mass is not None:
         loads = network.loads.copy()
         loads[:, 2] -= GRAVITY * node_mass
@@ -180,14 +180,17 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
     ea = np.r_[np.full(s, section.ea), np.maximum(nominal, 1e-9)]
     strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(c)]
-    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale) \
-        if design.crossing_contact else None
+    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale,
+                     strips=s + len(net.edges)) if design.crossing_contact else None
     n = n_ends
     if cross is not None:
         nodes, lift, edges, rest, ea = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea
         strut_mass = cross.mass
         index, scale = cross.index, cross.scale
-        cable = np.r_[cable, np.zeros(len(cross.segment_strut), bool)]
+        wraps = cross.strip_of
+        width, phi = np.r_[width, width[len(net.edges) + wraps]], np.r_[phi, phi[len(net.edges) + wraps]]
+        cable = np.r_[cable, np.ones(len(wraps), bool), np.zeros(len(cross.segment_strut), bool)]
+        c += len(wraps)
         n = len(nodes)
         fixed = np.r_[fixed, np.zeros((n - n_ends, 3), bool)]
     laws = make_laws([(knit.wale.strain, knit.wale.net_tension), (knit.course.strain, knit.course.net_tension)],
@@ -198,7 +201,7 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     if design.weighted:
         loads[:, 2] = -GRAVITY * node_mass
     network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
-                            loads=loads, ground=True, laws=laws, **(cross.engine if cross else {}))
+                            loads=loads, ground=design.feet != "none", laws=laws, **(cross.engine if cross else {}))
     return ShellModel(network=network, perturbation=lift, n_struts=s, width=width, wale_angle=phi,
                       node_mass=node_mass, n_cables=c, **(cross.model if cross else {}))
 
@@ -216,19 +219,72 @@ class _Crossed:
     index: np.ndarray | None
     scale: np.ndarray | None
     segment_strut: IntArray
+    strip_of: IntArray
+    """Physical model: the second strut of each crossing whose knit strip was split over the first
+    (the second half of each is a cable after the old ones)."""
     engine: dict[str, Any]
     model: dict[str, Any]
 
 
+def _first_and_second(pattern: StrutPattern, design: Design, pairs: IntArray) -> list[tuple[int, int]]:
+    """For each crossing, (the strut inserted first, the other): within a unit as the design's order
+    says; between units the inner row's (units go in from the innermost row out, paper Sec. 4.3)."""
+    out = []
+    for i, j in pairs:
+        first, second = int(i), int(j)
+        if pattern.row[i] == pattern.row[j] and pattern.column[i] == pattern.column[j]:
+            kind = design.first_kind(int(pattern.row[i]), int(pattern.column[i]))
+            if pattern.kind[first] != (COURSE if kind == "course" else 1 - COURSE):
+                first, second = second, first
+        elif pattern.row[j] < pattern.row[i]:
+            first, second = second, first
+        out.append((first, second))
+    return out
+
+
+_Wraps = tuple[list[Any], list[float], list[float], list[Any], list[Any], list[int]]
+
+
+def _wrap_strips(firsts: list[tuple[int, int]], pairs: IntArray, where: FloatArray,
+                 node_of: dict[tuple[int, int], int], strips: int | None, edges: np.ndarray, rest: FloatM,
+                 ea: FloatM, index: np.ndarray | None, scale: np.ndarray | None) -> _Wraps:
+    """The knit strip of each second strut split over the first strut's crossing node: its first
+    half in place (``edges``, ``rest`` updated), the second half's arrays returned."""
+    out: _Wraps = ([], [], [], [], [], [])
+    if strips is None:
+        return out
+    assert index is not None and scale is not None
+    for q, (first, second) in enumerate(firsts):
+        k = strips + second
+        over = node_of[(first, q)]
+        at = float(where[q, 0] if pairs[q, 0] == second else where[q, 1])
+        whole = float(rest[k])
+        edges[k] = (2 * second, over)
+        rest[k] = whole * at
+        out[0].append((over, 2 * second + 1))
+        out[1].append(whole * (1.0 - at))
+        out[2].append(float(ea[k]))
+        out[3].append(index[k])
+        out[4].append(scale[k])
+        out[5].append(second)
+    return out
+
+
 def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: FloatNx3, edges: np.ndarray,
-             rest: FloatM, ea: FloatM, mass: FloatM | None, index: np.ndarray | None, scale: np.ndarray | None
-             ) -> _Crossed:
+             rest: FloatM, ea: FloatM, mass: FloatM | None, index: np.ndarray | None, scale: np.ndarray | None,
+             strips: int | None = None) -> _Crossed:
     """Split each strut at its crossings: a node on each strut at each crossing (at the flat crossing
     point, lifted like the ends), member k from end 2k to the first, further segments after the cables,
     a hinge of EI (with the sleeve's knock-down) at each crossing node, and a contact per crossing with
     the first-inserted strut on the membrane side: up at the start (the membrane is knitted flat, the
     struts go in on top of it, and the shell is then turned over: the membrane is outside, paper
-    Sec. 4.3), at least ``design.contact_gap`` from the second."""
+    Sec. 4.3), at least ``design.contact_gap`` from the second.
+
+    ``strips`` (physical model: the member index of strut 0's knit strip): the strip along each
+    second strut passes over the first strut's crossing node. The first strut lies on the membrane,
+    the second touches it only at its ends (paper Sec. 4.3: it "stretches the membrane into an arc
+    dependent on the cross section of the first strut"), so the membrane along the second strut
+    runs from its end over the first strut to its other end."""
     pairs, where = crossings(pattern)
     n0 = len(nodes)
     start = pattern.ends[2 * pairs[:, 0]]
@@ -266,19 +322,12 @@ def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: Float
             new_mass.append(0.0 if whole is None else whole * (ts[k + 1] - ts[k]))
             owner.append(strut)
             hinges.append((ids[k - 1], ids[k], ids[k + 1]))
-    contacts, firsts = [], []
-    for q, (i, j) in enumerate(pairs):
-        first, second = int(i), int(j)
-        if pattern.row[i] == pattern.row[j] and pattern.column[i] == pattern.column[j]:
-            kind = design.first_kind(int(pattern.row[i]), int(pattern.column[i]))
-            wanted = COURSE if kind == "course" else 1 - COURSE
-            if pattern.kind[first] != wanted:
-                first, second = second, first
-        elif pattern.row[j] < pattern.row[i]:  # units go in from the innermost row out (paper Sec. 4.3)
-            first, second = second, first
-        contacts.append((2 * first, node_of[(first, q)], 2 * first + 1,
-                         2 * second, node_of[(second, q)], 2 * second + 1))
-        firsts.append((first, second))
+    firsts = _first_and_second(pattern, design, pairs)
+    contacts = [(2 * a, node_of[(a, q)], 2 * a + 1, 2 * b, node_of[(b, q)], 2 * b + 1)
+                for q, (a, b) in enumerate(firsts)]
+    wrap_edges, wrap_rest, wrap_ea, wrap_index, wrap_scale, wrapped = _wrap_strips(
+        firsts, pairs, where, node_of, strips, edges, rest, ea, index, scale)
+    w = len(wrap_edges)
     e = len(new_edges)
     section = design.strut_section
     engine: dict[str, Any] = dict(
@@ -286,12 +335,13 @@ def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: Float
         contacts=contacts, contact_gap=design.contact_gap, contact_side=(0.0, 0.0, 1.0))
     return _Crossed(
         nodes=np.r_[nodes, extra], lift=np.r_[lift, lift_extra],
-        edges=np.vstack([edges, np.array(new_edges, dtype=np.int64).reshape(-1, 2)]),
-        rest=np.r_[rest, new_rest], ea=np.r_[ea, new_ea],
-        mass=None if mass is None else np.r_[mass, new_mass],
-        index=None if index is None else np.r_[index, np.full((e, 2), -1)],
-        scale=None if scale is None else np.r_[scale, np.zeros((e, 2))],
-        segment_strut=np.array(owner, dtype=np.int64), engine=engine,
+        edges=np.vstack([edges, np.array(wrap_edges, dtype=np.int64).reshape(-1, 2),
+                         np.array(new_edges, dtype=np.int64).reshape(-1, 2)]),
+        rest=np.r_[rest, wrap_rest, new_rest], ea=np.r_[ea, wrap_ea, new_ea],
+        mass=None if mass is None else np.r_[mass, np.zeros(w), new_mass],
+        index=None if index is None else np.r_[index, np.array(wrap_index).reshape(-1, 2), np.full((e, 2), -1)],
+        scale=None if scale is None else np.r_[scale, np.array(wrap_scale).reshape(-1, 2), np.zeros((e, 2))],
+        segment_strut=np.array(owner, dtype=np.int64), strip_of=np.array(wrapped, dtype=np.int64), engine=engine,
         model=dict(segment_strut=np.array(owner, dtype=np.int64),
                    contact_struts=np.array(firsts, dtype=np.int64).reshape(-1, 2),
                    crossing_strut=pairs.reshape(-1), crossing_at=where.reshape(-1)))

@@ -72,3 +72,59 @@ def test_per_unit_orders_are_checked_and_read_row_by_row() -> None:
     mixed = ("course_first",) * 14 + ("wale_first",)
     design = Design(**{**base.model_dump(), "insertion_order": mixed})
     assert design.first_kind(4, 2) == "wale" and design.first_kind(0, 0) == "course"
+
+
+def test_the_knit_along_each_second_strut_runs_over_the_first() -> None:
+    _, pattern, model = _model(crossing_contact=True)
+    _, _, off = _model()
+    net = model.network
+    c = off.n_cables
+    assert model.n_cables == c + 45  # one more knit strip piece per crossing
+    strips = model.n_struts + c - pattern.n_struts  # strut 0's strip in the cable block
+    for q, (_, second) in enumerate(model.contact_struts):
+        over = net.contacts[q, 1]  # the first strut's crossing node
+        a, b = net.edges[strips + second], net.edges[model.n_struts + c + q]
+        assert tuple(a) == (2 * second, over) and tuple(b) == (over, 2 * second + 1)
+        whole = off.network.rest_length[strips + second]
+        assert net.rest_length[strips + second] + net.rest_length[model.n_struts + c + q] == pytest.approx(whole)
+
+
+def test_a_loose_piece_has_no_supports_and_no_ground() -> None:
+    design = preset("study-1-20-course-first")
+    pattern = strut_pattern(design)
+    assert design.feet == "none" and len(pattern.feet) == 0
+    net = shell_network(pattern, cable_net(pattern, design), design).network
+    assert not net.fixed.any() and not net.ground
+
+
+def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    best = np.inf
+    d = q1 - q0
+    for s in np.linspace(0.0, 1.0, 201):
+        p = p0 + s * (p1 - p0)
+        t = np.clip((p - q0) @ d / (d @ d), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(p - (q0 + t * d))))
+    return best
+
+
+def test_the_study_model_with_contact_keeps_its_struts_apart() -> None:
+    """At the nodes the gap holds to F / k; the bent struts' true crossing, which slides away from
+    the crossing nodes (material points: 3-6 mm here), comes up to 6 % closer (docs/structure.md):
+    bounded here at 10 %."""
+    from core.engine.contact import contact_forces
+    from core.shell.evaluation import evaluate
+
+    ev = evaluate(preset("study-1-20-course-first"), compute="form")
+    assert ev.result is not None and ev.model is not None
+    assert ev.result.converged, ev.result.message
+    x, net = ev.result.nodes, ev.model.network
+    lam = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
+    assert lam.max() > 0.0  # the crossings bear
+    for q, row in enumerate(net.contacts):
+        a0, a, a1, b0, b, b1 = row
+        distance = min(_segment_distance(x[i], x[j], x[k], x[m])
+                       for i, j in ((a0, a), (a, a1)) for k, m in ((b0, b), (b, b1)))
+        normal = float(np.cross(x[a1] - x[a0], x[b1] - x[b0]) @ (x[a] - x[b]))
+        normal *= net.contact_sign[q] / float(np.linalg.norm(np.cross(x[a1] - x[a0], x[b1] - x[b0])))
+        assert normal >= net.contact_gap[q] - lam[q] / net.contact_stiffness[q] - 1e-9
+        assert distance >= 0.9 * net.contact_gap[q]

@@ -1,0 +1,103 @@
+"""Crossing contact (issue 16): the 1:20 study model's curvature by insertion order, and the
+pavilion with contact on and off.
+
+``python -m benchmarks.contact``
+
+1. The study presets (8 units of 60 mm acrylic struts) evaluated with ``course_first`` and
+   ``wale_first``, with and without contact. Reported per run: status, the curvatures along the wale
+   and course axes (a quadric fitted to the strut ends, ``z = ... + k_w x^2 / 2 + k_c y^2 / 2``, and
+   the chord and height the paper measured, ``8 h / (c^2 + 4 h^2)``) and the run time.
+2. The same study from six starts (the centre lifted or lowered by 5, 10, 20 mm): whether the loose
+   piece's equilibrium depends on where it starts, and whether any is stable.
+3. ``pavilion-2019`` at the form stage with contact off and on: status, apex, lowest opening,
+   largest strut compression and moment, largest contact force, run time.
+
+Writes ``benchmarks/results/contact.json`` and the ``contact`` section of docs/benchmarks.md.
+Nothing here is asserted: a run that does not converge is reported as such.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.report import publish, table
+from core.engine.bending import hinge_moments
+from core.engine.contact import contact_forces
+from core.shell.evaluation import evaluate
+from core.shell.presets import preset
+
+OUT = Path(__file__).resolve().parent / "results"
+
+
+def curvatures(x: np.ndarray) -> dict[str, float]:
+    """Curvatures (1/m) of the strut ends along x (wale-wise) and y (course-wise): a fitted quadric,
+    and chord and height (the chord the extent along the axis, the height the quadric's sagitta)."""
+    a = np.c_[np.ones(len(x)), x[:, 0], x[:, 1], x[:, 0] ** 2 / 2, x[:, 1] ** 2 / 2, x[:, 0] * x[:, 1]]
+    coef = np.linalg.lstsq(a, x[:, 2], rcond=None)[0]
+    out: dict[str, float] = {}
+    for name, k, axis in (("wale", coef[3], 0), ("course", coef[4], 1)):
+        chord = float(np.ptp(x[:, axis]))
+        height = abs(float(k)) * chord**2 / 8
+        out[f"k_{name}"] = float(k)
+        out[f"chord_{name}"] = chord
+        out[f"height_{name}"] = height
+        out[f"arc_{name}"] = 8 * height / (chord**2 + 4 * height**2)
+    return out
+
+
+def _run(name: str, **update: Any) -> dict[str, Any]:
+    design = preset(name).model_copy(update=update)
+    t0 = time.perf_counter()
+    ev = evaluate(design, compute="form")
+    seconds = time.perf_counter() - t0
+    r, model = ev.result, ev.model
+    assert r is not None and model is not None
+    net = model.network
+    x = r.nodes
+    moment = hinge_moments(x, net.hinges, net.hinge_stiffness) if len(net.hinges) else np.zeros(0)
+    contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1] \
+        if len(net.contacts) else np.zeros(0)
+    strut = model.strut_forces(r.forces)
+    return {"preset": name, **{k: v for k, v in update.items() if not isinstance(v, dict)},
+            "status": r.status.value, "stable": r.stable, "seconds": seconds,
+            "apex": float(ev.metrics.get("apex_height") or 0.0),
+            "min_opening": float(ev.metrics.get("min_opening_height") or 0.0),
+            "max_compression": float(max(0.0, -strut.min())),
+            "max_moment": float(moment.max(initial=0.0)), "max_contact": float(contact.max(initial=0.0)),
+            **curvatures(x[:len(ev.pattern.ends)])}
+
+
+def main() -> None:
+    study = [_run(f"study-1-20-{order}", crossing_contact=contact)
+             for order in ("course-first", "wale-first") for contact in (False, True)]
+    starts = [_run(f"study-1-20-{order}", upward_bias=bias)
+              for order in ("course-first", "wale-first") for bias in (0.005, -0.005, 0.01, -0.01, 0.02, -0.02)]
+    pavilion = [_run("pavilion-2019", crossing_contact=contact) for contact in (False, True)]
+    OUT.mkdir(exist_ok=True)
+    (OUT / "contact.json").write_text(json.dumps({"study": study, "starts": starts, "pavilion": pavilion}, indent=1))
+    rows = [[r["preset"][11:], r["crossing_contact"], r["status"], f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}",
+             f"{r['arc_wale']:.2f}", f"{r['arc_course']:.2f}", f"{r['max_contact']:.3f}", f"{r['seconds']:.2f}"]
+            for r in study]
+    body = "1:20 study (curvatures in 1/m; k from a quadric fit, arc from chord and height):\n\n" + table(
+        ["order", "contact", "status", "k wale", "k course", "arc wale", "arc course", "max contact N", "s"], rows)
+    rows = [[r["preset"][11:], f"{1e3 * r['upward_bias']:+.0f}", r["status"], r["stable"], f"{r['k_wale']:.2f}",
+             f"{r['k_course']:.2f}"] for r in starts]
+    body += "\n\nThe study with contact from six starts (centre lifted or lowered, mm):\n\n" + table(
+        ["order", "start mm", "status", "stable", "k wale", "k course"], rows)
+    rows = [[r["crossing_contact"], r["status"], f"{r['apex']:.3f}", f"{r['min_opening']:.2f}",
+             f"{r['max_compression']:.1f}", f"{r['max_moment']:.2f}", f"{r['max_contact']:.1f}", f"{r['seconds']:.2f}"]
+            for r in pavilion]
+    body += "\n\n`pavilion-2019`, form stage:\n\n" + table(
+        ["contact", "status", "apex m", "lowest opening m", "max compression N", "max moment N m",
+         "max contact N", "s"], rows)
+    print(body)
+    publish("contact", "python -m benchmarks.contact", body)
+
+
+if __name__ == "__main__":
+    main()
