@@ -48,11 +48,18 @@ chromium:
 	command -v chromium >/dev/null || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium \
 	  || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium))
 
+# the engine's compiled kernels, cached beside their sources: compiled once here (about 25 s), not
+# in the first job a worker claims or the first test that solves
+WARM_STAMP := $(VENV)/.warm
+$(WARM_STAMP): $(STAMP) $(wildcard core/engine/*.py)
+	$(VENV)/bin/knitshell warm
+	touch $(WARM_STAMP)
+
 $(VENV)/.bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
 
-run: $(STAMP) $(DAT_STAMP) $(DASH_STAMP)
+run: $(STAMP) $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP)
 	$(VENV)/bin/knitshell run
 
 lint: $(STAMP)
@@ -65,7 +72,7 @@ check: lint
 	$(PY) -m pytest -q tests/unit
 
 # everything: unit, integration (SQLite and PostgreSQL, real processes) and e2e (chromium, compose, DAT)
-test: lint $(DAT_STAMP) $(DASH_STAMP) chromium
+test: lint $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP) chromium
 	$(PY) -m pytest -q --durations=25
 
 bench: $(VENV)/.bench

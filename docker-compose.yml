@@ -43,6 +43,17 @@ services:
     stop_signal: SIGTERM
     depends_on: {migrate: {condition: service_completed_successfully}}
 
+  # the store's ceiling (benchmarks/store.py, docs/scale-out.md): many workers with a stand-in
+  # evaluation against this PostgreSQL; `docker compose --profile bench run store-bench`
+  store-bench:
+    <<: *knitshell
+    profiles: ["bench"]
+    command: ["sh", "-c", "pip install -q '/app[dev]' && python -m benchmarks.store --backends postgresql"]
+    environment:
+      KNITSHELL_TEST_PG: postgresql://knitshell:knitshell@db:5432/knitshell
+      PYTHONDONTWRITEBYTECODE: "1"
+    depends_on: {db: {condition: service_healthy}}
+
 volumes:
   pgdata: {}
   pipcache: {}

@@ -9,6 +9,7 @@ and a result computed meanwhile is stored when the database answers again, not c
 
 from __future__ import annotations
 
+import importlib
 import logging
 import multiprocessing as mp
 import os
@@ -18,7 +19,9 @@ import threading
 import time
 import traceback
 import uuid
+from collections.abc import Callable
 from functools import partial
+from typing import Any, cast
 
 from sqlalchemy.engine import Engine
 
@@ -38,34 +41,65 @@ from workers.resilience import (
 )
 from workers.task import run_design
 
-__all__ = ["Backoff", "JobTimeout", "attempt", "is_transient", "limit_memory", "owner_id", "retrying",
-           "run_worker", "run_workers", "time_limit", "work_job", "work_next_export"]
+__all__ = ["Backoff", "JobTimeout", "attempt", "claim_size", "evaluate_job", "evaluator", "is_transient",
+           "limit_memory", "owner_id", "retrying", "run_worker", "run_workers", "time_limit", "work_job",
+           "work_next_export"]
 
 log = logging.getLogger("knitshell.worker")
+
+WORKER_POOL = 2
+"""PostgreSQL connections a worker process keeps: its claim loop and its heartbeat thread."""
 
 
 def owner_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
 
 
-def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
-             params: dict | None = None, stop: threading.Event | None = None) -> bool:
-    """Evaluate one claimed job and store the result (or the failure); True when stored done."""
+def claim_size(settings: Settings, mean_seconds: float | None) -> int:
+    """Jobs to claim next: ``claim_batch`` until a job time is known, then about ``claim_seconds``
+    of work at the worker's mean job time, within 1 and ``max_claim_batch`` (never below
+    ``claim_batch`` unless the maximum is)."""
+    if mean_seconds is None:
+        return min(settings.claim_batch, settings.max_claim_batch)
+    wanted = int(settings.claim_seconds / max(mean_seconds, 1e-6))
+    return max(1, min(settings.max_claim_batch, max(settings.claim_batch, wanted)))
+
+
+def evaluator(settings: Settings) -> Callable[[dict[str, Any]], dict[str, Any]]:
+    """The function the worker evaluates designs with (``settings.evaluator``, module:function)."""
+    module, _, name = settings.evaluator.partition(":")
+    if settings.evaluator == "workers.task:run_design":
+        return run_design
+    return cast(Callable[[dict[str, Any]], dict[str, Any]], getattr(importlib.import_module(module), name))
+
+
+def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
+                 params: dict | None = None, stop: threading.Event | None = None) -> dict[str, Any] | None:
+    """Evaluate one claimed job: its results row, or None when it failed (the failure is stored)."""
     stop = stop or threading.Event()
     if params is None:
         found = retrying(lambda: queue.params_of(engine, [design_id]), stop, f"job {job_id}: read")
         if found is None:
-            return False
+            return None
         params = found[design_id]
     try:
         with time_limit(settings.job_timeout_seconds):
-            row = run_design(params)
+            return evaluator(settings)(params)
     except (JobTimeout, Exception) as exc:  # noqa: BLE001 - stored as the job's error
         error = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, JobTimeout):  # a timeout's trace says only where the clock ran out
             error += f"\n{traceback.format_exc()}"
         retrying(lambda: queue.fail(engine, owner, job_id, error, settings.max_attempts), stop,
                  f"job {job_id}: store failure")
+        return None
+
+
+def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
+             params: dict | None = None, stop: threading.Event | None = None) -> bool:
+    """Evaluate one claimed job and store the result (or the failure); True when stored done."""
+    stop = stop or threading.Event()
+    row = evaluate_job(engine, owner, job_id, design_id, settings, params, stop)
+    if row is None:
         return False
     return bool(retrying(lambda: queue.complete(engine, owner, job_id, design_id, row), stop,
                          f"job {job_id}: store result"))
@@ -77,7 +111,7 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     limit_memory(settings.worker_memory_mb)
-    engine = make_engine(settings.database_url)
+    engine = make_engine(settings.database_url, pool_size=WORKER_POOL)
     owner = owner or owner_id()
     held: list[int] = []
     lock = threading.Lock()
@@ -94,6 +128,10 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
             except Exception:  # noqa: BLE001 - a missed beat is retried at the next one
                 pass
 
+    if settings.warm_up:
+        from core.engine.warm import warm_up
+
+        warm_up()  # before the first claim: a cold compiled cache must not hold a leased batch
     retrying(lambda: queue.seen(engine, owner), stop, "announce")
     threading.Thread(target=beat, daemon=True).start()
     done = _work(engine, owner, settings, stop, held, lock, max_idle_seconds)
@@ -108,6 +146,7 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
     done = 0
     idle_since = time.monotonic()
     backoff = Backoff()
+    mean: float | None = None  # seconds a job of this worker takes, for the claim size
     exports_checked = 0.0
     while not stop.is_set():
         if time.monotonic() - exports_checked >= settings.poll_seconds:
@@ -118,8 +157,9 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
             if ok and worked:
                 idle_since = time.monotonic()
                 continue
-        ok, batch = attempt(lambda: queue.claim(engine, owner, settings.claim_batch, settings.lease_seconds,
-                                                settings.dead_after_seconds), stop, backoff, "claim")
+        size = claim_size(settings, mean)
+        ok, batch = attempt(partial(queue.claim, engine, owner, size, settings.lease_seconds,
+                                    settings.dead_after_seconds), stop, backoff, "claim")
         if not ok:
             continue
         if not batch:
@@ -133,17 +173,48 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
         idle_since = time.monotonic()
         with lock:
             held[:] = [j for j, _ in batch]
-        params = retrying(partial(queue.params_of, engine, [d for _, d in batch]), stop, "read batch") or {}
-        for k, (job_id, design_id) in enumerate(batch):
-            if stop.is_set():
-                try:
-                    queue.release(engine, owner, [j for j, _ in batch[k:]])
-                except Exception as exc:  # noqa: BLE001 - once the heartbeat stops they are reclaimed
-                    log.warning("release on stop failed (%s): the jobs return when this worker is seen dead", exc)
-                break
-            done += work_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop)
-            with lock:
-                held[:] = [j for j, _ in batch[k + 1:]]
+        t0 = time.monotonic()
+        done += _work_batch(engine, owner, settings, stop, held, lock, batch)
+        per_job = (time.monotonic() - t0) / len(batch)
+        mean = per_job if mean is None else 0.7 * mean + 0.3 * per_job
+    return done
+
+
+def _work_batch(engine: Engine, owner: str, settings: Settings, stop: threading.Event, held: list[int],
+                lock: threading.Lock, batch: list[tuple[int, int]]) -> int:
+    """Evaluate a claimed batch; results computed within ``store_every_seconds`` of the last store
+    are stored together (their jobs stay leased, and heartbeated, until then)."""
+    done = 0
+    params = retrying(partial(queue.params_of, engine, [d for _, d in batch]), stop, "read batch") or {}
+    pending: list[tuple[int, int, dict]] = []
+    since = time.monotonic()
+
+    def store() -> None:
+        nonlocal done, since
+        if pending:
+            stored = retrying(partial(queue.complete_many, engine, owner, list(pending)), stop, "store results")
+            done += len(stored or [])
+            pending.clear()
+        since = time.monotonic()
+
+    for k, (job_id, design_id) in enumerate(batch):
+        if stop.is_set():
+            store()
+            try:
+                queue.release(engine, owner, [j for j, _ in batch[k:]])
+            except Exception as exc:  # noqa: BLE001 - once the heartbeat stops they are reclaimed
+                log.warning("release on stop failed (%s): the jobs return when this worker is seen dead", exc)
+            break
+        row = evaluate_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop)
+        if row is not None:
+            pending.append((job_id, design_id, row))
+        if time.monotonic() - since >= settings.store_every_seconds:
+            store()
+        with lock:
+            held[:] = [j for j, _, _ in pending] + [j for j, _ in batch[k + 1:]]
+    store()
+    with lock:
+        held[:] = []
     return done
 
 

@@ -27,7 +27,8 @@ def _root() -> None:
 
 
 for _command in (design.formfind, design.params, design.preset, design.preview, design.export,
-                 processes.serve, processes.worker, processes.run, batch.sweep, processes.driver, batch.optimize):
+                 processes.serve, processes.worker, processes.run, batch.sweep, processes.driver, batch.optimize,
+                 processes.warm):
     app.command()(_command)
 
 db_app = typer.Typer(help="Database migrations.", no_args_is_help=True)

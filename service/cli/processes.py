@@ -13,7 +13,7 @@ import typer
 
 from service.cli.common import database, out, stop_before_start
 
-__all__ = ["driver", "run", "serve", "worker"]
+__all__ = ["driver", "run", "serve", "warm", "worker"]
 
 DEMO_VARY = {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]}
 """The demo sweep ``run`` queues on a fresh database, around pavilion-2019-linear."""
@@ -44,6 +44,14 @@ def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
         run_worker(get_settings(), max_idle_seconds=max_idle)
     else:
         run_workers(get_settings(), processes)
+
+
+def warm() -> None:
+    """Compile the engine's kernels into the cache now (``make`` runs it; a worker runs it before its
+    first claim): about 25 s on a fresh install, under a second once cached."""
+    from core.engine.warm import warm_up
+
+    out.print(f"compiled kernels ready in {warm_up():.1f} s")
 
 
 def driver(max_idle: Annotated[float | None, typer.Option(help="exit after this many idle seconds")] = None) -> None:

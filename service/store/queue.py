@@ -23,8 +23,8 @@ from sqlalchemy.orm import Session
 from core.engine.solver import SOLVER_VERSION
 from service.store.models import Design, Job, JobStatus, Result, Worker, WorkerRole
 
-__all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "fail",
-           "params_of", "release"]
+__all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "complete_many",
+           "fail", "params_of", "release"]
 
 
 def canonical(params: dict[str, Any]) -> str:
@@ -134,17 +134,26 @@ def _insert_once(engine: Engine, table: Any) -> Any:
 def complete(engine: Engine, owner: str, job_id: int, design_id: int, row: dict[str, Any]) -> bool:
     """Store the result (once per design and solver version) and mark the job done, in one
     transaction of two statements. False when the lease was lost (another worker owns the job now)."""
+    return bool(complete_many(engine, owner, [(job_id, design_id, row)]))
+
+
+def complete_many(engine: Engine, owner: str, done: list[tuple[int, int, dict[str, Any]]]) -> list[int]:
+    """Store several results and mark their jobs done in one transaction of two statements (an
+    UPDATE of the jobs still leased to ``owner``, one multi-row INSERT of their results); returns
+    the ids stored. Jobs whose lease was lost are left to their new owner."""
+    if not done:
+        return []
     now = datetime.now(UTC)
+    ids = [int(j) for j, _, _ in done]
     with engine.connect().execution_options(immediate=True) as conn, conn.begin():
-        mine = conn.execute(
-            update(Job).where(Job.id == job_id, Job.lease_owner == owner, Job.status == JobStatus.RUNNING)
+        mine = {int(i) for i in conn.execute(
+            update(Job).where(Job.id.in_(ids), Job.lease_owner == owner, Job.status == JobStatus.RUNNING)
             .values(status=JobStatus.DONE, finished_at=now, lease_owner=None, lease_expires=None)
-            .returning(Job.id)).first()
-        if mine is None:
-            return False
-        conn.execute(_insert_once(engine, Result.__table__),
-                     {"design_id": design_id, "created_at": now, **row})
-    return True
+            .returning(Job.id)).scalars()}
+        rows = [{"design_id": d, "created_at": now, **row} for j, d, row in done if int(j) in mine]
+        if rows:
+            conn.execute(_insert_once(engine, Result.__table__), rows)
+    return [j for j in ids if j in mine]
 
 
 def params_of(engine: Engine, design_ids: list[int]) -> dict[int, dict[str, Any]]:

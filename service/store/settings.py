@@ -22,11 +22,25 @@ class Settings(BaseSettings):
         description="a worker or driver not seen for this long is dead: its jobs and campaign are claimable "
                     "at once instead of at the end of their lease, s")
     poll_seconds: float = Field(default=0.5, gt=0, description="idle worker's wait between claims, s")
-    claim_batch: int = Field(default=4, ge=1, le=100, description="jobs claimed at once")
+    claim_batch: int = Field(default=4, ge=1, le=1000, description="jobs a worker claims at first")
+    max_claim_batch: int = Field(
+        default=100, ge=1, le=1000,
+        description="jobs a worker claims at most: it sizes each claim to about claim_seconds of work from its own "
+                    "mean job time (cheap jobs in batches of up to this many; set it to claim_batch for fixed batches)")
+    claim_seconds: float = Field(default=1.0, gt=0, description="work a claimed batch should hold, s")
     max_attempts: int = Field(default=3, ge=1, le=20, description="tries before a job is failed")
     job_timeout_seconds: float | None = Field(
         default=300.0, gt=0, description="a job running longer fails with the reason (a hard bound, unlike the "
                                          "solver's max_seconds); unset: no limit")
+    store_every_seconds: float = Field(
+        default=0.2, ge=0, description="results a worker computes within this long are stored together, in one "
+                                      "transaction (cheap jobs: one per claimed batch); a longer job is stored at once")
+    evaluator: str = Field(default="workers.task:run_design",
+                           description="module:function a worker evaluates each design with (benchmarks.store "
+                                       "puts a stand-in of fixed cost here)")
+    warm_up: bool = Field(default=True, description="a worker compiles the engine's kernels (a tiny solve) before "
+                          "its first claim, so a cold compiled cache (a new host: about 25 s) does not stall a "
+                          "claimed batch; under 1 s when the cache is warm")
     worker_memory_mb: int | None = Field(default=None, ge=256, description="address-space cap of each worker "
                                                                           "process, MB; a job needing more fails")
     max_sweep_points: int = Field(default=10_000, ge=1, description="points one sweep request may queue")

@@ -56,9 +56,14 @@ def _knitshell_argv(service: dict) -> list[str]:
 def test_compose_file_follows_the_specification() -> None:
     spec = _spec()
     services = spec["services"]
-    assert set(services) == {"db", *KNITSHELL_SERVICES}
+    assert set(services) == {"db", *KNITSHELL_SERVICES, "store-bench"}
     db = services["db"]["environment"]
     url = f"postgresql+psycopg://{db['POSTGRES_USER']}:{db['POSTGRES_PASSWORD']}@db:5432/{db['POSTGRES_DB']}"
+    # the store benchmark's profile: off by default, against the same database's server
+    bench = services["store-bench"]
+    assert bench["profiles"] == ["bench"] and "python -m benchmarks.store" in bench["command"][2]
+    assert bench["environment"]["KNITSHELL_TEST_PG"] == url.replace("postgresql+psycopg://", "postgresql://")
+    assert bench["depends_on"] == {"db": {"condition": "service_healthy"}}
     for name in KNITSHELL_SERVICES:
         assert services[name]["environment"]["KNITSHELL_DATABASE_URL"] == url, name
     assert services["migrate"]["depends_on"] == {"db": {"condition": "service_healthy"}}

@@ -26,6 +26,8 @@ def env_for(url: str, **extra: str) -> dict[str, str]:
     env.update(KNITSHELL_DATABASE_URL=url, KNITSHELL_LEASE_SECONDS="4", KNITSHELL_HEARTBEAT_SECONDS="0.5",
                KNITSHELL_POLL_SECONDS="0.2", KNITSHELL_CLAIM_BATCH="2")
     env.update(extra)
+    if "KNITSHELL_MAX_CLAIM_BATCH" not in extra:
+        env["KNITSHELL_MAX_CLAIM_BATCH"] = env["KNITSHELL_CLAIM_BATCH"]  # fixed claims: the tests count on them
     return env
 
 

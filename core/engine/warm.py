@@ -1,0 +1,53 @@
+"""Compile every kernel once, so that the first real solve does not pay for it.
+
+Numba compiles each kernel on its first call and caches the machine code beside the source
+(``__pycache__``, or ``NUMBA_CACHE_DIR``); a fresh install has no cache and its first form-finding
+spends about 25 s compiling. :func:`warm_up` solves two tiny networks that between them call every
+kernel with the argument types real networks use: a pinned net on the ground (relaxation, Newton's
+tangent and energy, the stability check) and two crossing struts with bending, a contact and
+non-linear cables. ``make`` runs it after installing; a worker runs it before its first claim.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from core.engine.laws import make_laws
+from core.engine.network import build_network
+from core.engine.solver import SolverOptions, solve
+
+__all__ = ["warm_up"]
+
+
+def warm_up() -> float:
+    """Solve the two networks; returns the seconds it took (about 25 on a cold cache, under 0.1 warm)."""
+    t0 = time.perf_counter()
+    # a square of four pinned feet and a lifted centre under a load, on the ground
+    nodes = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0), (0, 0, 0.5)]
+    fixed = np.zeros((5, 3), bool)
+    fixed[:4] = True
+    loads = np.zeros((5, 3))
+    loads[4, 2] = -1.0
+    net = build_network(nodes=nodes, edges=[(0, 4), (1, 4), (2, 4), (3, 4)], is_cable=False,
+                        rest_length=1.6, ea=1e4, fixed=fixed, loads=loads, ground=True)
+    solve(net, options=SolverOptions(max_seconds=120.0))
+    # two crossing struts, bent at their middles and bearing on each other, held by four knit strips
+    a, b = 0.45, 0.75
+    x = [(-a, 0, 0), (0, 0, 0), (a, 0, 0), (0, -b, 0), (0, 0, 0), (0, b, 0)]
+    edges = [(0, 1), (1, 2), (3, 4), (4, 5), (0, 3), (3, 2), (2, 5), (5, 0)]
+    flat = float(np.hypot(a, b))
+    index = np.r_[np.full((4, 2), -1), np.tile([0, -1], (4, 1))]
+    scale = np.r_[np.zeros((4, 2)), np.tile([0.1, 0.0], (4, 1))]
+    laws = make_laws([((0.0, 1.0, 2.0), (0.0, 100.0, 400.0))], index, scale)
+    cross = build_network(nodes=x, edges=edges, is_cable=[False] * 4 + [True] * 4,
+                          rest_length=[a, a, b, b] + [0.98 * flat] * 4, ea=[4.6e6] * 4 + [10.0] * 4, laws=laws,
+                          hinges=[(0, 1, 2), (3, 4, 5)], hinge_ei=100.0, contacts=[(0, 1, 2, 3, 4, 5)],
+                          contact_gap=0.014)
+    solve(cross, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3), max_seconds=120.0))
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    print(f"compiled kernels ready in {warm_up():.1f} s")
