@@ -98,8 +98,11 @@ def test_killed_worker_jobs_are_reclaimed_exactly_once(sqlite_url: str, tmp_path
 
     upgrade(sqlite_url)
     key = _key(sqlite_url)
-    # one claim takes the whole sweep, so the worker holds many leased jobs for a while
-    env = env_for(sqlite_url, KNITSHELL_LEASE_SECONDS="2", KNITSHELL_CLAIM_BATCH="12")
+    # one claim takes the whole sweep, so the worker holds many leased jobs for a while; each result
+    # is stored as it is computed (not with the batch's others), so some are done while the rest
+    # are still held when the worker is killed
+    env = env_for(sqlite_url, KNITSHELL_LEASE_SECONDS="2", KNITSHELL_CLAIM_BATCH="12",
+                  KNITSHELL_STORE_EVERY_SECONDS="0")
     log = tmp_path / "crash.log"
     api, base = start_api(env, log)
     victim = start(["worker"], env, log)
