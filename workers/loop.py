@@ -74,8 +74,10 @@ def evaluator(settings: Settings) -> Callable[[dict[str, Any]], dict[str, Any]]:
 
 
 def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
-                 params: dict | None = None, stop: threading.Event | None = None) -> dict[str, Any] | None:
-    """Evaluate one claimed job: its results row, or None when it failed (the failure is stored)."""
+                 params: dict | None = None, stop: threading.Event | None = None,
+                 evaluate: Callable[[dict[str, Any]], dict[str, Any]] | None = None) -> dict[str, Any] | None:
+    """Evaluate one claimed job: its results row, or None when it failed (the failure is stored).
+    ``evaluate``: the evaluation function, resolved once per batch (default: ``settings.evaluator``)."""
     stop = stop or threading.Event()
     if params is None:
         found = retrying(lambda: queue.params_of(engine, [design_id]), stop, f"job {job_id}: read")
@@ -84,7 +86,7 @@ def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settin
         params = found[design_id]
     try:
         with time_limit(settings.job_timeout_seconds):
-            return evaluator(settings)(params)
+            return (evaluate or evaluator(settings))(params)
     except (JobTimeout, Exception) as exc:  # noqa: BLE001 - stored as the job's error
         error = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, JobTimeout):  # a timeout's trace says only where the clock ran out
@@ -188,6 +190,7 @@ def _work_batch(engine: Engine, owner: str, settings: Settings, stop: threading.
     params = retrying(partial(queue.params_of, engine, [d for _, d in batch]), stop, "read batch") or {}
     pending: list[tuple[int, int, dict]] = []
     since = time.monotonic()
+    evaluate = evaluator(settings)
 
     def store() -> None:
         nonlocal done, since
@@ -205,7 +208,7 @@ def _work_batch(engine: Engine, owner: str, settings: Settings, stop: threading.
             except Exception as exc:  # noqa: BLE001 - once the heartbeat stops they are reclaimed
                 log.warning("release on stop failed (%s): the jobs return when this worker is seen dead", exc)
             break
-        row = evaluate_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop)
+        row = evaluate_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop, evaluate)
         if row is not None:
             pending.append((job_id, design_id, row))
         if time.monotonic() - since >= settings.store_every_seconds:

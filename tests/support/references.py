@@ -96,3 +96,18 @@ def hanging_chain(n_links: int = 10, span: float = 8.0, link: float = 1.0, weigh
     nodes[1:, 0] = np.cumsum(dx)
     nodes[1:, 2] = np.cumsum(dz)
     return dict(nodes=nodes, force=t, horizontal=h, link=link, ea=ea, weight=weight, span=span)
+
+
+def strut_distance(x: np.ndarray, first: tuple[int, int, int], second: tuple[int, int, int]) -> float:
+    """Least distance (m) of two bent struts, each the polyline of its three nodes (end, crossing
+    node, end): over every pair of their segments, minimised on a 401-point grid along one segment
+    and exactly along the other (the independent check of crossing contacts)."""
+    best = np.inf
+    for p0, p1 in ((x[first[0]], x[first[1]]), (x[first[1]], x[first[2]])):
+        for q0, q1 in ((x[second[0]], x[second[1]]), (x[second[1]], x[second[2]])):
+            d = q1 - q0
+            for s in np.linspace(0.0, 1.0, 401):
+                p = p0 + s * (p1 - p0)
+                t = np.clip((p - q0) @ d / (d @ d), 0.0, 1.0)
+                best = min(best, float(np.linalg.norm(p - (q0 + t * d))))
+    return best

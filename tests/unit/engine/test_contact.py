@@ -5,7 +5,7 @@
   out-of-plane pull on either strut, computed here from the returned geometry and Hooke's law
   alone; with the order swapped the patch warps the other way, by the same amount.
 - No layout lets the struts pass through each other: over random crossings the distance of the two
-  struts' polylines (a segment-to-segment distance written here) is at least the gap, less the
+  struts' polylines (a segment-to-segment distance in tests/support) is at least the gap, less the
   penalty's overlap ``F / k``.
 - The gap's gradient and the compiled tangent against central differences.
 """
@@ -22,6 +22,7 @@ from core.engine.mechanics import residual
 from core.engine.network import NetworkError, NetworkSpec, build_network, network_from_spec
 from core.engine.solver import SolverOptions, solve
 from core.engine.tangent import Assembler
+from tests.support.references import strut_distance
 
 GAP = 0.014  # m: two 14 mm tubes, axis to axis
 EI = 130.0  # N m^2: about a 14 x 1 mm carbon tube
@@ -91,17 +92,6 @@ def test_swapping_the_order_warps_the_patch_the_other_way() -> None:
     assert warps[0] == pytest.approx(-warps[1], rel=1e-6)
 
 
-def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
-    """Least distance of two segments (by minimising over a fine grid of one, exactly over the other)."""
-    best = np.inf
-    d = q1 - q0
-    for s in np.linspace(0.0, 1.0, 401):
-        p = p0 + s * (p1 - p0)
-        t = np.clip((p - q0) @ d / (d @ d), 0.0, 1.0)
-        best = min(best, float(np.linalg.norm(p - (q0 + t * d))))
-    return best
-
-
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(a=st.floats(0.2, 1.0), b=st.floats(0.2, 1.0), angle=st.floats(35.0, 145.0), prestress=st.floats(0.005, 0.05),
        ei=st.floats(20.0, 500.0), up=st.booleans())
@@ -112,7 +102,7 @@ def test_no_layout_lets_the_struts_pass_through(a: float, b: float, angle: float
     x = r.nodes  # every returned form, converged or not (a patch too slack to press is a mechanism)
     _, lam, _ = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
     overlap = float(lam[0] / net.contact_stiffness[0])
-    distance = min(_segment_distance(x[i], x[j], x[k], x[m]) for i, j in ((0, 1), (1, 2)) for k, m in ((3, 4), (4, 5)))
+    distance = strut_distance(x, (0, 1, 2), (3, 4, 5))
     assert distance >= GAP - overlap - 1e-3 * GAP
 
 

@@ -14,6 +14,7 @@ from core.shell.design import Design
 from core.shell.pattern import COURSE, crossings, strut_pattern
 from core.shell.presets import preset
 from core.shell.shell import shell_network
+from tests.support.references import strut_distance
 
 
 def _model(**update: object):
@@ -97,16 +98,6 @@ def test_a_loose_piece_has_no_supports_and_no_ground() -> None:
     assert not net.fixed.any() and not net.ground
 
 
-def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
-    best = np.inf
-    d = q1 - q0
-    for s in np.linspace(0.0, 1.0, 201):
-        p = p0 + s * (p1 - p0)
-        t = np.clip((p - q0) @ d / (d @ d), 0.0, 1.0)
-        best = min(best, float(np.linalg.norm(p - (q0 + t * d))))
-    return best
-
-
 def test_the_study_model_with_contact_keeps_its_struts_apart() -> None:
     """At the nodes the gap holds to F / k; the bent struts' true crossing, which slides away from
     the crossing nodes (material points: 3-6 mm here), comes up to 6 % closer (docs/structure.md):
@@ -122,8 +113,7 @@ def test_the_study_model_with_contact_keeps_its_struts_apart() -> None:
     assert lam.max() > 0.0  # the crossings bear
     for q, row in enumerate(net.contacts):
         a0, a, a1, b0, b, b1 = row
-        distance = min(_segment_distance(x[i], x[j], x[k], x[m])
-                       for i, j in ((a0, a), (a, a1)) for k, m in ((b0, b), (b, b1)))
+        distance = strut_distance(x, (a0, a, a1), (b0, b, b1))
         normal = float(np.cross(x[a1] - x[a0], x[b1] - x[b0]) @ (x[a] - x[b]))
         normal *= net.contact_sign[q] / float(np.linalg.norm(np.cross(x[a1] - x[a0], x[b1] - x[b0])))
         assert normal >= net.contact_gap[q] - lam[q] / net.contact_stiffness[q] - 1e-9
