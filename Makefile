@@ -10,7 +10,7 @@ DAT_STAMP := $(DAT_VENV)/.installed
 DAT_PINS := knitout-to-dat-python==0.0.4 knitout-interpreter==0.1.2 virtual-knitting-machine==0.0.22 \
 	knit-graphs==0.0.11 parglare==0.19.0
 
-.PHONY: run test check lint bench clean dat-env chromium dashboard lapack
+.PHONY: run test check lint bench bench-resolution clean dat-env chromium dashboard lapack
 
 # a .venv without its interpreter (a half-copied checkout) is made again and reinstalled
 $(PY):
@@ -77,6 +77,11 @@ test: lint $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP) chromium
 
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
+	$(PY) -m benchmarks.generic
+
+# the membrane convergence study (about 40 minutes here): levels up to 28,000 nodes on three shells
+bench-resolution: $(VENV)/.bench
+	$(PY) -m benchmarks.resolution
 
 clean:
 	rm -rf $(VENV) $(DAT_VENV) service/dashboard/node_modules .pytest_cache .mypy_cache .ruff_cache .hypothesis \

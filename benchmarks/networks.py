@@ -97,3 +97,101 @@ def pavilion_network(scale: int = 1) -> tuple[Network, np.ndarray, str]:
     pattern = strut_pattern(design)
     model = shell_network(pattern, cable_net(pattern, design), design)
     return dataclasses.replace(model.network, ground=False), model.perturbation, label
+
+
+# generic networks beyond the design model (issue 17): the kinds every form-finding text starts with
+def _grid(m: int, span: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A flat square grid of m x m nodes over ``span``: (nodes, their (m, m) index, the grid's edges)."""
+    g = np.linspace(0.0, span, m)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    nodes = np.c_[xx.reshape(-1), yy.reshape(-1), np.zeros(m * m)]
+    idx = np.arange(m * m).reshape(m, m)
+    edges = np.vstack([np.c_[idx[:-1, :].reshape(-1), idx[1:, :].reshape(-1)],
+                       np.c_[idx[:, :-1].reshape(-1), idx[:, 1:].reshape(-1)]])
+    return nodes, idx, edges
+
+
+def cable_net(m: int = 20, *, span: float = 10.0, prestress: float = 0.9, ea: float = 1.0e5,
+              load: float = -50.0) -> tuple[Network, np.ndarray, str]:
+    """A flat square cable net of m x m nodes, its boundary fixed, every cable drawn at ``prestress``
+    times its spacing (pretensioned), a vertical load at each free node: it sags into a cushion."""
+    nodes, idx, edges = _grid(m, span)
+    edge_on_boundary = np.isin(edges, np.r_[idx[0], idx[-1], idx[:, 0], idx[:, -1]]).all(axis=1)
+    edges = edges[~edge_on_boundary]
+    used = np.unique(edges)  # the corners join no cable: left out
+    renumber = np.full(m * m, -1)
+    renumber[used] = np.arange(len(used))
+    edges, nodes = renumber[edges], nodes[used]
+    boundary = np.isin(used, np.r_[idx[0], idx[-1], idx[:, 0], idx[:, -1]])
+    fixed = np.repeat(boundary[:, None], 3, axis=1)
+    loads = np.zeros((len(nodes), 3))
+    loads[~boundary, 2] = load
+    rest = prestress * span / (m - 1) * np.ones(len(edges))
+    net = build_network(nodes=nodes, edges=edges, is_cable=np.ones(len(edges), bool), rest_length=rest,
+                        ea=np.full(len(edges), ea), fixed=fixed, loads=loads, ground=False)
+    return net, np.zeros_like(nodes), f"cable net {m}x{m}"
+
+
+def hanging_net(m: int = 20, *, span: float = 10.0, slack: float = 1.15, ea: float = 1.0e6,
+                weight: float = 10.0) -> tuple[Network, np.ndarray, str]:
+    """A net of m x m nodes hung from its four corners under its own weight, every cable ``slack``
+    times its spacing long: it hangs as a catenary net (start flat, a small sag as perturbation)."""
+    nodes, idx, edges = _grid(m, span)
+    fixed = np.zeros((m * m, 3), bool)
+    fixed[[idx[0, 0], idx[0, -1], idx[-1, 0], idx[-1, -1]]] = True
+    loads = np.zeros((m * m, 3))
+    loads[:, 2] = -weight
+    rest = slack * span / (m - 1) * np.ones(len(edges))
+    net = build_network(nodes=nodes, edges=edges, is_cable=np.ones(len(edges), bool), rest_length=rest,
+                        ea=np.full(len(edges), ea), fixed=fixed, loads=loads, ground=False)
+    r = np.hypot(nodes[:, 0] - span / 2, nodes[:, 1] - span / 2)
+    lift = np.zeros_like(nodes)
+    lift[:, 2] = -0.1 * span * (1.0 - (r / r.max()) ** 2)
+    return net, lift, f"hanging net {m}x{m}"
+
+
+def prism_tower(levels: int = 1, n: int = 3, *, radius: float = 1.0, height: float = 1.0,
+                overlap: float = 0.3, ea_strut: float = 1.0e7, ea_cable: float = 1.0e5,
+                prestretch: float = 0.98) -> tuple[Network, np.ndarray, str]:
+    """A tower of ``levels`` twisted n-strut tensegrity prisms (each level's top ring is the next one's
+    bottom), its base ring pinned. Each ring is turned by the prism's twist pi/2 - pi/n from the one
+    below (Tibert and Pellegrino 2003): the vertical cable joins bottom node i to top node i, the
+    strut joins it to top node i + 1; rings and verticals are cables drawn at ``prestretch`` times
+    their length at the start, struts at their length over it. The solve finds the prestressed form."""
+    rings = []
+    for k in range(levels + 1):
+        phase = k * (np.pi / 2 - np.pi / n)
+        th = phase + 2 * np.pi * np.arange(n) / n
+        rings.append(np.c_[radius * np.cos(th), radius * np.sin(th), np.full(n, k * height * (1 - overlap))])
+    nodes = np.vstack(rings)
+    struts, cables = [], []
+    for k in range(levels):
+        lo, hi = k * n, (k + 1) * n
+        for i in range(n):
+            struts.append((lo + i, hi + (i + 1) % n))
+            cables.append((hi + i, hi + (i + 1) % n))  # the top ring
+            cables.append((lo + i, hi + i))  # the vertical cable
+            if k == 0:
+                cables.append((lo + i, lo + (i + 1) % n))
+    edges = np.array(struts + cables)
+    is_cable = np.r_[np.zeros(len(struts), bool), np.ones(len(cables), bool)]
+    length = np.linalg.norm(nodes[edges[:, 1]] - nodes[edges[:, 0]], axis=1)
+    rest = np.where(is_cable, prestretch * length, length / prestretch)
+    fixed = np.zeros_like(nodes, bool)
+    fixed[:n] = True
+    net = build_network(nodes=nodes, edges=edges, is_cable=is_cable, rest_length=rest,
+                        ea=np.where(is_cable, ea_cable, ea_strut), fixed=fixed, ground=False)
+    return net, np.zeros_like(nodes), f"prism tower {levels} x {n}"
+
+
+GENERIC = {
+    "cable-net-10": lambda: cable_net(10),
+    "cable-net-30": lambda: cable_net(30),
+    "cable-net-100": lambda: cable_net(100),
+    "hanging-net-20": lambda: hanging_net(20),
+    "hanging-net-60": lambda: hanging_net(60),
+    "prism-3": lambda: prism_tower(1, 3),
+    "tower-10x4": lambda: prism_tower(10, 4),
+    "tower-40x6": lambda: prism_tower(40, 6),
+}
+"""The generic family, by name: each a (network, perturbation, label)."""

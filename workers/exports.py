@@ -79,7 +79,8 @@ def work_export(engine: Engine, owner: str, settings: Settings, claimed: tuple[i
     status, error = ExportStatus.FAILED, ""
     try:
         with time_limit(settings.export_timeout_seconds, "export", "KNITSHELL_EXPORT_TIMEOUT_SECONDS"):
-            result = export_shell(Design.model_validate(params), formats_for(options.format, options.dat),
+            design = Design.model_validate(options.design(params))
+            result = export_shell(design, formats_for(options.format, options.dat),
                                   sections={options.section} if options.section else None,
                                   validate={"auto": None, "true": True, "false": False}[options.validate],
                                   name=name, progress=progress)

@@ -55,6 +55,12 @@ MU_OFF = 1e-9
 """...down to plain Newton (0) once below this."""
 MU_MAX = 1e8
 """Largest damping factor before a polish is given up (dimensionless)."""
+SINGULAR_FLOOR = 1e-12
+"""Added to the tangent's diagonal on every step, times its largest entry (N/m). A membrane refined
+past its taut parts has nodes joined only by slack knit (no stiffness, no force: weightless, they may
+sit anywhere); without a floor the tangent is singular there and the step, mostly motion of those
+nodes, is capped to nothing (measured: a 7,122-node pavilion level stalled at relative residual 0.83
+for 200 steps). With it those nodes stay put and the rest converges (1e-9 in 60 steps)."""
 
 
 class NewtonExit(StrEnum):
@@ -103,6 +109,8 @@ class _Linearization:
     border: np.ndarray | None
     d0: np.ndarray
     diag: np.ndarray
+    scale: float
+    """The largest |diagonal entry|, N/m."""
 
 
 def _linearize(net: Network, it: _Iterate, asm: Assembler | None, rigid_free: bool) -> _Linearization:
@@ -116,18 +124,17 @@ def _linearize(net: Network, it: _Iterate, asm: Assembler | None, rigid_free: bo
     border = zero_energy_modes(asm.full(data), unconstrained_modes(net, it.x)[act]) if rigid_free else None
     d0 = data[asm.diag_pos]
     diag = np.abs(d0)
-    diag = np.where(diag > 0.0, diag, max(float(diag.max(initial=0.0)), 1.0))
-    return _Linearization(act, asm, data, it.r.reshape(-1)[act], border, d0, diag)
+    scale = max(float(diag.max(initial=0.0)), 1.0)
+    diag = np.where(diag > 0.0, diag, scale)
+    return _Linearization(act, asm, data, it.r.reshape(-1)[act], border, d0, diag, scale)
 
 
 def _direction(lin: _Linearization, linear: SymmetricSolver, mu: float, cap: float
                ) -> tuple[FloatNx3, float] | None:
     """The damped Newton step (capped at ``cap``) and the energy's slope along it, or None when
     the step is singular or not a descent direction."""
-    asm, data = lin.asm, lin.data
-    if mu > 0.0:
-        data = data.copy()
-        data[asm.diag_pos] = lin.d0 + mu * lin.diag
+    asm, data = lin.asm, lin.data.copy()
+    data[asm.diag_pos] = lin.d0 + mu * lin.diag + SINGULAR_FLOOR * lin.scale
     if lin.border is not None:
         step = solve_bordered(asm.full(data), lin.rhs, lin.border)
     else:

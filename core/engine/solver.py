@@ -30,13 +30,16 @@ from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.4.0"
+SOLVER_VERSION = "1.5.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
 checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
 a failed polish's state. 1.3.0: non-linear member laws, the structure stage, the stage reached,
 the overhang diameter and the openings' clear width at head height. 1.4.0: self-weight on by
-default from the materials, free edges sag, the wale-wise curvature over the full arch."""
+default from the materials, free edges sag, the wale-wise curvature over the full arch. 1.5.0: the
+stability verdict from sparse factorizations above 48 unknowns (its eigenvalue's last digits move),
+membrane resolution levels and their metrics (membrane nodes, knit tension per width, error
+estimates), crossing struts drawn end to end in the openings' sections."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""

@@ -26,8 +26,11 @@ from core.types import FloatArray, FloatNx3
 
 __all__ = ["Stability", "stability", "load_work_on_modes"]
 
-DENSE_LIMIT = 2500
-"""Largest reduced system (degrees of freedom) solved with a dense eigensolver."""
+DENSE_LIMIT = 48
+"""Largest reduced system (degrees of freedom) solved with a dense eigensolver: above it the verdict
+comes from sparse factorizations (the inertia of LDL^T) and shift-invert Lanczos, never a dense matrix."""
+SLICES = 60
+"""Shifts at most that spectrum slicing tries to bracket the smallest eigenvalue (each four times the last)."""
 ROUNDOFF = 1e-10
 """Eigenvalues within this fraction of the largest stiffness count as zero."""
 
@@ -131,31 +134,55 @@ def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: fl
             return k @ v + shift * (modes @ (modes.T @ v))
 
         op = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
-        return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
-    # shift-invert at a small negative shift finds the eigenvalue nearest zero;
-    # a positive-definite check (symmetric LU pivots) tells whether that is the smallest
+        try:
+            return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
+        except spla.ArpackNoConvergence as exc:
+            vals = exc.eigenvalues
+            return float(np.min(vals)) if len(vals) else -0.0
+    return _sliced_min_eigenvalue(k, scale, n)
+
+
+def _inertia(k: sp.csc_matrix, sigma: float) -> tuple[int, Any] | None:
+    """(negative eigenvalues of ``k - sigma I``, its LDL^T) by Sylvester's law of inertia: the negative
+    pivots of an LDL^T factorization (qdldl, fill-reducing order, no pivoting); None when a pivot is zero."""
+    import qdldl
+
+    upper = sp.triu(k - sigma * sp.identity(k.shape[0], format="csc"), format="csc")
+    try:
+        ldl = qdldl.Solver(upper, upper=True)
+    except Exception:  # noqa: BLE001 - a zero pivot: sigma is (numerically) an eigenvalue
+        return None
+    d = ldl.factors()[1]
+    if not np.all(np.isfinite(d)):
+        return None
+    return int(np.count_nonzero(d < 0.0)), ldl
+
+
+def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int) -> float:
+    """The smallest eigenvalue of a large sparse symmetric ``k`` by spectrum slicing: LDL^T inertia
+    counts at shifts growing fourfold downwards from just below zero bracket it (no eigenvalue below the last
+    shift), and shift-invert Lanczos at that shift finds the eigenvalue nearest it, which is then the
+    smallest (Ericsson and Ruhe 1980, the spectral transformation Lanczos method; Parlett, *The
+    Symmetric Eigenvalue Problem*, the slicing by Sylvester's inertia). A shift that is itself an
+    eigenvalue (a zero pivot) is nudged."""
     sigma = -1e-9 * scale
+    found = None
+    for _ in range(SLICES):
+        found = _inertia(k, sigma)
+        if found is None:
+            sigma *= 1.001
+            continue
+        if found[0] == 0:
+            break
+        sigma *= 4.0
+    if found is None or found[0] != 0:
+        return -scale  # cannot happen for a finite matrix (its eigenvalues are bounded); a loud answer
+    ldl = found[1]
+    op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
     try:
-        near = float(np.min(spla.eigsh(k, k=1, sigma=sigma, which="LM", tol=1e-10, v0=_start(n))[0]))
-    except (RuntimeError, spla.ArpackNoConvergence):
-        near = np.nan
-    if np.isfinite(near) and near > 0.0 and _positive_pivots(k):
-        return near
-    try:
-        return float(spla.eigsh(k, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
+        mu = spla.eigsh(k, k=1, sigma=sigma, which="LM", OPinv=op, tol=EIG_TOL, ncv=min(n, 20),
+                        maxiter=max(200, n), v0=_start(n))[0]
+        return float(np.min(mu))
     except spla.ArpackNoConvergence as exc:
         vals = exc.eigenvalues
-        return float(np.min(vals)) if len(vals) else (near if np.isfinite(near) else -0.0)
-
-
-def _positive_pivots(k: sp.csc_matrix) -> bool:
-    """True when an LDL^T-like factorization with diagonal pivots has all pivots positive."""
-    try:
-        lu = spla.splu(
-            k, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
-        )
-    except RuntimeError:
-        return False
-    if not (np.all(lu.perm_r == lu.perm_c)):
-        return False
-    return bool(np.all(lu.U.diagonal() > 0.0))
+        return float(np.min(vals)) if len(vals) else sigma

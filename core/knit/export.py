@@ -106,9 +106,28 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
         assert evaluation is not None
         files.update(_geometry_files(evaluation, formats, name))
         step("wrote the geometry")
+    if info:
+        info["form"] = form_summary(evaluation)
     if "manifest" in formats:
         files["manifest.json"] = json.dumps(info, indent=1).encode()
     return files, info
+
+
+def form_summary(evaluation: Evaluation | None) -> dict[str, Any]:
+    """The manifest's account of the form the geometry and assembly files come from: its membrane
+    resolution level, node count, solve status and each metric's discretization error estimate."""
+    if evaluation is None or evaluation.result is None:
+        return {"computed": False, "why": "no file of this export needs the form (the knit programs follow "
+                                          "the flat pattern)"}
+    m = evaluation.metrics
+    return {"computed": True, "status": m.get("status"), "membrane_resolution": m.get("membrane_resolution"),
+            "level": "level 0: the cable net on the strut ends" if m.get("membrane_resolution") is None
+            else f"quality mesh of {m['membrane_resolution']:g} m edges",
+            "membrane_nodes": m.get("membrane_nodes"), "apex_height": m.get("apex_height"),
+            "errors": {k[:-6]: v for k, v in m.items() if k.endswith("_error") and v is not None},
+            "resolution_orders": m.get("resolution_orders", {}),
+            "error_estimate": "Richardson extrapolation from the three finest levels (two: their difference)"
+            if m.get("membrane_resolution") is not None else "none: level 0 is not refined"}
 
 
 def _knit_files(plan: KnitPlan, design: Design, formats: set[str], sections: set[str] | None, name: str,

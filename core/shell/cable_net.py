@@ -12,6 +12,7 @@ knit is stiffer wale-wise (paper Sec. 2.1).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,8 @@ from core.shell.design import Design
 from core.shell.pattern import StrutPattern, inside_convex
 from core.types import FloatArray, IntArray
 
-__all__ = ["CableNet", "cable_net", "inside_membrane", "membrane_boundary", "membrane_polygons"]
+__all__ = ["CableNet", "cable_net", "inside_membrane", "locate", "membrane_boundary", "membrane_polygons",
+           "resolution_ladder"]
 
 
 
@@ -36,7 +38,17 @@ class CableNet:
     wale_angle: FloatArray
     """(C,) angle to the wale-wise axis (the mean axis of its ends' petals), radians in [0, pi/2]."""
     triangles: IntArray
-    """(T, 3) membrane triangles: Delaunay triangles whose edges are all cables or struts."""
+    """(T, 3) membrane triangles: Delaunay triangles whose edges are all cables or struts (level 0), or the
+    quality mesh's triangles (a resolution level)."""
+    nodes: FloatArray
+    """(M, 2) flat positions of the membrane's nodes, m: the strut ends first (node i < 2S is end i), then
+    at a resolution level the mesh's further nodes."""
+    resolution: float | None = None
+    """The target edge length of the quality mesh, m; None: level 0, the net on the strut ends alone."""
+
+    @property
+    def n_nodes(self) -> int:
+        return int(len(self.nodes))
 
 
 def membrane_polygons(pattern: StrutPattern) -> list[FloatArray]:
@@ -113,7 +125,16 @@ def _symmetric_delaunay(pattern: StrutPattern) -> np.ndarray:
     return np.vstack(out)
 
 
-def cable_net(pattern: StrutPattern, design: Design) -> CableNet:
+def cable_net(pattern: StrutPattern, design: Design, resolution: float | None = -1.0) -> CableNet:
+    """The cable net of the design's ``membrane_resolution`` (or of ``resolution``: None for level 0):
+    level 0 is the restricted Delaunay net on the strut ends; a resolution level meshes the same
+    membrane with a quality triangulation of that target edge length (see :func:`refined`)."""
+    h = design.membrane_resolution if resolution is not None and resolution < 0 else resolution
+    coarse = _level0(pattern, design)
+    return coarse if h is None else refined(pattern, design, coarse, h)
+
+
+def _level0(pattern: StrutPattern, design: Design) -> CableNet:
     """The restricted Delaunay cable net on the strut ends."""
     pts = pattern.ends
     n = len(pts)
@@ -137,4 +158,170 @@ def cable_net(pattern: StrutPattern, design: Design) -> CableNet:
     ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
     kept = np.concatenate([e[:, 0] * n + e[:, 1], np.arange(0, n, 2) * n + np.arange(1, n, 2)])
     whole = np.isin(keys, kept).all(axis=1)
-    return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=tri[whole])
+    return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=tri[whole], nodes=pts)
+
+
+MIN_ANGLE = 30.0
+"""Triangle's quality bound, degrees: no mesh angle below it away from the boundary's corners."""
+
+
+def refined(pattern: StrutPattern, design: Design, coarse: CableNet, h: float) -> CableNet:
+    """The membrane of level 0 (the union of its triangles) meshed with interior nodes: a constrained
+    quality Delaunay triangulation (Shewchuk's Triangle, angles of at least MIN_ANGLE, areas of at
+    most an equilateral triangle of side ``h``) with every strut end a vertex and the boundary of
+    level 0's membrane, split into equal pieces no longer than ``h``, as its boundary; so a finer level
+    is the same membrane (the same outline, openings and gaps) more finely divided, never across a
+    gap. One petal and the hub wedge after it are meshed and rotated onto the others, so the mesh,
+    like level 0's, has the pattern's n-fold symmetry; nodes on the wedges' edges are shared.
+
+    Each cable's wale-wise axis is the mean of its two nodes' axes: a petal's own axis inside it, the
+    mean of the two petals' on the hub wedge between them (level 0's rule for the strut ends)."""
+    sector, region = _sector(pattern, coarse)
+    verts, xy, faces, face_region = _mesh_sector(pattern.ends, sector, region, h)
+    nodes, axis_all, faces_all = _rotate_merge(pattern, verts, xy, faces, face_region)
+    n_ends = len(pattern.ends)
+    e = np.sort(np.vstack([faces_all[:, [0, 1]], faces_all[:, [1, 2]], faces_all[:, [2, 0]]]), axis=1)
+    e = np.unique(e, axis=0)
+    e = e[~((e[:, 1] < n_ends) & (e[:, 0] % 2 == 0) & (e[:, 1] == e[:, 0] + 1))]  # the struts' own edges
+    vec = nodes[e[:, 1]] - nodes[e[:, 0]]
+    length = np.linalg.norm(vec, axis=1)
+    axis = axis_all[e[:, 0]] + axis_all[e[:, 1]]
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    phi = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", vec, axis)) / length, 0.0, 1.0))
+    ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
+    return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=faces_all, nodes=nodes,
+                    resolution=h)
+
+
+def _sector(pattern: StrutPattern, coarse: CableNet) -> tuple[IntArray, IntArray]:
+    """Level 0's triangles of petal 0 (region 0) and of the hub wedge after it (region 1)."""
+    ends = pattern.ends
+    n_petals = len(pattern.axes)
+    tri = np.unique(np.sort(coarse.triangles, axis=1), axis=0)
+    petal = pattern.end_petal[tri]
+    span = np.sort(petal, axis=1)
+    centroid = ends[tri].mean(axis=1)
+    angle = np.mod(np.arctan2(centroid[:, 1], centroid[:, 0]), 2 * np.pi)  # petal 0's axis is at angle 0
+    own = (petal == 0).all(axis=1)
+    wedge = ~own & np.isin(petal, [0, 1]).all(axis=1) & (span[:, 0] == 0) & (span[:, 2] == 1) \
+        & (angle < 2 * np.pi / n_petals)
+    region = np.r_[np.zeros(int(own.sum()), np.int64), np.ones(int(wedge.sum()), np.int64)]
+    return np.r_[tri[own], tri[wedge]], region
+
+
+def _mesh_sector(ends: FloatArray, sector: IntArray, region: IntArray, h: float
+                 ) -> tuple[IntArray, FloatArray, IntArray, IntArray]:
+    """(the sector's strut ends, the mesh's vertices (those ends first), its triangles, each triangle's
+    region): Triangle on the sector's ends with its boundary split into pieces of at most ``h``
+    (``Y``: no further points on it, so neighbouring sectors' boundary nodes coincide); triangles
+    outside the sector (in a concave notch or a hole) are dropped."""
+    import triangle as tr
+
+    pairs = np.sort(np.vstack([sector[:, [0, 1]], sector[:, [1, 2]], sector[:, [2, 0]]]), axis=1)
+    uniq, count = np.unique(pairs, axis=0, return_counts=True)
+    verts = np.unique(sector)
+    local = {int(v): k for k, v in enumerate(verts)}
+    points = [ends[verts]]
+    segments = []
+    n_in = len(verts)
+    for a, b in uniq[count == 1]:
+        pa, pb = ends[a], ends[b]
+        m = max(1, int(math.ceil(float(np.linalg.norm(pb - pa)) / h - 1e-9)))
+        ids = [local[int(a)], *range(n_in, n_in + m - 1), local[int(b)]]
+        n_in += m - 1
+        points.append(pa + np.outer(np.arange(1, m) / m, pb - pa))
+        segments += list(zip(ids[:-1], ids[1:], strict=True))
+    area = math.sqrt(3.0) / 4.0 * h * h
+    mesh = tr.triangulate({"vertices": np.vstack(points), "segments": np.array(segments)},
+                          f"pq{MIN_ANGLE:g}a{area:.12g}YQ")
+    xy, faces = np.asarray(mesh["vertices"], float), np.asarray(mesh["triangles"], np.int64)
+    home = locate(xy[faces].mean(axis=1), ends, sector)
+    return verts, xy, faces[home >= 0], region[home[home >= 0]]
+
+
+def _rotate_merge(pattern: StrutPattern, verts: IntArray, xy: FloatArray, faces: IntArray,
+                  face_region: IntArray) -> tuple[FloatArray, FloatArray, IntArray]:
+    """The sector's mesh rotated onto every petal: (nodes, each node's wale-wise axis, triangles), the
+    strut ends first in their own numbering; mesh nodes that land on one another merge."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    ends, axes = pattern.ends, pattern.axes
+    n_petals, n_ends = len(axes), len(ends)
+    per = n_ends // n_petals
+    new = np.arange(len(verts), len(xy))
+    node_axis = np.zeros((len(xy), 2))
+    for k in range(3):
+        node_axis[faces[:, k]] = np.where(face_region[:, None] == 0, axes[0], axes[0] + axes[1 % n_petals])
+    extra_xy, extra_axis, sector_faces = [], [], []
+    for p in range(n_petals):
+        c, s = math.cos(2 * math.pi * p / n_petals), math.sin(2 * math.pi * p / n_petals)
+        rot = np.array([[c, -s], [s, c]])
+        gid = np.empty(len(xy), np.int64)
+        gid[:len(verts)] = (verts // per + p) % n_petals * per + verts % per
+        gid[len(verts):] = n_ends + p * len(new) + np.arange(len(new))
+        extra_xy.append(xy[new] @ rot.T)
+        extra_axis.append(node_axis[new] @ rot.T)
+        sector_faces.append(gid[faces])
+    extra = np.vstack(extra_xy)
+    scale = float(np.ptp(ends, axis=0).max()) or 1.0
+    close = cKDTree(extra).query_pairs(1e-7 * scale, output_type="ndarray")
+    link = coo_matrix((np.ones(len(close)), (close[:, 0], close[:, 1])), shape=(len(extra), len(extra)))
+    _, label = connected_components(link, directed=False)
+    first = np.full(label.max(initial=-1) + 1, -1, np.int64)
+    for i in range(len(extra) - 1, -1, -1):
+        first[label[i]] = i
+    keep = np.flatnonzero(first[label] == np.arange(len(extra)))  # the first of each merged group
+    renumber = np.empty(len(extra), np.int64)
+    renumber[keep] = np.arange(len(keep))
+    renumber = renumber[first[label]]
+    faces_all = np.vstack(sector_faces)
+    faces_all = np.where(faces_all >= n_ends, n_ends + renumber[np.clip(faces_all - n_ends, 0, None)], faces_all)
+    nodes = np.vstack([ends, extra[keep]])
+    axis_all = np.vstack([axes[pattern.end_petal], np.vstack(extra_axis)[keep]])
+    axis_all /= np.linalg.norm(axis_all, axis=1)[:, None]
+    return nodes, axis_all, faces_all
+
+
+def locate(points: FloatArray, xy: FloatArray, triangles: IntArray) -> IntArray:
+    """The triangle (of ``triangles`` on the flat nodes ``xy``) holding each point: matplotlib's
+    trapezoid-map point location; a point it finds on no triangle (round-off on a boundary edge) takes the
+    triangle it is least outside of, when that is within round-off; else -1."""
+    from matplotlib.tri import Triangulation
+
+    found = np.asarray(Triangulation(xy[:, 0], xy[:, 1], triangles).get_trifinder()(points[:, 0], points[:, 1]),
+                       np.int64)
+    lost = np.flatnonzero(found < 0)
+    a, b, c = (xy[triangles[:, k]][None] for k in range(3))
+    for start in range(0, len(lost), 64):  # few: the points on boundary edges the trapezoid map missed
+        ids = lost[start:start + 64]
+        worst = np.min(_barycentric(points[ids, None, :], a, b, c), axis=2)
+        best = np.argmax(worst, axis=1)
+        found[ids] = np.where(worst[np.arange(len(ids)), best] >= -1e-9, best, -1)
+    return found
+
+
+def barycentric(points: FloatArray, xy: FloatArray, triangles: IntArray, which: IntArray) -> FloatArray:
+    """(P, 3) barycentric coordinates of each point in its triangle ``which``."""
+    t = triangles[which]
+    return _barycentric(points, xy[t[:, 0]], xy[t[:, 1]], xy[t[:, 2]])
+
+
+def _barycentric(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    v0, v1, v2 = b - a, c - a, p - a
+    den = v0[..., 0] * v1[..., 1] - v1[..., 0] * v0[..., 1]
+    den = np.where(den == 0, 1e-300, den)
+    l1 = (v2[..., 0] * v1[..., 1] - v1[..., 0] * v2[..., 1]) / den
+    l2 = (v0[..., 0] * v2[..., 1] - v2[..., 0] * v0[..., 1]) / den
+    return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+def resolution_ladder(h: float, coarse: CableNet) -> list[float]:
+    """The target edge lengths a solve at ``h`` passes through, coarsest first: ``h`` doubled while the
+    level stays finer than level 0's cables (their median length), then ``h``."""
+    median = float(np.median(coarse.rest_length)) if len(coarse.rest_length) else h
+    out = [h]
+    while 2 * out[-1] < 0.5 * median:
+        out.append(2 * out[-1])
+    return out[::-1]

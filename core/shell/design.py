@@ -19,6 +19,10 @@ from core.shell.pattern import outline_violations
 __all__ = ["DESIGN_VERSION", "Design", "MachineProfile"]
 
 DESIGN_VERSION = "1"
+MIN_RESOLUTION = 0.005
+"""Finest membrane_resolution, m."""
+MAX_MEMBRANE_NODES = 60_000
+"""Most membrane nodes a resolution level may ask for (about 3 s of form-finding a level here)."""
 
 
 class _Strict(BaseModel):
@@ -209,6 +213,12 @@ class Design(_Strict):
                     "the cable net by tributary width, self-weight from the materials; 'linear': the abstract "
                     "springs cable_ea / strut_ea of earlier versions (forces not physical: never structurally "
                     "sound)")
+    membrane_resolution: float | None = Field(
+        default=None, ge=MIN_RESOLUTION, le=5.0,
+        description="'physical' model only: target edge length of the membrane's mesh, m. Unset: level 0, the "
+                    "cable net on the strut ends alone (the paper's). Set: the same membrane meshed with a "
+                    "quality triangulation of about this edge length (strut ends kept as nodes), form-found "
+                    "through the coarser levels (each twice as coarse) that also give its discretization error")
     strut_section: StrutSection = Field(default_factory=lambda: StrutSection())
     knit: KnitMaterial = Field(default_factory=lambda: KnitMaterial(), description="the membrane's body knit")
     pocket_yarn: KnitMaterial = Field(default_factory=lambda: POCKET_YARN, description="the pockets' knit")
@@ -270,6 +280,17 @@ class Design(_Strict):
         return "course" if order == "course_first" else "wale"
 
     @property
+    def membrane_nodes_estimate(self) -> int:
+        """About how many membrane nodes ``membrane_resolution`` meshes (0 at level 0): the petals'
+        flat area over the half equilateral triangle of that side each node takes, times 1.4 (the
+        quality mesh's triangles come out smaller than the bound: 1.2-1.4 on the pavilion)."""
+        h = self.membrane_resolution
+        if h is None:
+            return 0
+        area = self.n_petals * self.petal_length * 0.5 * (self.petal_base_width + self.petal_tip_width)
+        return int(1.4 * area / (math.sqrt(3.0) / 4.0 * h * h) / 2.0)
+
+    @property
     def contact_gap(self) -> float:
         """m: the least distance of crossing struts' axes."""
         return self.strut_section.outer_diameter if self.crossing_gap is None else self.crossing_gap
@@ -302,6 +323,16 @@ class Design(_Strict):
             raise ValueError(
                 f"petal_base_width: {self.petal_base_width:.3g} m overlaps the neighbouring petals at "
                 f"hub_radius {self.hub_radius:.3g} m (at most {2 * self.hub_radius * math.sin(sector / 2):.3g} m)")
+        if self.membrane_resolution is not None:
+            if self.membrane_model != "physical":
+                raise ValueError("membrane_resolution: needs membrane_model 'physical' (the 'linear' model's "
+                                 "cable_ea is per cable: a finer net would be a stiffer membrane)")
+            nodes = self.membrane_nodes_estimate
+            if nodes > MAX_MEMBRANE_NODES:
+                raise ValueError(
+                    f"membrane_resolution: {self.membrane_resolution:.3g} m meshes about {nodes:,} nodes, more "
+                    f"than {MAX_MEMBRANE_NODES:,}: at least "
+                    f"{self.membrane_resolution * math.sqrt(nodes / MAX_MEMBRANE_NODES):.3g} m")
         bad = outline_violations(self)  # the layout itself decides
         if bad:
             raise ValueError(

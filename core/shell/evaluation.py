@@ -14,22 +14,29 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
 import numpy as np
 
+from core.engine.newton import newton_polish
 from core.engine.solver import SolveResult, SolverOptions, Status, solve
-from core.shell.cable_net import CableNet, cable_net
+from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
 from core.shell.design import Design
 from core.shell.fabrication import Fabrication, fabrication
-from core.shell.metrics import form_metrics
+from core.shell.metrics import form_metrics, knit_tension, richardson
 from core.shell.pattern import StrutPattern, strut_pattern
 from core.shell.shell import ShellModel, shell_network
 from core.shell.structure import Structure, structure
+from core.types import FloatArray
 
-__all__ = ["Compute", "Evaluation", "evaluate", "DEFAULT_SOLVER"]
+__all__ = ["Compute", "Evaluation", "Level", "evaluate", "DEFAULT_SOLVER", "ERROR_METRICS"]
+
+ERROR_METRICS = ("apex_height", "min_opening_height", "footprint_diameter", "overhang_diameter", "curvature_wale",
+                 "curvature_course", "max_strut_compression", "max_knit_tension")
+"""The metrics a resolution level reports a discretization error for (``<name>_error``)."""
 
 DEFAULT_SOLVER = SolverOptions(tolerance=1e-9, max_seconds=30.0)
 
@@ -47,6 +54,16 @@ class Compute(StrEnum):
 
 
 @dataclass(frozen=True, eq=False)
+class Level:
+    """One resolution level of a multilevel form-finding: its net, model, solve and form metrics."""
+
+    net: CableNet
+    model: ShellModel
+    result: SolveResult
+    metrics: dict[str, Any]
+
+
+@dataclass(frozen=True, eq=False)
 class Evaluation:
     design: Design
     compute: Compute
@@ -58,6 +75,9 @@ class Evaluation:
     metrics: dict[str, Any] = field(default_factory=dict)
     reasons: list[str] = field(default_factory=list)
     structure: Structure | None = None
+    levels: list[Level] = field(default_factory=list)
+    """A resolution level's form: every level it was found through, coarsest first (level 0 first), the
+    last the evaluation's own."""
 
     @property
     def feasible(self) -> bool | None:
@@ -93,9 +113,11 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
     net = cable_net(pattern, design)
     model = shell_network(pattern, net, design)
     opts = SolverOptions(**{**solver.__dict__, "perturbation": model.perturbation})
-    result = _form(design, pattern, net, model, opts)
-    metrics.update(form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
-                                model.strut_forces(result.forces), result.forces[model.cables]))
+    levels: list[Level] = []
+    result = _form(design, pattern, net, model, opts, levels)
+    metrics.update(_shape_metrics(design, pattern, net, model, result))
+    if net.resolution is not None:
+        metrics.update(_errors(levels, metrics))
     metrics.update({
         "converged": result.converged, "status": result.status.value, "residual_rel": result.residual_rel,
         "solve_ms": result.solve_ms, "stable": result.stable,
@@ -125,17 +147,140 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
         if isinstance(value, float) and not np.isfinite(value):
             metrics[key] = None
     return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model,
-                      result=result, metrics=metrics, reasons=reasons, structure=found)
+                      result=result, metrics=metrics, reasons=reasons, structure=found, levels=levels)
 
 
-def _form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions) -> SolveResult:
-    """Form-find. With crossing contact in two steps, as the shell is built: the struts first as straight
-    axial members from the flat start (a strut hinged at its crossing would fold at half its length,
-    where the flat start holds it), then from that form with the crossings bending and bearing."""
+def _shape_metrics(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel,
+                   result: SolveResult) -> dict[str, Any]:
+    out = form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
+                       model.strut_forces(result.forces), result.forces[model.cables])
+    out["membrane_nodes"] = net.n_nodes
+    out["membrane_resolution"] = net.resolution
+    if model.width is not None:
+        out["max_knit_tension"] = knit_tension(result.forces[model.cables], model.width)
+    return out
+
+
+def _errors(levels: list[Level], metrics: dict[str, Any]) -> dict[str, Any]:
+    """Each ERROR_METRICS metric's discretization error at the finest level (Richardson extrapolation
+    from the three finest resolution levels, see :func:`core.shell.metrics.richardson`), and the
+    observed orders."""
+    refined = [lv for lv in levels if lv.net.resolution is not None and lv.result.converged]
+    out: dict[str, Any] = {}
+    orders = {}
+    for name in ERROR_METRICS:
+        if metrics.get(name) is None:
+            continue
+        values = [float(lv.metrics[name]) for lv in refined if lv.metrics.get(name) is not None]
+        if len(values) < len(refined) or not refined or refined[-1].net is not levels[-1].net:
+            continue
+        if len(values) == 1 and levels[0].result.converged and levels[0].metrics.get(name) is not None:
+            values = [float(levels[0].metrics[name]), *values]  # two levels: the difference is the estimate
+        if len(values) < 2:
+            continue
+        est = richardson(values[-3:], ratio=2.0)
+        out[f"{name}_error"] = est.error
+        if est.order is not None:
+            orders[name] = est.order
+    out["resolution_orders"] = orders
+    out["resolution_levels"] = [{"membrane_resolution": lv.net.resolution, "membrane_nodes": lv.net.n_nodes,
+                                 "status": lv.result.status.value, "solve_ms": lv.result.solve_ms,
+                                 **{k: lv.metrics.get(k) for k in ERROR_METRICS}} for lv in levels]
+    return out
+
+
+def interpolate(coarse: CableNet, x: FloatArray, fine: CableNet) -> FloatArray:
+    """The fine net's membrane nodes placed on the coarse form ``x`` (its membrane nodes first): each at
+    its flat barycentric coordinates in the coarse flat triangle that holds it (the strut ends are
+    shared, so they stay where they are)."""
+    at = locate(fine.nodes, coarse.nodes, coarse.triangles)
+    out = np.zeros((fine.n_nodes, 3))
+    ok = at >= 0
+    lam = barycentric(fine.nodes[ok], coarse.nodes, coarse.triangles, at[ok])
+    corners = coarse.triangles[at[ok]]
+    out[ok] = np.einsum("pk,pkj->pj", lam, x[corners])
+    if not ok.all():  # cannot happen for nested levels of one membrane; kept finite all the same
+        out[~ok, :2] = fine.nodes[~ok]
+    return out
+
+
+def _levels_form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions,
+                 levels: list[Level]) -> SolveResult:
+    """Form-find a resolution level through the coarser ones (see :func:`resolution_ladder`): level 0 from
+    the flat start, then each finer level from the one before it interpolated onto its nodes, Newton
+    first (where the coarse form is near the fine one's equilibrium, a few Newton steps instead of a
+    relaxation whose step count grows with the node count; on the physical pavilion it is not, and
+    the level relaxes from there: docs/resolution.md). Every level's solve and metrics go into
+    ``levels``; the last is ``net``'s. The coarser levels are what the error estimate needs anyway."""
+    plain = design.model_copy(update={"crossing_contact": False})
+    coarse = cable_net(pattern, design, None)
+    ladder = resolution_ladder(float(net.resolution or 0.0), coarse)
+    prev_net, prev = coarse, None
+    for h in [None, *ladder]:
+        if h is None:
+            cur_net = coarse
+        else:
+            cur_net = net if h == ladder[-1] else cable_net(pattern, design, h)
+        cur = model if h == ladder[-1] else shell_network(pattern, cur_net, plain)
+        last = h == ladder[-1]
+        # the verdict is the finest level's; relaxation's step budget grows with the nodes (max_seconds bounds it)
+        level_opts = replace(opts, compute_stability=opts.compute_stability and last,
+                             max_iterations=opts.max_iterations * max(1, cur_net.n_nodes // coarse.n_nodes))
+        if prev is None:
+            result = solve(cur.network, options=replace(level_opts, perturbation=cur.perturbation))
+        else:
+            result = _from_coarse(cur, cur_net, prev_net, prev, level_opts)
+        levels.append(Level(cur_net, cur, result, _shape_metrics(plain, pattern, cur_net, cur, result)))
+        prev_net, prev = cur_net, result
+    return levels[-1].result
+
+
+LEVEL_NEWTON_STEPS = 100
+"""Newton steps a finer level tries from the coarser form before it relaxes from there instead."""
+
+
+def _from_coarse(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: SolveResult,
+                 opts: SolverOptions) -> SolveResult:
+    """A level's solve from the coarser level's form: interpolated onto its nodes (supports in place,
+    a pocket's tied nodes at their rest distance from the strut end), Newton first; where that does not
+    converge, relaxation and Newton from the same start (not the flat one: it is nearer)."""
+    x = np.array(cur.network.nodes)
+    x[:cur_net.n_nodes] = interpolate(prev_net, prev.nodes[:prev_net.n_nodes], cur_net)
+    fixed = cur.network.fixed
+    x[fixed] = cur.network.nodes[fixed]
+    if cur.n_ties:  # a pocket's nodes at their rest distance from the strut end, along the coarse form
+        s = cur.n_struts
+        ties = cur.network.edges[s:s + cur.n_ties]
+        d = x[ties[:, 1]] - x[ties[:, 0]]
+        length = np.linalg.norm(d, axis=1)
+        rest = cur.network.rest_length[s:s + cur.n_ties]
+        x[ties[:, 1]] = x[ties[:, 0]] + d * (rest / np.where(length > 0, length, 1.0))[:, None]
+    start = cur.network.at(x)
+    t0 = time.perf_counter()
+    polish = newton_polish(start, x, tol_rel=opts.tolerance, max_iter=LEVEL_NEWTON_STEPS,
+                           deadline=t0 + opts.max_seconds)
+    spent = (time.perf_counter() - t0) * 1e3
+    begin = start.at(polish.x) if polish.converged else start
+    result = solve(begin, options=replace(opts, perturbation=None, newton_start=1.0 if polish.converged
+                                          else opts.newton_start, max_seconds=max(opts.max_seconds - spent / 1e3, 1.0)))
+    return replace(result, solve_ms=result.solve_ms + spent, newton_iterations=result.newton_iterations
+                   + polish.iterations)
+
+
+def _form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions,
+          levels: list[Level] | None = None) -> SolveResult:
+    """Form-find. A resolution level through the coarser levels (:func:`_levels_form`). With crossing
+    contact in two steps, as the shell is built: the struts first as straight axial members from the
+    flat start (a strut hinged at its crossing would fold at half its length, where the flat start
+    holds it), then from that form with the crossings bending and bearing."""
+    levels = [] if levels is None else levels
     if not design.crossing_contact:
-        return solve(model.network, options=opts)
+        if net.resolution is None:
+            return solve(model.network, options=opts)
+        return _levels_form(design, pattern, net, model, opts, levels)
     plain = shell_network(pattern, net, design.model_copy(update={"crossing_contact": False}))
-    first = solve(plain.network, options=replace(opts, perturbation=plain.perturbation))
+    first = solve(plain.network, options=replace(opts, perturbation=plain.perturbation)) \
+        if net.resolution is None else _levels_form(design, pattern, net, plain, opts, levels)
     if not first.converged:
         members = model.network.n_members  # the failure, on the crossing model's nodes and members
         return replace(first, nodes=model.crossing_start(first.nodes), forces=np.zeros(members),

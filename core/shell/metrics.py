@@ -25,6 +25,7 @@ middle row; and the principal curvatures of a quadratic fitted to the membrane a
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,7 +36,50 @@ from core.shell.pattern import StrutPattern, to_local
 from core.shell.shell import edge_index, tributary_widths
 from core.types import FloatArray
 
-__all__ = ["form_metrics"]
+__all__ = ["Extrapolation", "form_metrics", "knit_tension", "richardson"]
+
+
+@dataclass(frozen=True)
+class Extrapolation:
+    """A metric's limit as the mesh is refined, from its values on the finest levels."""
+
+    value: float
+    """The extrapolated limit (the finest value when no order is observed)."""
+    error: float
+    """The estimated error of the finest level's value, ``|finest - limit|`` (its units)."""
+    order: float | None
+    """The observed order of convergence p (error ~ h^p), None when the values do not show one."""
+
+
+def richardson(values: list[float], ratio: float = 2.0) -> Extrapolation:
+    """Richardson extrapolation of values on meshes refined by ``ratio``, coarsest first.
+
+    With three values f3, f2, f1 (h, h / r, h / r^2) converging monotonically, the observed order is
+    ``p = ln((f3 - f2) / (f2 - f1)) / ln r`` and the limit ``f1 + (f1 - f2) / (r^p - 1)`` (Richardson
+    1911; Roache, *Verification and Validation in Computational Science and Engineering*, 1998,
+    the generalized Richardson extrapolation behind the grid convergence index). Where they do not
+    (two values, differences of opposite sign, or no change), the error is the last change
+    ``|f1 - f2|``, and no order.
+    """
+    if len(values) < 2:
+        return Extrapolation(values[-1] if values else 0.0, 0.0, None)
+    f1, f2 = values[-1], values[-2]
+    last = abs(f1 - f2)
+    if len(values) >= 3:
+        f3 = values[-3]
+        d_coarse, d_fine = f2 - f3, f1 - f2
+        if d_coarse * d_fine > 0 and abs(d_fine) < abs(d_coarse):
+            p = math.log(abs(d_coarse) / abs(d_fine)) / math.log(ratio)
+            limit = f1 + d_fine / (ratio**p - 1.0)
+            return Extrapolation(limit, abs(f1 - limit), p)
+    return Extrapolation(f1, last, None)
+
+
+def knit_tension(cable_forces: FloatArray, width: FloatArray) -> float:
+    """The largest tension per width in the knit, N/m: each strip's force over its tributary width (a
+    strip of no width carries nothing). Unlike a cable's force it does not shrink as the net is refined."""
+    ok = width > 1e-9
+    return float(np.max(np.maximum(cable_forces[ok], 0.0) / width[ok], initial=0.0))
 
 
 def _arc_curvature(chord: float, height: float) -> float:
@@ -134,19 +178,21 @@ def _petal_curvatures(x: FloatArray, pattern: StrutPattern, p: int, foot: FloatA
 
 
 def _sagging_edges(x: FloatArray, pattern: StrutPattern, net: CableNet, forces: FloatArray, n_struts: int,
-                   segments: int = 8) -> tuple[FloatArray, np.ndarray, FloatArray]:
+                   segments: int = 8, cable_forces: FloatArray | None = None
+                   ) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Nodes and members with every free knit edge drawn as its sagging arc (see the module), and
-    each free edge's sagitta (m)."""
+    each free edge's sagitta (m). ``cable_forces``: the cable members' forces, the net's edges first
+    (default: the members after the first ``n_struts``)."""
     tri = net.triangles
     pairs = np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     third = np.r_[tri[:, 2], tri[:, 0], tri[:, 1]]
     n_tri = len(tri)
     k = edge_index(net.edges, pairs)
     count = np.bincount(k[k >= 0], minlength=len(net.edges))
-    width = tributary_widths(pattern.ends, net.edges, tri)
-    cable_f = forces[n_struts:n_struts + len(net.edges)]
+    width = tributary_widths(net.nodes, net.edges, tri)
+    cable_f = (forces[n_struts:] if cable_forces is None else cable_forces)[:len(net.edges)]
     t_edge = np.where(width > 0, np.maximum(cable_f, 0.0) / np.where(width > 0, width, 1.0), 0.0)
-    struts = np.c_[np.arange(0, len(x), 2), np.arange(1, len(x), 2)]
+    struts = np.c_[np.arange(0, 2 * n_struts, 2), np.arange(1, 2 * n_struts, 2)]
     keep = [struts, net.edges[count != 1]]
     points = [x]
     sags = []
@@ -189,7 +235,7 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
     x = result.nodes
     n_petals = len(pattern.axes)
     feet = pattern.feet
-    drawn, edges, sags = _sagging_edges(x, pattern, net, result.forces, n_struts)
+    drawn, edges, sags = _sagging_edges(x, pattern, net, result.forces, n_struts, cable_forces=cable_forces)
     foot_petal = pattern.end_petal[feet]
     centre = x[feet, :2].mean(axis=0) if len(feet) else np.zeros(2)
     heights, widths, clear, kw, kc = [], [], [], [], []
@@ -218,7 +264,7 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
     area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1).sum()
     free = np.ones(len(x), dtype=bool)
     free[feet] = False
-    skin = x[:len(pattern.ends)]  # the membrane's nodes (crossing nodes lie inside it)
+    skin = x[:net.n_nodes]  # the membrane's nodes (crossing nodes lie inside it)
     k1, k2 = _apex_curvatures(skin, 0.25 * float(np.ptp(skin[:, 0])))
     return {
         "apex_height": float(skin[:, 2].max()),

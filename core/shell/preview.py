@@ -63,12 +63,12 @@ def preview_png(pattern: StrutPattern, net: CableNet, result: SolveResult, title
     ax3 = fig.add_subplot(1, 3, 3)
     for o in pattern.outlines:
         ax3.fill(*np.r_[o, o[:1]].T, color="#f3e9d2", ec="0.4")
-    xy = pattern.ends
+    xy = net.nodes
     for i, j in net.edges:
         ax3.plot(*xy[[i, j]].T, color="0.75", lw=0.4)
     for k, (i, j) in enumerate(struts):
         ax3.plot(*xy[[i, j]].T, color="#c2185b" if pattern.kind[k] == 0 else "#1565c0", lw=1.5)
-    ax3.scatter(xy[:, 0], xy[:, 1], s=6, color="green", zorder=3, label="pockets")
+    ax3.scatter(pattern.ends[:, 0], pattern.ends[:, 1], s=6, color="green", zorder=3, label="pockets")
     ax3.set_aspect("equal")
     ax3.set_title("flat pattern (course pink, wale blue)")
     fig.suptitle(title)

@@ -9,6 +9,7 @@ contact; the start is the flat pattern lifted by a dome-shaped ``upward_bias``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,7 +34,10 @@ class ShellModel:
     its first crossing node); then the cables: first the cable net's edges, then (physical model) one
     knit strip along each strut; then (crossing contact) the struts' further segments."""
     n_cables: int = -1
-    """Cable members, after the struts (-1: all the rest)."""
+    """Cable members, after the struts and the pocket ties (-1: all the rest)."""
+    n_ties: int = 0
+    """Pocket ties, the members right after the struts: at a resolution level fine enough to put membrane
+    nodes inside a pocket, each such node is tied to its strut end (see :func:`pocket_ties`)."""
     segment_strut: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
     """Crossing contact: the strut of each member after the cables (its further segments)."""
     contact_struts: IntArray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
@@ -76,7 +80,7 @@ class ShellModel:
     @property
     def cables(self) -> slice:
         """The cable members."""
-        s = self.n_struts
+        s = self.n_struts + self.n_ties
         return slice(s, self.network.n_members if self.n_cables < 0 else s + self.n_cables)
 
     def strut_forces(self, forces: FloatM) -> FloatM:
@@ -100,8 +104,8 @@ class ShellModel:
 
 
 def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> ShellModel:
-    n_ends = len(pattern.ends)
-    nodes = np.c_[pattern.ends, np.zeros(n_ends)]
+    n_ends = net.n_nodes  # the membrane's nodes: the strut ends, then a resolution level's further nodes
+    nodes = np.c_[net.nodes, np.zeros(n_ends)]
     fixed = np.zeros((n_ends, 3), dtype=bool)
     fixed[pattern.feet] = True
     if design.footprint_radius is not None:
@@ -109,13 +113,13 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         nodes[pattern.feet, :2] *= (design.footprint_radius / flat)[:, None]
     else:
         nodes[pattern.feet, :2] *= design.footprint_contraction
-    radius = np.linalg.norm(pattern.ends, axis=1)
+    radius = np.linalg.norm(net.nodes, axis=1)
     lift = np.zeros((n_ends, 3))
     lift[:, 2] = design.upward_bias * np.clip(1.0 - (radius / float(radius.max())) ** 2, 0.0, None)
     if design.membrane_model == "physical":
         return _physical(pattern, net, design, nodes, fixed, lift)
     s = pattern.n_struts
-    struts = np.c_[np.arange(0, n_ends, 2), np.arange(1, n_ends, 2)]
+    struts = np.c_[np.arange(0, 2 * s, 2), np.arange(1, 2 * s, 2)]
     edges = np.vstack([struts, net.edges])
     rest = np.r_[pattern.physical_length, net.rest_length]
     ea = np.r_[np.full(s, design.strut_ea), net.ea]
@@ -130,7 +134,7 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         mass = np.r_[strut_mass, np.zeros(len(net.edges))]
         areal = design.knit.areal_mass if design.membrane_mass_per_area is None else design.membrane_mass_per_area
         # membrane weight: each triangle's flat area shared by its three corners
-        node_mass = _corner_shares(pattern.ends, net.triangles, n_ends) * areal
+        node_mass = _corner_shares(net.nodes, net.triangles, n_ends) * areal
     cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, mass, None, None) \
         if design.crossing_contact else None
     if cross is not None:
@@ -155,12 +159,12 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     """Struts of the real section; every membrane edge a knit strip of its tributary width carrying
     the knit's tension per width (wale- and course-wise curves blended by the edge's direction);
     one strip along each strut, stretched by it; self-weight from the materials."""
-    n_ends = len(pattern.ends)
+    n_ends = net.n_nodes  # the membrane's nodes
     s = pattern.n_struts
     section = design.strut_section
-    struts = np.c_[np.arange(0, n_ends, 2), np.arange(1, n_ends, 2)]
+    struts = np.c_[np.arange(0, 2 * s, 2), np.arange(1, 2 * s, 2)]
     all_edges = np.vstack([struts, net.edges])
-    width_all = tributary_widths(pattern.ends, all_edges, net.triangles)
+    width_all = tributary_widths(net.nodes, all_edges, net.triangles)
     # the strip along a strut: the pocket-to-pocket fabric, drawn at length / stretch
     flat_strut = np.linalg.norm(pattern.ends[struts[:, 1]] - pattern.ends[struts[:, 0]], axis=1)
     strut_axis = pattern.axes[pattern.end_petal[struts[:, 0]]]
@@ -171,17 +175,20 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     cable_edges = np.vstack([net.edges, struts])
     cable_rest = np.r_[net.rest_length, flat_strut]
     c = len(cable_edges)
-    edges = np.vstack([struts, cable_edges])
-    rest = np.r_[pattern.physical_length, cable_rest]
-    cable = np.r_[np.zeros(s, bool), np.ones(c, bool)]
+    ties = pocket_ties(pattern, net, design)
+    t = len(ties)
+    tie_rest = np.linalg.norm(net.nodes[ties[:, 1]] - net.nodes[ties[:, 0]], axis=1)
+    edges = np.vstack([struts, ties, cable_edges])
+    rest = np.r_[pattern.physical_length, tie_rest, cable_rest]
+    cable = np.r_[np.zeros(s + t, bool), np.ones(c, bool)]
     knit = design.knit
-    index = np.r_[np.full((s, 2), -1), np.tile([0, 1], (c, 1))]
-    scale = np.r_[np.zeros((s, 2)), np.c_[width * np.cos(phi) ** 2, width * np.sin(phi) ** 2]]
+    index = np.r_[np.full((s + t, 2), -1), np.tile([0, 1], (c, 1))]
+    scale = np.r_[np.zeros((s + t, 2)), np.c_[width * np.cos(phi) ** 2, width * np.sin(phi) ** 2]]
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
-    ea = np.r_[np.full(s, section.ea), np.maximum(nominal, 1e-9)]
-    strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(c)]
+    ea = np.r_[np.full(s + t, section.ea), np.maximum(nominal, 1e-9)]
+    strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(t + c)]
     cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale,
-                     strips=s + len(net.edges)) if design.crossing_contact else None
+                     strips=s + t + len(net.edges)) if design.crossing_contact else None
     n = n_ends
     if cross is not None:
         nodes, lift, edges, rest, ea = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea
@@ -195,7 +202,7 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
         fixed = np.r_[fixed, np.zeros((n - n_ends, 3), bool)]
     laws = make_laws([(knit.wale.strain, knit.wale.net_tension), (knit.course.strain, knit.course.net_tension)],
                      index, scale)
-    node_mass = np.r_[_corner_shares(pattern.ends, net.triangles, n_ends) * knit.areal_mass, np.zeros(n - n_ends)]
+    node_mass = np.r_[_corner_shares(net.nodes, net.triangles, n_ends) * knit.areal_mass, np.zeros(n - n_ends)]
     node_mass += _end_shares(strut_mass, edges, n)
     loads = np.zeros((n, 3))
     if design.weighted:
@@ -203,7 +210,35 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
                             loads=loads, ground=design.feet != "none", laws=laws, **(cross.engine if cross else {}))
     return ShellModel(network=network, perturbation=lift, n_struts=s, width=width, wale_angle=phi,
-                      node_mass=node_mass, n_cables=c, **(cross.model if cross else {}))
+                      node_mass=node_mass, n_cables=c, n_ties=t, **(cross.model if cross else {}))
+
+
+def pocket_ties(pattern: StrutPattern, net: CableNet, design: Design) -> IntArray:
+    """(T, 2) (strut end, membrane node) for every membrane node inside a pocket: the rectangle of
+    ``machine.pocket_length`` along the strut by ``pocket_width`` across it, centred on the strut end.
+
+    A strut end bears on its pocket, not on a point of the membrane: on a net fine enough to put nodes
+    inside the pocket, a strut end joined to one node would load the membrane at a point, where a
+    continuous membrane's stress is singular (refining would raise the largest tension without bound).
+    Tied to the end by members as stiff as the strut, the pocket moves as the rigid patch the strut and
+    its stiff pocket yarn make of it. A net coarser than the pockets has no node inside one: no ties."""
+    xy = net.nodes
+    n_ends = len(pattern.ends)
+    if net.n_nodes == n_ends:
+        return np.zeros((0, 2), np.int64)
+    from scipy.spatial import cKDTree
+
+    half_l, half_w = 0.5 * design.machine.pocket_length, 0.5 * design.machine.pocket_width
+    tree = cKDTree(xy[n_ends:])
+    out = []
+    for e in range(n_ends):
+        a, b = pattern.ends[e - e % 2], pattern.ends[e - e % 2 + 1]
+        u = (b - a) / np.linalg.norm(b - a)
+        near = np.asarray(tree.query_ball_point(pattern.ends[e], math.hypot(half_l, half_w) * (1 + 1e-9)), np.int64)
+        rel = xy[n_ends + near] - pattern.ends[e]
+        inside = (np.abs(rel @ u) <= half_l) & (np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0]) <= half_w)
+        out += [(e, n_ends + int(k)) for k in np.sort(near[inside])]
+    return np.array(out, np.int64).reshape(-1, 2)
 
 
 @dataclass(frozen=True, eq=False)

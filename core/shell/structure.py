@@ -140,7 +140,7 @@ class _Checks:
         tri = net.triangles
         cables = model.network.edges[model.cables]
         self.tri_members = np.stack([edge_index(cables, tri[:, [a, b]]) for a, b in ((0, 1), (1, 2), (2, 0))], axis=1)
-        self.tri_area = triangle_areas(pattern.ends, tri)
+        self.tri_area = triangle_areas(net.nodes, tri)
 
     def case(self, name: str, net: Network, form: FloatNx3, result: SolveResult, why: str = "") -> LoadCase:
         model = self.model

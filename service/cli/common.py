@@ -64,8 +64,9 @@ def read_input(file: Path | None, preset_name: str | None) -> tuple[object, str]
     return load_json(file), file.stem
 
 
-def design_from(data: object) -> Design:
-    """A design from ``{"design": {...}}``, ``{"preset": NAME, "overrides": {...}}`` or a bare design."""
+def design_from(data: object, resolution: float | None = None) -> Design:
+    """A design from ``{"design": {...}}``, ``{"preset": NAME, "overrides": {...}}`` or a bare design;
+    ``resolution`` (m) sets its ``membrane_resolution``."""
     from pydantic import ValidationError
 
     from core.shell.design import Design
@@ -78,6 +79,8 @@ def design_from(data: object) -> Design:
         data = {**PRESETS[name], **data.get("overrides", {})}
     elif isinstance(data, dict) and "design" in data:
         data = data["design"]
+    if resolution is not None and isinstance(data, dict):
+        data = {**data, "membrane_resolution": resolution}
     try:
         return Design.model_validate(data)
     except ValidationError as exc:

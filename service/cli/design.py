@@ -20,6 +20,9 @@ __all__ = ["export", "formfind", "params", "preset", "preview"]
 
 FileArg = Annotated[Path | None, typer.Argument(help="design JSON")]
 PresetOpt = Annotated[str | None, typer.Option("--preset", help="a named design")]
+ResolutionOpt = Annotated[float | None, typer.Option(
+    "--resolution", help="membrane resolution, m: the membrane meshed at about this edge length and form-found "
+                         "through its coarser levels, which give each metric's error estimate (physical model)")]
 
 
 def formfind(
@@ -31,6 +34,7 @@ def formfind(
     compute: Annotated[str, typer.Option(
         "--compute", help="last stage: pattern, fabrication, form, structure (load cases and the structural "
                           "verdict)")] = "structure",
+    resolution: ResolutionOpt = None,
 ) -> None:
     """Form-find a network of struts and cables, or a shell design, to static equilibrium."""
     data, _ = read_input(file, preset_name)
@@ -41,7 +45,7 @@ def formfind(
 
     if compute not in {c.value for c in Compute}:
         fail(f"--compute: must be one of {', '.join(c.value for c in Compute)}, got {compute!r}")
-    ev = evaluate(design_from(data), compute=compute)
+    ev = evaluate(design_from(data, resolution), compute=compute)
     payload = {"feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
     if out_file is not None:
         out_file.write_text(json.dumps(ev.form_json()))
@@ -61,14 +65,22 @@ def _print_metrics(metrics: dict[str, Any]) -> None:
     """The form's metrics, then the structural ones grouped, then one row per load case."""
     table = Table(title="shell metrics (SI units)", show_header=False)
     for key, value in metrics.items():
-        if key in STRUCTURAL or key == "load_cases":
+        if key in STRUCTURAL or key in ("load_cases", "resolution_levels"):
             continue
         if isinstance(value, float):
             value = f"{value:.4g}"
         elif isinstance(value, list):
-            value = ", ".join(f"{v:.3f}" for v in value)
+            value = ", ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in value)
         table.add_row(key, str(value))
     out.print(table)
+    levels = metrics.get("resolution_levels") or []
+    if levels:
+        cols = ["membrane_nodes", "status", "solve_ms", "apex_height", "min_opening_height", "max_knit_tension"]
+        per_level = Table("membrane_resolution", *cols, title="resolution levels, coarsest first (m, N/m, ms)")
+        for lv in levels:
+            per_level.add_row(str(lv["membrane_resolution"] or "level 0"), *(
+                f"{lv[k]:.4g}" if isinstance(lv.get(k), float) else str(lv.get(k)) for k in cols))
+        out.print(per_level)
     if "structurally_sound" not in metrics:
         return
     structural = Table(title="structure (N, m; utilizations are demand / design capacity)", show_header=False)
@@ -182,8 +194,10 @@ def export(
     validate: Annotated[bool | None, typer.Option(
         "--validate/--no-validate",
         help="run the knitout on knitout-interpreter (default: when the programs are small enough)")] = None,
+    resolution: ResolutionOpt = None,
 ) -> None:
-    """Knit files, manifest, assembly documents and geometry of a shell, into a directory."""
+    """Knit files, manifest, assembly documents and geometry of a shell, into a directory (``--resolution``:
+    its form found at that membrane resolution first; the manifest says which level and its error)."""
     from core.knit.plan import KnitPlanError
     from service.export.bundle import export_shell, zip_bundle
 
@@ -192,9 +206,11 @@ def export(
     wanted, as_zip = _formats(formats)
     if shell is not None:
         design, name = _design_of_shell(shell), f"shell-{shell}"
+        if resolution is not None:
+            design = design_from(design.model_dump(mode="json"), resolution)
     else:
         data, name = read_input(file, preset_name)
-        design = design_from(data)
+        design = design_from(data, resolution)
     with err.status(f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"):
         try:
             result = export_shell(design, wanted, sections=set(section) or None, validate=validate, name=name)

@@ -8,7 +8,8 @@ const PAGE = 50;
 const UNITS = {apex_height: "m", footprint_diameter: "m", min_opening_height: "m", petal_width: "m",
   curvature_wale: "1/m", curvature_course: "1/m", min_stiffness_eigenvalue: "N/m", max_strut_compression: "N",
   max_cable_tension: "N", membrane_area: "m²", solve_ms: "ms", residual_rel: "", apex_curvature_max: "1/m",
-  apex_curvature_min: "1/m"};
+  apex_curvature_min: "1/m", membrane_resolution: "m", max_knit_tension: "N/m", apex_height_error: "m",
+  min_opening_height_error: "m", max_knit_tension_error: "N/m"};
 const DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
 const TABLE_FIELDS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections",
   "feasible"];
@@ -330,7 +331,9 @@ async function renderShell() {
     plotly("gl3d")]);
   const m = shell.metrics || {};
   document.getElementById("shell-title").textContent =
-    `Shell ${id}: ${m.feasible ? "feasible" : "not feasible"}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m`;
+    `Shell ${id}: ${m.feasible ? "feasible" : "not feasible"}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m` +
+    (m.membrane_resolution ? `, membrane meshed at ${fmt(m.membrane_resolution)} m (${m.membrane_nodes} nodes, apex ± ${fmt(m.apex_height_error)} m)`
+      : ", membrane at level 0");
   const actions = document.getElementById("shell-actions"); actions.replaceChildren();
   for (const f of ["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm"]) {
     const link = el("a", {href: `/api/v1/shells/${id}/export?format=${f}&validate=false`, textContent: f, className: "dim",

@@ -38,15 +38,28 @@ EXPORT_LOCK = 7_201_515
 @dataclass(frozen=True)
 class ExportOptions:
     """What a client asked for (checked by the API): a format, one section or all, the knitout
-    check (auto, true, false) and DAT files in the bundle."""
+    check (auto, true, false), DAT files in the bundle, and the membrane resolution the form is
+    re-evaluated at (a sweep runs coarse; the chosen shell is exported fine)."""
 
     format: str = "zip"
     section: str | None = None
     validate: str = "auto"
     dat: bool = False
+    membrane_resolution: float | None = None
+    """Re-evaluate the shell's form at this resolution level first (m); None: the shell's own level."""
 
     def as_dict(self) -> dict[str, Any]:
-        return {"format": self.format, "section": self.section, "validate": self.validate, "dat": self.dat}
+        out: dict[str, Any] = {"format": self.format, "section": self.section, "validate": self.validate,
+                               "dat": self.dat}
+        if self.membrane_resolution is not None:  # absent otherwise: earlier exports keep their keys
+            out["membrane_resolution"] = self.membrane_resolution
+        return out
+
+    def design(self, params: dict[str, Any]) -> dict[str, Any]:
+        """The design parameters the export evaluates: the shell's, at the asked level."""
+        if self.membrane_resolution is None:
+            return params
+        return {**params, "membrane_resolution": self.membrane_resolution}
 
 
 def cache_key(shell_id: int, options: ExportOptions) -> str:

@@ -177,6 +177,8 @@ METRIC_COLUMNS: dict[str, type] = {
     "max_membrane_utilization": float, "max_pocket_utilization": float, "max_displacement": float,
     "max_uplift": float, "max_foot_horizontal": float, "slack_fraction": float, "load_factor": float,
     "sag_self_weight": float, "overhang_diameter": float, "min_opening_clear_width": float,
+    "membrane_resolution": float, "membrane_nodes": int, "max_knit_tension": float, "apex_height_error": float,
+    "min_opening_height_error": float, "max_knit_tension_error": float,
 }
 """Metrics stored as columns (filterable, sortable); all of them are in ``metrics`` too."""
 
@@ -228,6 +230,13 @@ class Result(Base):
     sag_self_weight: Mapped[float | None] = mapped_column(Float, nullable=True)
     overhang_diameter: Mapped[float | None] = mapped_column(Float, nullable=True)
     min_opening_clear_width: Mapped[float | None] = mapped_column(Float, nullable=True)
+    # the membrane's resolution level and its discretization error (migration 0010)
+    membrane_resolution: Mapped[float | None] = mapped_column(Float, nullable=True)
+    membrane_nodes: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    max_knit_tension: Mapped[float | None] = mapped_column(Float, nullable=True)
+    apex_height_error: Mapped[float | None] = mapped_column(Float, nullable=True)
+    min_opening_height_error: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_knit_tension_error: Mapped[float | None] = mapped_column(Float, nullable=True)
     __table_args__ = (
         UniqueConstraint("design_id", "solver_version", name="uq_results_design_solver"),
         Index("ix_results_feasible_apex", "feasible", "apex_height"),

@@ -204,3 +204,22 @@ def test_optimize_json_and_bad_specs(tmp_path: Path) -> None:
     bad = subprocess.run([sys.executable, "-m", "service.cli", "optimize", str(spec)], capture_output=True,
                          text=True, cwd=ROOT, timeout=120, env=env)
     assert bad.returncode == 2 and "colour" in bad.stderr and "budget" in bad.stderr
+
+
+def test_formfind_at_a_resolution_level_prints_its_levels_and_errors(tmp_path: Path) -> None:
+    """``--resolution``: the weightless physical pavilion at 0.2 m, through level 0; a level the design
+    cannot have is a message naming the field and exit 2."""
+    design = tmp_path / "d.json"
+    design.write_text(json.dumps({"preset": "pavilion-2019", "overrides": {"self_weight": False}}))
+    out = run("formfind", str(design), "--compute", "form", "--resolution", "0.2", "--json")
+    assert out.returncode == 0, out.stderr
+    metrics = json.loads(out.stdout)["metrics"]
+    assert metrics["membrane_resolution"] == 0.2 and metrics["membrane_nodes"] > 500
+    assert [lv["membrane_resolution"] for lv in metrics["resolution_levels"]] == [None, 0.2]
+    assert metrics["apex_height_error"] == abs(metrics["resolution_levels"][1]["apex_height"]
+                                               - metrics["resolution_levels"][0]["apex_height"])
+    table = run("formfind", str(design), "--compute", "form", "--resolution", "0.2")
+    assert table.returncode == 0 and "resolution levels" in table.stdout and "apex_height_error" in table.stdout
+    for value, words in (("0.001", "greater than or equal to 0.005"), ("0.006", "more than 60,000")):
+        bad = run("formfind", str(design), "--resolution", value)
+        assert bad.returncode == 2 and "membrane_resolution" in bad.stderr and words in bad.stderr, bad.stderr

@@ -41,6 +41,10 @@ class ExportIn(BaseModel):
     validate_knitout: Validate = Field(default="auto", alias="validate",
                                        description="run the knitout on knitout-interpreter; auto: when small enough")
     dat: bool = Field(default=False, description="add Shima DAT files to the zip (about a minute a small section)")
+    membrane_resolution: float | None = Field(
+        default=None, description="re-evaluate the form at this membrane resolution (m) before exporting it "
+                                  "(geometry, assembly; the manifest says which level and its error): a sweep runs "
+                                  "coarse, the chosen shell is exported fine. Unset: the shell's own level")
 
 
 def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.ExportOptions:
@@ -52,6 +56,12 @@ def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.Expo
     params = exports.design_of_shell(session, shell_id)
     if params is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    if body.membrane_resolution is not None:
+        try:
+            store.design_from_request({**params, "membrane_resolution": body.membrane_resolution}, None, None)
+        except store.CatalogError as exc:
+            raise unprocessable(store.CatalogError([
+                ("membrane_resolution", msg) for _, msg in exc.errors]), "body") from None
     if body.section is not None:
         design = store.design_from_request(params, None, None)
         names = section_names(strut_pattern(design), design)
@@ -59,7 +69,8 @@ def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.Expo
             raise unprocessable(store.CatalogError([("section", f"no section {body.section!r}; this shell's "
                                                                 f"sections: {', '.join(names)}")]), "query")
     return exports.ExportOptions(format=body.format, section=body.section, validate=body.validate_knitout,
-                                 dat=body.dat if body.format == "zip" else False)
+                                 dat=body.dat if body.format == "zip" else False,
+                                 membrane_resolution=body.membrane_resolution)
 
 
 def _queued(row: Any) -> JSONResponse:

@@ -100,3 +100,41 @@ def test_max_seconds_bounds_a_large_solve() -> None:
     res = solve(net, options=SolverOptions(max_seconds=0.5))
     assert res.status is Status.MAX_ITERATIONS and "time limit of 0.5 s" in res.message
     assert res.solve_ms < 8_000 and res.stable is None
+
+
+def test_newton_converges_with_nodes_that_only_slack_knit_holds() -> None:
+    """A pretensioned, loaded net with a patch hanging off it by slack members only (a refined
+    membrane's wrinkled part, weightless: no force on it, so it may sit anywhere). The tangent is
+    singular at the patch. Newton alone, from near the equilibrium, still converges (the diagonal
+    floor keeps the patch's step bounded) and leaves the patch where it was; the net's nodes are
+    where the same net without the patch puts them."""
+    from core.engine.newton import newton_polish
+
+    m = 8
+    g = np.linspace(0.0, 4.0, m)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    base = np.c_[xx.reshape(-1), yy.reshape(-1), np.zeros(m * m)]
+    idx = np.arange(m * m).reshape(m, m)
+    edges = np.vstack([np.c_[idx[:-1, :].reshape(-1), idx[1:, :].reshape(-1)],
+                       np.c_[idx[:, :-1].reshape(-1), idx[:, 1:].reshape(-1)]])
+    fixed = np.zeros((m * m, 3), bool)
+    fixed[np.r_[idx[0], idx[-1], idx[:, 0], idx[:, -1]]] = True
+    loads = np.zeros((m * m, 3))
+    loads[~fixed[:, 2], 2] = -20.0
+    rest = 0.9 * 4.0 / (m - 1)
+    plain = build_network(nodes=base, edges=edges, is_cable=True, rest_length=rest, ea=1e5, fixed=fixed, loads=loads)
+    ref = solve(plain, options=SolverOptions(tolerance=1e-11))
+    assert ref.converged
+    # the patch: three nodes above the middle, joined to each other and to the net by members twice too long
+    patch = np.array([[1.9, 1.9, 0.3], [2.1, 1.9, 0.3], [2.0, 2.1, 0.3]])
+    mid = idx[m // 2, m // 2]
+    extra = np.array([[m * m, m * m + 1], [m * m + 1, m * m + 2], [m * m + 2, m * m], [mid, m * m]])
+    nodes = np.vstack([base, patch])
+    rest_all = np.r_[np.full(len(edges), rest), 2 * np.linalg.norm(nodes[extra[:, 1]] - nodes[extra[:, 0]], axis=1)]
+    net = build_network(nodes=nodes, edges=np.vstack([edges, extra]), is_cable=True, rest_length=rest_all, ea=1e5,
+                        fixed=np.r_[fixed, np.zeros((3, 3), bool)], loads=np.r_[loads, np.zeros((3, 3))])
+    start = np.vstack([ref.nodes + 0.02 * np.where(plain.free, 1.0, 0.0), patch])
+    out = newton_polish(net, start, tol_rel=1e-10, max_iter=50)
+    assert out.converged, out.reason
+    np.testing.assert_allclose(out.x[:m * m], ref.nodes, atol=1e-7)
+    np.testing.assert_allclose(out.x[m * m:], patch, atol=1e-6)

@@ -22,7 +22,7 @@ def test_a_free_edge_sags_into_its_membrane_with_radius_force_over_tension(edge_
     xy = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, SQ3 / 2], [1.5, SQ3 / 2]])
     x = np.c_[xy, np.zeros(4)]
     net = CableNet(edges=np.array([[1, 2], [0, 2], [1, 3]]), rest_length=np.ones(3), ea=np.ones(3),
-                   wale_angle=np.zeros(3), triangles=np.array([[0, 1, 2], [1, 3, 2]]))
+                   wale_angle=np.zeros(3), triangles=np.array([[0, 1, 2], [1, 3, 2]]), nodes=xy)
     forces = np.array([-30.0, -30.0, 20.0, edge_force, edge_force])
     drawn, members, sags = _sagging_edges(x, SimpleNamespace(ends=xy), net, forces, n_struts=2)
     np.testing.assert_allclose(sags, [sag, sag], rtol=1e-12)

@@ -1,0 +1,142 @@
+"""The engine on networks beyond the design model (issue 17): prestressed cable nets with a fixed
+boundary, hanging nets, tensegrity prisms and towers of prisms, against compas_dr and scipy in the
+same run.
+
+    python -m benchmarks.generic [--networks cable-net-10,...] [--tolerance 1e-6] [--budget 60]
+
+Per network (``benchmarks.networks.GENERIC``): knitshell's full solve (form and stability verdict, the
+median of 5 warm runs), the same with the stability verdict as it was before this change (a dense
+eigensolver up to 2,500 degrees of freedom: ``stability.DENSE_LIMIT``), without the verdict, and
+the peers (compas_dr's viscous-damping relaxation, scipy's L-BFGS-B on the energy) to the same
+relative residual, measured on each output with one definition. Writes
+``benchmarks/results/generic.json``, ``docs/generic.png`` and the ``generic`` section of docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.networks import GENERIC
+from benchmarks.peers import PEERS
+from benchmarks.report import PAGE, publish, table
+from core.engine import stability as stability_module
+from core.engine.solver import SOLVER_VERSION, SolverOptions, solve
+from core.engine.tangent import residual_norms
+
+OUT = Path(__file__).resolve().parent / "results"
+BEFORE_DENSE_LIMIT = 2500
+"""The dense eigensolver's reach before this change (degrees of freedom)."""
+
+
+def _time(fn: Any, repeats: int) -> tuple[float, Any]:
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def measure(name: str, tol: float, budget: float, peers: list[str]) -> list[dict[str, Any]]:
+    net, lift, label = GENERIC[name]()
+    opts = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9)
+    solve(net, options=opts)  # warm
+    rows = []
+    repeats = 5 if net.n_nodes <= 5000 else 1
+    seconds, res = _time(lambda: solve(net, options=opts), repeats)
+    base = dict(network=name, label=label, nodes=net.n_nodes, members=net.n_members, tolerance=tol)
+    rows.append(dict(base, solver="knitshell", status=res.status.value, seconds=seconds, residual_rel=res.residual_rel,
+                     stable=res.stable, min_eigenvalue=res.min_stiffness_eigenvalue,
+                     relaxation_steps=res.iterations, newton_steps=res.newton_iterations))
+    saved = stability_module.DENSE_LIMIT
+    try:
+        stability_module.DENSE_LIMIT = BEFORE_DENSE_LIMIT
+        seconds_b, res_b = _time(lambda: solve(net, options=opts), repeats)
+    finally:
+        stability_module.DENSE_LIMIT = saved
+    rows.append(dict(base, solver="knitshell, dense verdict (before)", status=res_b.status.value,
+                     seconds=seconds_b, residual_rel=res_b.residual_rel, stable=res_b.stable,
+                     min_eigenvalue=res_b.min_stiffness_eigenvalue))
+    no_stab = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9,
+                            compute_stability=False)
+    seconds_n, res_n = _time(lambda: solve(net, options=no_stab), repeats)
+    rows.append(dict(base, solver="knitshell, form only", status=res_n.status.value, seconds=seconds_n,
+                     residual_rel=res_n.residual_rel))
+    for peer in peers:
+        try:
+            t0 = time.perf_counter()
+            x, status = PEERS[peer](net, lift, tol, budget)
+            seconds_p = time.perf_counter() - t0
+            rel = residual_norms(net, x)[1]
+            rows.append(dict(base, solver=peer, status=status, seconds=seconds_p, residual_rel=rel,
+                             geometric_error_m=float(np.max(np.linalg.norm(x - res.nodes, axis=1)))))
+        except Exception as exc:  # noqa: BLE001 - a peer's failure is a result
+            rows.append(dict(base, solver=peer, status=f"error: {exc!r}"[:160]))
+    for r in rows:
+        print(f"  {name:16s} {r['solver']:34s} {r['status'][:24]:24s} "
+              f"{r.get('seconds', float('nan')) * 1e3:10.1f} ms  rel {r.get('residual_rel', float('nan')):.1e}",
+              flush=True)
+    return rows
+
+
+def plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r["network"] for r in rows))
+    solvers = list(dict.fromkeys(r["solver"] for r in rows))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    width = 0.8 / len(solvers)
+    for k, s in enumerate(solvers):
+        ys = [next((r["seconds"] for r in rows if r["network"] == n and r["solver"] == s and "seconds" in r
+                    and (r["status"] == "converged")), np.nan) for n in names]
+        ax.bar(np.arange(len(names)) + k * width, ys, width, label=s)
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(names)) + 0.4 - width / 2)
+    ax.set_xticklabels(names, rotation=20, fontsize=8)
+    ax.set_ylabel("time to the tolerance (s), converged runs only")
+    ax.legend(fontsize=7)
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--networks", default=",".join(GENERIC))
+    parser.add_argument("--tolerance", type=float, default=1e-6)
+    parser.add_argument("--budget", type=float, default=60.0, help="seconds a peer may take on one network")
+    parser.add_argument("--peers", default="compas_dr,scipy-lbfgs")
+    args = parser.parse_args()
+    peers = [p for p in args.peers.split(",") if p]
+    rows = []
+    for name in args.networks.split(","):
+        rows += measure(name, args.tolerance, args.budget, peers)
+    OUT.mkdir(exist_ok=True)
+    (OUT / "generic.json").write_text(json.dumps({"solver_version": SOLVER_VERSION, "machine": platform.platform(),
+                                                  "rows": rows}, indent=1))
+    plot(rows, PAGE.parent / "generic.png")
+    mine = {r["network"]: r["seconds"] for r in rows if r["solver"] == "knitshell"}
+    body = [[r["network"], r["nodes"], r["solver"], r["status"][:40],
+             f"{r['seconds'] * 1e3:.1f}" if "seconds" in r else "-",
+             f"{r['residual_rel']:.1e}" if "residual_rel" in r else "-",
+             f"{r['seconds'] / mine[r['network']]:.1f}x" if "seconds" in r and r["solver"] != "knitshell" else ""]
+            for r in rows]
+    text = table(["network", "nodes", "solver", "status", "ms", "rel. residual", "time / knitshell"], body)
+    print(text)
+    publish("generic", f"python -m benchmarks.generic --tolerance {args.tolerance:g}",
+            text + "\n\n![generic networks](generic.png)")
+
+
+if __name__ == "__main__":
+    main()

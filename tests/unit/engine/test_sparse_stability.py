@@ -1,0 +1,60 @@
+"""The stability verdict without dense matrices (issue 17, item 4): spectrum slicing by LDL^T inertia
+and shift-invert Lanczos, against a dense eigensolver on the same matrices, and never a dense
+eigen-solve on a network of more than DENSE_LIMIT unknowns."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from benchmarks.networks import cable_net, prism_tower
+from core.engine import stability as stability_module
+from core.engine.solver import SolverOptions, solve
+
+
+def _laplacian(n: int) -> sp.csc_matrix:
+    """The 2-D grid Laplacian of n x n points (eigenvalues 4 sin^2 terms, all positive)."""
+    one = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1])
+    return sp.csc_matrix(sp.kron(one, sp.identity(n)) + sp.kron(sp.identity(n), one))
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.05, 1.0, 3.0])
+def test_spectrum_slicing_finds_the_smallest_eigenvalue(shift: float) -> None:
+    """Positive definite (shift 0), slightly indefinite (0.05: a few negative eigenvalues near zero)
+    and strongly indefinite (1 and 3): the smallest eigenvalue, as a dense solver finds it."""
+    k = sp.csc_matrix(_laplacian(14) - shift * sp.identity(196))
+    dense = float(sla.eigvalsh(k.toarray())[0])
+    found = stability_module._sliced_min_eigenvalue(k, float(np.abs(k.diagonal()).max()), 196)
+    assert found == pytest.approx(dense, rel=1e-7, abs=1e-10)
+
+
+def test_a_singular_matrix_is_found_singular() -> None:
+    """A free chain's stiffness (a zero eigenvalue: the rigid translation)."""
+    n = 120
+    k = sp.csc_matrix(sp.diags([-np.ones(n - 1), np.r_[1.0, 2 * np.ones(n - 2), 1.0], -np.ones(n - 1)], [-1, 0, 1]))
+    found = stability_module._sliced_min_eigenvalue(k, 2.0, n)
+    assert abs(found) < 1e-8
+
+
+@pytest.mark.parametrize("make", [lambda: cable_net(12), lambda: prism_tower(8, 4)])
+def test_no_dense_eigen_solve_above_the_limit(make, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A cable net (positive definite) and a tower of prisms: the verdict of the whole network, with
+    every dense eigen-solver made to fail; the same verdict and eigenvalue as the dense route gives."""
+    net, lift, _ = make()
+    opts = SolverOptions(perturbation=lift)
+    assert 3 * net.n_nodes > stability_module.DENSE_LIMIT
+    monkeypatch.setattr(stability_module, "DENSE_LIMIT", 10**6)
+    dense = solve(net, options=opts)
+    monkeypatch.undo()
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a dense eigen-solve")
+
+    monkeypatch.setattr(stability_module.sla, "eigvalsh", refuse)
+    monkeypatch.setattr(np.linalg, "eigvalsh", refuse)
+    sparse = solve(net, options=opts)
+    assert sparse.converged and dense.converged
+    assert sparse.stable == dense.stable is True
+    assert sparse.min_stiffness_eigenvalue == pytest.approx(dense.min_stiffness_eigenvalue, rel=1e-6)
