@@ -86,21 +86,23 @@ def plot(results: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    cases = list(results)
+    cases = [c for c in results if any(r["status"] == "converged" and r["membrane_resolution"]
+                                        for r in results[c]["levels"])]  # a case with no converged level: no curve
     fig, axes = plt.subplots(1, len(cases) + 1, figsize=(5 * (len(cases) + 1), 4), squeeze=False)
     for ax, name in zip(axes[0], cases, strict=False):
         rows, ext = results[name]["levels"], results[name]["extrapolation"]
         for k in METRICS:
-            if k not in ext or not ext[k]["limit"]:
-                continue
-            pts = [(r["seconds"], abs(r[k] - ext[k]["limit"]) / abs(ext[k]["limit"])) for r in rows
-                   if r["status"] == "converged" and r.get(k) is not None]
-            pts = [(t, max(e, 1e-6)) for t, e in pts]
-            if pts:
-                ax.loglog([e for _, e in pts], [t for t, _ in pts], "o-", label=k, ms=3)
+            if k not in ext or not ext[k]["limit"] or ext[k]["order"] is None:
+                continue  # no observed order: the finest value is no limit to measure errors against
+            # the form-finding time (every level a job solves on its way), not the load cases
+            pts = sorted((sum(lv["ms"] for lv in r["levels_solved"]) / 1e3,
+                          abs(r[k] - ext[k]["limit"]) / abs(ext[k]["limit"])) for r in rows
+                         if r["status"] == "converged" and r.get(k) is not None)
+            if pts and max(e for _, e in pts) > 1e-9:  # a metric no level changes has no curve
+                ax.loglog([max(e, 1e-6) for _, e in pts], [t for t, _ in pts], "o-", label=k, ms=3)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel("relative error against the extrapolated limit")
-        ax.set_ylabel("evaluation time (s)")
+        ax.set_ylabel("form-finding time, all levels (s)")
         ax.invert_xaxis()
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6)
@@ -124,6 +126,11 @@ def plot(results: dict[str, Any], path: Path) -> None:
 
 def _fmt(v: Any, spec: str = ".4g") -> str:
     return "-" if v is None else format(v, spec) if isinstance(v, float) else str(v)
+
+
+def replot() -> None:
+    """The plot again from the last run's results (benchmarks/results/resolution.json)."""
+    plot(json.loads((OUT / "resolution.json").read_text())["cases"], PAGE.parent / "resolution.png")
 
 
 def main() -> None:
