@@ -130,12 +130,13 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
             except Exception:  # noqa: BLE001 - a missed beat is retried at the next one
                 pass
 
+    # seen from the start (a worker compiling its cache is a worker), heartbeating through the warm-up
+    retrying(lambda: queue.seen(engine, owner), stop, "announce")
+    threading.Thread(target=beat, daemon=True).start()
     if settings.warm_up:
         from core.engine.warm import warm_up
 
         warm_up()  # before the first claim: a cold compiled cache must not hold a leased batch
-    retrying(lambda: queue.seen(engine, owner), stop, "announce")
-    threading.Thread(target=beat, daemon=True).start()
     done = _work(engine, owner, settings, stop, held, lock, max_idle_seconds)
     stop.set()
     engine.dispose()

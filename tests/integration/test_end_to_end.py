@@ -36,6 +36,17 @@ def _counts(url: str) -> tuple[dict[str, int], list[int]]:
     return status, per_design
 
 
+def _health_seeing(base: str, workers: int, seconds: float = 30.0) -> dict:
+    """/health once it sees ``workers`` workers (each announces itself once its imports are done: on a
+    loaded machine one worker can finish a short sweep before the other has), or at the deadline."""
+    deadline = time.monotonic() + seconds
+    health = httpx.get(base + "/health").json()
+    while health["workers_seen"] < workers and time.monotonic() < deadline:
+        time.sleep(0.5)
+        health = httpx.get(base + "/health").json()
+    return health
+
+
 def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
     url = migrated
     key = _key(url)
@@ -50,7 +61,7 @@ def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
         location = r.headers["Location"]
         progress = wait_sweep(base, location, SWEEP["n"])
         assert progress["done"] == SWEEP["n"] and progress["failed"] == 0
-        health = httpx.get(base + "/health").json()
+        health = _health_seeing(base, 2)
         assert health["workers_seen"] == 2 and health["queue_depth"] == 0  # idle workers are seen too
         status, per_design = _counts(url)
         assert status == {"done": SWEEP["n"]}
