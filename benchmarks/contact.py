@@ -9,7 +9,12 @@ pavilion with contact on and off.
    the chord and height the paper measured, ``8 h / (c^2 + 4 h^2)``) and the run time.
 2. The same study from six starts (the centre lifted or lowered by 5, 10, 20 mm): whether the loose
    piece's equilibrium depends on where it starts, and whether any is stable.
-3. ``pavilion-2019`` at the form stage with contact off and on: status, apex, lowest opening,
+3. The study at a 5 mm membrane resolution (the struts' lines mesh edges, the first strut's crossing
+   a node of the knit, the second strut's its own), for the preset's layout and for the pavilion's
+   spacing-to-span ratios (units 19 mm apart wale-wise, 17 mm course-wise: each strut reaching past
+   its neighbours' ends), lifted and lowered 5 mm at the start. Reported besides: the potential
+   energy, the smallest tangent eigenvalue and the share of slack knit.
+4. ``pavilion-2019`` at the form stage with contact off and on: status, apex, lowest opening,
    largest strut compression and moment, largest contact force, run time.
 
 Writes ``benchmarks/results/contact.json`` and the ``contact`` section of docs/benchmarks.md.
@@ -28,6 +33,7 @@ import numpy as np
 from benchmarks.report import publish, table
 from core.engine.bending import hinge_moments
 from core.engine.contact import contact_forces
+from core.engine.tangent import energy_state
 from core.shell.evaluation import evaluate
 from core.shell.presets import preset
 
@@ -50,8 +56,14 @@ def curvatures(x: np.ndarray) -> dict[str, float]:
     return out
 
 
+RECIPROCAL = {"row_spacing": 0.019, "column_spacing": 0.017}
+"""The study's units at the pavilion's ratios of unit spacing to flat strut span (0.64 wale-wise,
+0.55 course-wise; 60 mm struts at stretches 2.0 and 1.9)."""
+
+
 def _run(name: str, **update: Any) -> dict[str, Any]:
     design = preset(name).model_copy(update=update)
+    design = type(design)(**design.model_dump())  # validated, as a job's would be
     t0 = time.perf_counter()
     ev = evaluate(design, compute="form")
     seconds = time.perf_counter() - t0
@@ -63,8 +75,11 @@ def _run(name: str, **update: Any) -> dict[str, Any]:
     contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1] \
         if len(net.contacts) else np.zeros(0)
     strut = model.strut_forces(r.forces)
+    slack = float(np.mean(r.forces[net.is_cable] <= 0.0)) if net.is_cable.any() else 0.0
     return {"preset": name, **{k: v for k, v in update.items() if not isinstance(v, dict)},
-            "status": r.status.value, "stable": r.stable, "seconds": seconds,
+            "status": r.status.value, "stable": r.stable, "seconds": seconds, "nodes": net.n_nodes,
+            "energy": float(energy_state(net, x)[3]), "min_eigenvalue": r.min_stiffness_eigenvalue,
+            "slack_share": slack,
             "apex": float(ev.metrics.get("apex_height") or 0.0),
             "min_opening": float(ev.metrics.get("min_opening_height") or 0.0),
             "max_compression": float(max(0.0, -strut.min())),
@@ -77,9 +92,12 @@ def main() -> None:
              for order in ("course-first", "wale-first") for contact in (False, True)]
     starts = [_run(f"study-1-20-{order}", upward_bias=bias)
               for order in ("course-first", "wale-first") for bias in (0.005, -0.005, 0.01, -0.01, 0.02, -0.02)]
+    fine = [_run(f"study-1-20-{order}", membrane_resolution=0.005, upward_bias=bias, **layout)
+            for layout in ({}, RECIPROCAL) for order in ("course-first", "wale-first") for bias in (0.005, -0.005)]
     pavilion = [_run("pavilion-2019", crossing_contact=contact) for contact in (False, True)]
     OUT.mkdir(exist_ok=True)
-    (OUT / "contact.json").write_text(json.dumps({"study": study, "starts": starts, "pavilion": pavilion}, indent=1))
+    (OUT / "contact.json").write_text(json.dumps(
+        {"study": study, "starts": starts, "fine": fine, "pavilion": pavilion}, indent=1))
     rows = [[r["preset"][11:], r["crossing_contact"], r["status"], f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}",
              f"{r['arc_wale']:.2f}", f"{r['arc_course']:.2f}", f"{r['max_contact']:.3f}", f"{r['seconds']:.2f}"]
             for r in study]
@@ -89,6 +107,12 @@ def main() -> None:
              f"{r['k_course']:.2f}"] for r in starts]
     body += "\n\nThe study with contact from six starts (centre lifted or lowered, mm):\n\n" + table(
         ["order", "start mm", "status", "stable", "k wale", "k course"], rows)
+    rows = [["reciprocal" if "row_spacing" in r else "preset", r["preset"][11:], f"{1e3 * r['upward_bias']:+.0f}",
+             r["nodes"], r["status"], f"{r['min_eigenvalue']:.1e}", f"{100 * r['slack_share']:.0f} %",
+             f"{r['energy']:.6f}", f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}", f"{r['seconds']:.1f}"] for r in fine]
+    body += "\n\nThe study at a 5 mm membrane resolution (the first strut's crossing a node of the knit):\n\n" + table(
+        ["layout", "order", "start mm", "nodes", "status", "min eigenvalue N/m", "slack knit", "energy J",
+         "k wale", "k course", "s"], rows)
     rows = [[r["crossing_contact"], r["status"], f"{r['apex']:.3f}", f"{r['min_opening']:.2f}",
              f"{r['max_compression']:.1f}", f"{r['max_moment']:.2f}", f"{r['max_contact']:.1f}", f"{r['seconds']:.2f}"]
             for r in pavilion]

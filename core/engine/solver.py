@@ -25,12 +25,12 @@ from core.engine.network import Network
 from core.engine.newton import newton_polish
 from core.engine.relax import RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax, starts_slack
 from core.engine.stability import load_work_on_modes, stability
-from core.engine.tangent import residual_norms
+from core.engine.tangent import energy_state, residual_norms
 from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.5.0"
+SOLVER_VERSION = "1.5.1"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
 checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
@@ -39,7 +39,10 @@ the overhang diameter and the openings' clear width at head height. 1.4.0: self-
 default from the materials, free edges sag, the wale-wise curvature over the full arch. 1.5.0: the
 stability verdict from sparse factorizations above 48 unknowns (its eigenvalue's last digits move),
 membrane resolution levels and their metrics (membrane nodes, knit tension per width, error
-estimates), crossing struts drawn end to end in the openings' sections."""
+estimates), crossing struts drawn end to end in the openings' sections. 1.5.1: two-petal designs' level 0 counts each
+hub triangle once (it counted them twice); at a resolution level with crossing contact the struts' lines
+are mesh edges and the first strut's crossing a membrane node; a free piece's verdict by spectrum
+slicing."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""
@@ -307,11 +310,20 @@ def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, fi
     steps = 0
     newton_steps = 0
     why = "relaxation step budget used"
+    # a start already as near equilibrium as relaxation would bring it (a warm start, a finer level
+    # from a polished coarser one) goes to Newton at once: relaxation runs on the softened struts, in
+    # whose balance that start is far out (measured: 15,927 steps away from a converged 7,122-node
+    # level and 130 Newton steps back)
+    near = options.newton and options.initial_velocity is None and target > options.tolerance \
+        and energy_state(net, state.x)[1] <= target
     while True:
         chunk = max(16, min(CHUNK_STEPS, int(CHUNK_WORK / max(1, net.n_members))))
         budget = min(chunk, options.max_iterations - steps)
         backup = state.x.copy()
-        it, code, _, _ = relax(soft, state, tol_rel=target, max_iter=budget, limit=limit, slack_start=slack)
+        if near:
+            it, code, near = 0, RELAX_CONVERGED, False
+        else:
+            it, code, _, _ = relax(soft, state, tol_rel=target, max_iter=budget, limit=limit, slack_start=slack)
         steps += it
         if code == RELAX_DIVERGED:
             bad = not np.all(np.isfinite(state.x))

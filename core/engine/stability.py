@@ -106,6 +106,11 @@ def _start(n: int) -> FloatArray:
     return np.random.default_rng(0).standard_normal(n)
 
 
+NEAREST_ZERO_STEPS = 300
+"""Lanczos restarts at most for the eigenvalue nearest zero of a positive factorization; past them (a
+tangent singular to round-off, whose pivots are noise: a refined weightless membrane's floating slack
+knit sat in it for 170 s at 21,000 unknowns) the verdict goes to spectrum slicing, whose shifts sit
+safely below zero."""
 EIG_TOL = 1e-8
 """Relative accuracy of the smallest eigenvalue from shift-invert Lanczos."""
 
@@ -120,26 +125,14 @@ def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float |
     op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
     try:
         vals = spla.eigsh(a, k=1, sigma=0.0, which="LM", OPinv=op, tol=EIG_TOL, ncv=8,
-                          maxiter=10 * n, v0=_start(n))[0]
+                          maxiter=NEAREST_ZERO_STEPS, v0=_start(n))[0]
     except spla.ArpackNoConvergence:
         return None
     return float(vals[0])
 
 
 def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: float, n: int) -> float:
-    if modes is not None:
-        shift = 2.0 * scale
-
-        def matvec(v: FloatArray) -> FloatArray:
-            return k @ v + shift * (modes @ (modes.T @ v))
-
-        op = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
-        try:
-            return float(spla.eigsh(op, k=1, which="SA", tol=1e-8, maxiter=20 * n, v0=_start(n))[0][0])
-        except spla.ArpackNoConvergence as exc:
-            vals = exc.eigenvalues
-            return float(np.min(vals)) if len(vals) else -0.0
-    return _sliced_min_eigenvalue(k, scale, n)
+    return _sliced_min_eigenvalue(k, scale, n, modes)
 
 
 def _inertia(k: sp.csc_matrix, sigma: float) -> tuple[int, Any] | None:
@@ -158,13 +151,20 @@ def _inertia(k: sp.csc_matrix, sigma: float) -> tuple[int, Any] | None:
     return int(np.count_nonzero(d < 0.0)), ldl
 
 
-def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int) -> float:
+def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatArray | None = None) -> float:
     """The smallest eigenvalue of a large sparse symmetric ``k`` by spectrum slicing: LDL^T inertia
     counts at shifts growing fourfold downwards from just below zero bracket it (no eigenvalue below the last
     shift), and shift-invert Lanczos at that shift finds the eigenvalue nearest it, which is then the
     smallest (Ericsson and Ruhe 1980, the spectral transformation Lanczos method; Parlett, *The
     Symmetric Eigenvalue Problem*, the slicing by Sylvester's inertia). A shift that is itself an
-    eigenvalue (a zero pivot) is nudged."""
+    eigenvalue (a zero pivot) is nudged.
+
+    ``modes`` (orthonormal, n x m): zero-energy rigid motions to leave out (a free piece). They lie at
+    zero, above every shift, so the inertia counts do not see them; the shift-invert operator is
+    projected off them (their images are zero: eigenvalues at infinity, never the nearest). A plain
+    Lanczos run for the smallest eigenvalue with the modes deflated crawled instead: 320,000 ARPACK
+    steps, 31 s, for a loose study piece of 1,600 unknowns whose contacts are 1e9 times stiffer than
+    its softest mode."""
     sigma = -1e-9 * scale
     found = None
     for _ in range(SLICES):
@@ -178,11 +178,31 @@ def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int) -> float:
     if found is None or found[0] != 0:
         return -scale  # cannot happen for a finite matrix (its eigenvalues are bounded); a loud answer
     ldl = found[1]
-    op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
+    steps, tol = max(200, n), EIG_TOL
+    m = 0 if modes is None else modes.shape[1]
+    if sigma == -1e-9 * scale:
+        above = _inertia(k, ROUNDOFF * scale)
+        if above is not None and above[0] > m:
+            # the smallest eigenvalue lies within round-off of zero (the singular verdict is known);
+            # a cluster there (a refined membrane's floating slack knit: hundreds of them) keeps Lanczos
+            # from separating one to 1e-8 (measured: 160 s at 21,000 unknowns), so a rough value will do
+            steps, tol = 100, 1e-3
+    v0 = _start(n)
+    if modes is not None and modes.shape[1]:
+        q = modes
+
+        def solve(v: FloatArray) -> FloatArray:
+            w = ldl.solve(v - q @ (q.T @ v))
+            return w - q @ (q.T @ w)
+
+        op = spla.LinearOperator((n, n), matvec=solve, dtype=np.float64)
+        v0 = v0 - q @ (q.T @ v0)
+    else:
+        op = spla.LinearOperator((n, n), matvec=ldl.solve, dtype=np.float64)
     try:
-        mu = spla.eigsh(k, k=1, sigma=sigma, which="LM", OPinv=op, tol=EIG_TOL, ncv=min(n, 20),
-                        maxiter=max(200, n), v0=_start(n))[0]
+        mu = spla.eigsh(k, k=1, sigma=sigma, which="LM", OPinv=op, tol=tol, ncv=min(n, 20),
+                        maxiter=steps, v0=v0)[0]
         return float(np.min(mu))
     except spla.ArpackNoConvergence as exc:
         vals = exc.eigenvalues
-        return float(np.min(vals)) if len(vals) else sigma
+        return float(np.min(vals)) if len(vals) else (0.0 if tol > EIG_TOL else sigma)

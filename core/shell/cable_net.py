@@ -13,13 +13,13 @@ knit is stiffer wale-wise (paper Sec. 2.1).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import Delaunay
 
 from core.shell.design import Design
-from core.shell.pattern import StrutPattern, inside_convex
+from core.shell.pattern import StrutPattern, crossings, inside_convex
 from core.types import FloatArray, IntArray
 
 __all__ = ["CableNet", "cable_net", "inside_membrane", "locate", "membrane_boundary", "membrane_polygons",
@@ -45,6 +45,10 @@ class CableNet:
     at a resolution level the mesh's further nodes."""
     resolution: float | None = None
     """The target edge length of the quality mesh, m; None: level 0, the net on the strut ends alone."""
+    crossing_nodes: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """A resolution level with crossing contact: the membrane node at each crossing of
+    :func:`core.shell.pattern.crossings` (in its order), where the strut inserted first lies on the knit;
+    the struts' flat lines are mesh edges. Empty otherwise."""
 
     @property
     def n_nodes(self) -> int:
@@ -116,6 +120,9 @@ def _symmetric_delaunay(pattern: StrutPattern) -> np.ndarray:
     span = np.sort(petal, axis=1)
     # triangles touching petals 0 and 1 only (both present), in the wedge after petal 0
     wedge = np.isin(petal, [0, 1]).all(axis=1) & (span[:, 0] == 0) & (span[:, 2] == 1)
+    if n_petals == 2:  # petals 0 and 1 meet on both sides of the hub: only the side after petal 0
+        centroid = pts[tri].mean(axis=1)
+        wedge &= np.arctan2(centroid[:, 1], centroid[:, 0]) >= 0.0
     # triangles joining three petals (the very centre) are dropped: they would cross a gap
     base = tri[own | wedge]
     out = []
@@ -177,8 +184,19 @@ def refined(pattern: StrutPattern, design: Design, coarse: CableNet, h: float) -
     Each cable's wale-wise axis is the mean of its two nodes' axes: a petal's own axis inside it, the
     mean of the two petals' on the hub wedge between them (level 0's rule for the strut ends)."""
     sector, region = _sector(pattern, coarse)
-    verts, xy, faces, face_region = _mesh_sector(pattern.ends, sector, region, h)
+    lines = _strut_lines(pattern) if design.crossing_contact else []
+    verts, xy, faces, face_region = _mesh_sector(pattern.ends, sector, region, h, lines)
     nodes, axis_all, faces_all = _rotate_merge(pattern, verts, xy, faces, face_region)
+    at = np.zeros(0, np.int64)
+    if design.crossing_contact:
+        from scipy.spatial import cKDTree
+
+        pairs, where = crossings(pattern)
+        start = pattern.ends[2 * pairs[:, 0]]
+        points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
+        dist, at = cKDTree(nodes).query(points)
+        if len(points) and float(dist.max()) > 1e-6 * h:
+            raise ValueError(f"a crossing at {points[int(np.argmax(dist))]} is no mesh node")
     n_ends = len(pattern.ends)
     e = np.sort(np.vstack([faces_all[:, [0, 1]], faces_all[:, [1, 2]], faces_all[:, [2, 0]]]), axis=1)
     e = np.unique(e, axis=0)
@@ -190,7 +208,24 @@ def refined(pattern: StrutPattern, design: Design, coarse: CableNet, h: float) -
     phi = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", vec, axis)) / length, 0.0, 1.0))
     ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
     return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=faces_all, nodes=nodes,
-                    resolution=h)
+                    resolution=h, crossing_nodes=np.asarray(at, np.int64))
+
+
+def _strut_lines(pattern: StrutPattern) -> list[FloatArray]:
+    """Petal 0's struts as flat polylines from end to end through their crossings (the points where
+    crossing struts meet are the same points in both lines)."""
+    pairs, where = crossings(pattern)
+    stops: dict[int, list[float]] = {}
+    for (i, j), (s, t) in zip(pairs, where, strict=True):
+        stops.setdefault(int(i), []).append(float(s))
+        stops.setdefault(int(j), []).append(float(t))
+    ends = pattern.ends
+    out = []
+    for k in np.flatnonzero(pattern.petal == 0):
+        a, b = ends[2 * k], ends[2 * k + 1]
+        ts = sorted(stops.get(int(k), []))
+        out.append(np.vstack([a, *(a + t * (b - a) for t in ts), b]))
+    return out
 
 
 def _sector(pattern: StrutPattern, coarse: CableNet) -> tuple[IntArray, IntArray]:
@@ -209,12 +244,13 @@ def _sector(pattern: StrutPattern, coarse: CableNet) -> tuple[IntArray, IntArray
     return np.r_[tri[own], tri[wedge]], region
 
 
-def _mesh_sector(ends: FloatArray, sector: IntArray, region: IntArray, h: float
-                 ) -> tuple[IntArray, FloatArray, IntArray, IntArray]:
+def _mesh_sector(ends: FloatArray, sector: IntArray, region: IntArray, h: float,
+                 lines: list[FloatArray] | None = None) -> tuple[IntArray, FloatArray, IntArray, IntArray]:
     """(the sector's strut ends, the mesh's vertices (those ends first), its triangles, each triangle's
     region): Triangle on the sector's ends with its boundary split into pieces of at most ``h``
     (``Y``: no further points on it, so neighbouring sectors' boundary nodes coincide); triangles
-    outside the sector (in a concave notch or a hole) are dropped."""
+    outside the sector (in a concave notch or a hole) are dropped. ``lines``: polylines inside the
+    sector (from strut end to strut end) that become mesh edges, split likewise."""
     import triangle as tr
 
     pairs = np.sort(np.vstack([sector[:, [0, 1]], sector[:, [1, 2]], sector[:, [2, 0]]]), axis=1)
@@ -231,6 +267,26 @@ def _mesh_sector(ends: FloatArray, sector: IntArray, region: IntArray, h: float
         n_in += m - 1
         points.append(pa + np.outer(np.arange(1, m) / m, pb - pa))
         segments += list(zip(ids[:-1], ids[1:], strict=True))
+    pool = np.vstack(points)
+    for line in lines or []:
+        ids = []
+        for q in line:
+            hit = np.flatnonzero(np.linalg.norm(pool - q, axis=1) <= 1e-9 * h)
+            if len(hit):
+                ids.append(int(hit[0]))
+            else:
+                ids.append(n_in)
+                pool = np.vstack([pool, q])
+                n_in += 1
+        for a, b in zip(ids[:-1], ids[1:], strict=True):
+            pa, pb = pool[a], pool[b]
+            m = max(1, int(math.ceil(float(np.linalg.norm(pb - pa)) / h - 1e-9)))
+            inner = list(range(n_in, n_in + m - 1))
+            pool = np.vstack([pool, pa + np.outer(np.arange(1, m) / m, pb - pa)])
+            n_in += m - 1
+            chain = [a, *inner, b]
+            segments += list(zip(chain[:-1], chain[1:], strict=True))
+    points = [pool]
     area = math.sqrt(3.0) / 4.0 * h * h
     mesh = tr.triangulate({"vertices": np.vstack(points), "segments": np.array(segments)},
                           f"pq{MIN_ANGLE:g}a{area:.12g}YQ")

@@ -42,8 +42,11 @@ class ShellModel:
     """Crossing contact: the strut of each member after the cables (its further segments)."""
     contact_struts: IntArray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     """(C, 2) the first-inserted and the second strut of each contact (network.contacts, same order)."""
+    crossing_node: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Crossing contact: each strut's node at each of its crossings (a node after the membrane's, or at
+    a resolution level the first strut's membrane node there)..."""
     crossing_strut: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
-    """Crossing contact: the strut of each node after the strut ends (its crossing nodes)..."""
+    """...the strut it is on..."""
     crossing_at: FloatArray = field(default_factory=lambda: np.zeros(0))
     """...and where along it the node lies, 0 at end 2k, 1 at end 2k + 1."""
 
@@ -52,12 +55,12 @@ class ShellModel:
         strut-end nodes ``ends``): each crossing node on its strut's line; where the two struts of a
         contact pass through each other there (the first strut not on its side by the least gap),
         both crossing nodes moved apart along their common normal until it is."""
-        n_ends = self.network.n_nodes - len(self.crossing_strut)
+        n_ends = len(ends)  # the membrane's nodes (the model without crossings)
         x = np.array(self.network.nodes, dtype=float)
         x[:n_ends] = ends[:n_ends]
         k = self.crossing_strut
         a, b = x[2 * k], x[2 * k + 1]
-        x[n_ends:] = a + self.crossing_at[:, None] * (b - a)
+        x[self.crossing_node] = a + self.crossing_at[:, None] * (b - a)
         net = self.network
         if len(net.contacts):
             c = net.contacts
@@ -135,8 +138,8 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         areal = design.knit.areal_mass if design.membrane_mass_per_area is None else design.membrane_mass_per_area
         # membrane weight: each triangle's flat area shared by its three corners
         node_mass = _corner_shares(net.nodes, net.triangles, n_ends) * areal
-    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, mass, None, None) \
-        if design.crossing_contact else None
+    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, mass, None, None,
+                     on_membrane=net.crossing_nodes) if design.crossing_contact else None
     if cross is not None:
         nodes, lift, edges, rest, ea, mass = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea, cross.mass
         cable = np.r_[cable, np.zeros(len(cross.segment_strut), bool)]
@@ -188,7 +191,7 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     ea = np.r_[np.full(s + t, section.ea), np.maximum(nominal, 1e-9)]
     strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(t + c)]
     cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale,
-                     strips=s + t + len(net.edges)) if design.crossing_contact else None
+                     strips=s + t + len(net.edges), on_membrane=net.crossing_nodes) if design.crossing_contact else None
     n = n_ends
     if cross is not None:
         nodes, lift, edges, rest, ea = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea
@@ -307,7 +310,7 @@ def _wrap_strips(firsts: list[tuple[int, int]], pairs: IntArray, where: FloatArr
 
 def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: FloatNx3, edges: np.ndarray,
              rest: FloatM, ea: FloatM, mass: FloatM | None, index: np.ndarray | None, scale: np.ndarray | None,
-             strips: int | None = None) -> _Crossed:
+             strips: int | None = None, on_membrane: IntArray | None = None) -> _Crossed:
     """Split each strut at its crossings: a node on each strut at each crossing (at the flat crossing
     point, lifted like the ends), member k from end 2k to the first, further segments after the cables,
     a hinge of EI (with the sleeve's knock-down) at each crossing node, and a contact per crossing with
@@ -319,24 +322,37 @@ def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: Float
     second strut passes over the first strut's crossing node. The first strut lies on the membrane,
     the second touches it only at its ends (paper Sec. 4.3: it "stretches the membrane into an arc
     dependent on the cross section of the first strut"), so the membrane along the second strut
-    runs from its end over the first strut to its other end."""
+    runs from its end over the first strut to its other end.
+
+    ``on_membrane`` (a resolution level: the membrane node at each crossing, the struts' lines being mesh
+    edges): the first strut's crossing node is that membrane node, so the knit under the second strut
+    passes over the first strut there; only the second strut gets a node of its own."""
     pairs, where = crossings(pattern)
     n0 = len(nodes)
     start = pattern.ends[2 * pairs[:, 0]]
     points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
     radius = np.linalg.norm(pattern.ends, axis=1)
-    r_point = np.linalg.norm(points, axis=1)
-    extra = np.c_[np.repeat(points, 2, axis=0), np.zeros(2 * len(points))]
-    lift_extra = np.zeros_like(extra)
-    dome = np.clip(1.0 - (r_point / float(radius.max())) ** 2, 0.0, None)
-    lift_extra[:, 2] = np.repeat(design.upward_bias * dome, 2)
+    firsts = _first_and_second(pattern, design, pairs)
     node_of = {}  # (strut, crossing) -> node
     chain: dict[int, list[tuple[float, int]]] = {}
+    new_points: list[FloatArray] = []
+    entries: list[tuple[int, int, float]] = []  # entries: (node, strut, place along it)
     for q, (i, j) in enumerate(pairs):
         for side, strut in enumerate((i, j)):
-            node = n0 + 2 * q + side
+            if on_membrane is not None and len(on_membrane) and int(strut) == firsts[q][0]:
+                node = int(on_membrane[q])  # the first strut lies on the knit: its crossing is a membrane node
+            else:
+                node = n0 + len(new_points)
+                new_points.append(points[q])
             node_of[(int(strut), q)] = node
+            entries.append((node, int(strut), float(where[q, side])))
             chain.setdefault(int(strut), []).append((float(where[q, side]), node))
+    placed = np.array(new_points, dtype=float).reshape(-1, 2)
+    extra = np.c_[placed, np.zeros(len(placed))]
+    lift_extra = np.zeros_like(extra)
+    dome = np.clip(1.0 - (np.linalg.norm(placed, axis=1) / float(radius.max())) ** 2, 0.0, None)
+    lift_extra[:, 2] = design.upward_bias * dome
+    table = np.array(entries, dtype=float).reshape(-1, 3)
     edges, rest, ea = edges.copy(), rest.copy(), ea.copy()
     mass = None if mass is None else mass.copy()
     new_edges, new_rest, new_ea, new_mass, owner, hinges = [], [], [], [], [], []
@@ -357,7 +373,6 @@ def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: Float
             new_mass.append(0.0 if whole is None else whole * (ts[k + 1] - ts[k]))
             owner.append(strut)
             hinges.append((ids[k - 1], ids[k], ids[k + 1]))
-    firsts = _first_and_second(pattern, design, pairs)
     contacts = [(2 * a, node_of[(a, q)], 2 * a + 1, 2 * b, node_of[(b, q)], 2 * b + 1)
                 for q, (a, b) in enumerate(firsts)]
     wrap_edges, wrap_rest, wrap_ea, wrap_index, wrap_scale, wrapped = _wrap_strips(
@@ -379,7 +394,8 @@ def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: Float
         segment_strut=np.array(owner, dtype=np.int64), strip_of=np.array(wrapped, dtype=np.int64), engine=engine,
         model=dict(segment_strut=np.array(owner, dtype=np.int64),
                    contact_struts=np.array(firsts, dtype=np.int64).reshape(-1, 2),
-                   crossing_strut=pairs.reshape(-1), crossing_at=where.reshape(-1)))
+                   crossing_node=table[:, 0].astype(np.int64), crossing_strut=table[:, 1].astype(np.int64),
+                   crossing_at=table[:, 2]))
 
 
 def tributary_widths(xy: FloatArray, edges: np.ndarray, triangles: np.ndarray) -> FloatM:

@@ -58,3 +58,45 @@ def test_no_dense_eigen_solve_above_the_limit(make, monkeypatch: pytest.MonkeyPa
     assert sparse.converged and dense.converged
     assert sparse.stable == dense.stable is True
     assert sparse.min_stiffness_eigenvalue == pytest.approx(dense.min_stiffness_eigenvalue, rel=1e-6)
+
+
+def _free_chain(stiff: np.ndarray) -> sp.csc_matrix:
+    """The stiffness of a free chain of springs ``stiff`` (one zero eigenvalue: the rigid translation)."""
+    n = len(stiff) + 1
+    d = np.zeros(n)
+    d[:-1] += stiff
+    d[1:] += stiff
+    return sp.csc_matrix(sp.diags([-stiff, d, -stiff], [-1, 0, 1]))
+
+
+def test_a_free_piece_is_judged_on_its_deformations() -> None:
+    """The rigid translation of a free chain left out, the smallest eigenvalue is the path graph's
+    first non-zero one, 2 - 2 cos(pi / n) (the path Laplacian's spectrum, 2 - 2 cos(k pi / n))."""
+    n = 150
+    k = _free_chain(np.ones(n - 1))
+    mode = np.full((n, 1), 1.0 / np.sqrt(n))
+    found = stability_module._sparse_min_eigenvalue(k, mode, 2.0, n)
+    assert found == pytest.approx(2.0 - 2.0 * np.cos(np.pi / n), rel=1e-7)
+
+
+def test_a_free_piece_with_stiff_contacts_against_a_dense_solver() -> None:
+    """Springs a million times stiffer than the rest (contact penalties, where Lanczos for the smallest
+    eigenvalue crawled): the dense solver's second eigenvalue. A billion times stiffer, the smallest
+    deformation eigenvalue is below round-off of the scale: found singular, not stable."""
+    rng = np.random.default_rng(3)
+    for contrast in (1e6, 1e9):
+        stiff = rng.uniform(0.5, 2.0, 59)
+        stiff[::17] *= contrast
+        k = _free_chain(stiff)
+        n = k.shape[0]
+        mode = np.full((n, 1), 1.0 / np.sqrt(n))
+        dense = sla.eigvalsh(k.toarray())
+        assert abs(dense[0]) < 1e-6 * dense[-1]  # the translation
+        scale = float(k.diagonal().max())
+        found = stability_module._sparse_min_eigenvalue(k, mode, scale, n)
+        if dense[1] > stability_module.ROUNDOFF * scale:
+            assert contrast == 1e6
+            assert found == pytest.approx(dense[1], rel=1e-6)
+        else:
+            assert contrast == 1e9
+            assert abs(found) <= stability_module.ROUNDOFF * scale

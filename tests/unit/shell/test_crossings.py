@@ -118,3 +118,59 @@ def test_the_study_model_with_contact_keeps_its_struts_apart() -> None:
         normal *= net.contact_sign[q] / float(np.linalg.norm(np.cross(x[a1] - x[a0], x[b1] - x[b0])))
         assert normal >= net.contact_gap[q] - lam[q] / net.contact_stiffness[q] - 1e-9
         assert distance >= 0.9 * net.contact_gap[q]
+
+
+def test_a_two_petal_level_0_has_each_triangle_once() -> None:
+    """Two petals meet on both sides of the hub; the hub wedge rotated by half a turn must not land on
+    the other side's triangles (it did: every hub triangle twice, and twice its tributary width)."""
+    design = preset("study-1-20-course-first")
+    pattern = strut_pattern(design)
+    net = cable_net(pattern, design)
+    tri = np.sort(net.triangles, axis=1)
+    assert len(np.unique(tri, axis=0)) == len(tri)
+    xy = pattern.ends
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    from scipy.spatial import Delaunay
+
+    hull = Delaunay(xy).convex_hull
+    assert area.sum() <= _hull_area(xy[np.unique(hull)]) * (1 + 1e-12)  # no triangle counted twice
+
+
+def _hull_area(points: np.ndarray) -> float:
+    from scipy.spatial import ConvexHull
+
+    return float(ConvexHull(points).volume)
+
+
+@pytest.mark.parametrize("name,h", [("study-1-20-wale-first", 0.005), ("pavilion-2019", 0.2)])
+def test_at_a_resolution_level_the_first_strut_lies_on_the_knit(name: str, h: float) -> None:
+    """With contact at a resolution level the struts' flat lines are mesh edges and each crossing a
+    mesh node; that node is the first strut's crossing node, the second strut's has its own, and the
+    knit along the second strut runs over the first through it."""
+    design = preset(name).model_copy(update={"crossing_contact": True, "membrane_resolution": h})
+    pattern = strut_pattern(design)
+    net = cable_net(pattern, design)
+    pairs, where = crossings(pattern)
+    start = pattern.ends[2 * pairs[:, 0]]
+    points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
+    np.testing.assert_allclose(net.nodes[net.crossing_nodes], points, atol=1e-9 * h)
+    # every strut's line is covered by mesh edges: walking the edges that lie on the line from one end
+    # reaches the other
+    on = {tuple(e) for e in np.sort(net.edges, axis=1)}
+    for k in range(pattern.n_struts):
+        a, b = pattern.ends[2 * k], pattern.ends[2 * k + 1]
+        u = (b - a) / np.linalg.norm(b - a)
+        rel = net.nodes - a
+        t = rel @ u
+        off = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+        line = np.flatnonzero((off <= 1e-9 * h) & (t >= -1e-12) & (t <= np.linalg.norm(b - a) + 1e-12))
+        line = line[np.argsort(t[line])]
+        assert line[0] == 2 * k and line[-1] == 2 * k + 1
+        assert all(tuple(sorted((int(p), int(q)))) in on for p, q in zip(line[:-1], line[1:], strict=True))
+        assert np.diff(t[line]).max() <= h * (1 + 1e-9)
+    model = shell_network(pattern, net, design)
+    c = model.network.contacts
+    assert np.array_equal(c[:, 1], net.crossing_nodes)  # the first strut's node: the membrane's
+    assert np.all(c[:, 4] >= net.n_nodes)  # the second's: its own
+    assert model.network.n_nodes == net.n_nodes + len(pairs)
