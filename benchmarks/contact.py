@@ -76,7 +76,7 @@ def _run(name: str, **update: Any) -> dict[str, Any]:
         if len(net.contacts) else np.zeros(0)
     strut = model.strut_forces(r.forces)
     slack = float(np.mean(r.forces[net.is_cable] <= 0.0)) if net.is_cable.any() else 0.0
-    return {"preset": name, **{k: v for k, v in update.items() if not isinstance(v, dict)},
+    return {"preset": name, **{k: v for k, v in update.items() if isinstance(v, (bool, int, float, str))},
             "status": r.status.value, "stable": r.stable, "seconds": seconds, "nodes": net.n_nodes,
             "energy": float(energy_state(net, x)[3]), "min_eigenvalue": r.min_stiffness_eigenvalue,
             "slack_share": slack,
@@ -85,6 +85,10 @@ def _run(name: str, **update: Any) -> dict[str, Any]:
             "max_compression": float(max(0.0, -strut.min())),
             "max_moment": float(moment.max(initial=0.0)), "max_contact": float(contact.max(initial=0.0)),
             **curvatures(x[:len(ev.pattern.ends)])}
+
+
+def _eig(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1e}"
 
 
 def main() -> None:
@@ -108,7 +112,8 @@ def main() -> None:
     body += "\n\nThe study with contact from six starts (centre lifted or lowered, mm):\n\n" + table(
         ["order", "start mm", "status", "stable", "k wale", "k course"], rows)
     rows = [["reciprocal" if "row_spacing" in r else "preset", r["preset"][11:], f"{1e3 * r['upward_bias']:+.0f}",
-             r["nodes"], r["status"], f"{r['min_eigenvalue']:.1e}", f"{100 * r['slack_share']:.0f} %",
+             r["nodes"], r["status"], _eig(r["min_eigenvalue"]),
+             f"{100 * r['slack_share']:.0f} %",
              f"{r['energy']:.6f}", f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}", f"{r['seconds']:.1f}"] for r in fine]
     body += "\n\nThe study at a 5 mm membrane resolution (the first strut's crossing a node of the knit):\n\n" + table(
         ["layout", "order", "start mm", "nodes", "status", "min eigenvalue N/m", "slack knit", "energy J",

@@ -13,6 +13,7 @@ import numpy as np
 
 from core.engine.bending import hinge_forces
 from core.engine.contact import contact_forces
+from core.engine.folds import fold_forces
 from core.engine.laws import law_forces
 from core.engine.network import Network
 from core.types import FloatArray, FloatM, FloatNx3
@@ -50,6 +51,8 @@ def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
         r += hinge_forces(x, net.hinges, net.hinge_stiffness)[0]
     if len(net.contacts):
         r += contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[0]
+    if len(net.folds):
+        r += fold_forces(x, net.folds, net.fold_stiffness)[0]
     return r, length, force
 
 

@@ -73,6 +73,9 @@ class Network:
     contact_gap : (C,) least distance of the two axes, m.
     contact_sign : (C,) +-1: the first strut lies on the side ``sign (u x w)`` of the second.
     contact_stiffness : (C,) penalty stiffness, N/m.
+    folds : (F, 4) node rows (a, b, c, d) of a membrane's bending: the triangles (a, b, c) and
+        (a, b, d) on either side of the edge a-b resist their dihedral angle (:mod:`core.engine.folds`).
+    fold_stiffness : (F,) k, N m: the energy ``k (1 - n1 . n2)``, ``k theta^2 / 2`` when small.
     """
 
     nodes: FloatNx3
@@ -90,6 +93,8 @@ class Network:
     contact_gap: FloatArray = field(default_factory=lambda: np.zeros(0))
     contact_sign: FloatArray = field(default_factory=lambda: np.zeros(0))
     contact_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
+    folds: IntArray = field(default_factory=lambda: np.zeros((0, 4), np.int64))
+    fold_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_nodes(self) -> int:
@@ -122,13 +127,15 @@ class Network:
         inverse = np.empty_like(perm)
         inverse[perm] = np.arange(perm.size)
         return replace(self, nodes=self.nodes[inverse], edges=perm[self.edges], fixed=self.fixed[inverse],
-                       loads=self.loads[inverse], hinges=perm[self.hinges], contacts=perm[self.contacts])
+                       loads=self.loads[inverse], hinges=perm[self.hinges], contacts=perm[self.contacts],
+                       folds=perm[self.folds])
 
     def scaled(self, length: float = 1.0, force: float = 1.0) -> Network:
         """The same network in other units: lengths times ``length``, forces times ``force``."""
         return replace(self, nodes=self.nodes * length, rest_length=self.rest_length * length, ea=self.ea * force,
                        loads=self.loads * force, laws=None if self.laws is None else self.laws.scaled(force),
                        hinge_stiffness=self.hinge_stiffness * force * length,
+                       fold_stiffness=self.fold_stiffness * force * length,
                        contact_gap=self.contact_gap * length,
                        contact_stiffness=self.contact_stiffness * force / length)
 
@@ -167,6 +174,8 @@ def build_network(
     contact_gap: object | None = None,
     contact_side: object | None = None,
     contact_stiffness: object | None = None,
+    folds: object | None = None,
+    fold_stiffness: object | None = None,
 ) -> Network:
     """Validate the inputs and assemble a :class:`Network`.
 
@@ -177,6 +186,8 @@ def build_network(
     least ``contact_gap`` (m) from node b of the strut b0-b1 along their common normal, the first
     strut on the side ``contact_side`` (a vector, or one per contact) of the second, with a penalty
     ``contact_stiffness`` (N/m; default CONTACT_PENALTY times the stiffest member at a or b).
+    ``folds`` (rows a, b, c, d: the triangles a-b-c and a-b-d on either side of the edge a-b) with
+    ``fold_stiffness`` (k, N m, one or one per fold) make a membrane resist bending there.
 
     Raises
     ------
@@ -215,9 +226,38 @@ def build_network(
         raise NetworkError("laws", f"needs one pair of terms per member ({m}), got {laws.index.shape[0]}")
     h, k = _hinges(hinges, hinge_ei, e, rest, n)
     ci, cd, cs, ck = _contacts(contacts, contact_gap, contact_side, contact_stiffness, x, e, rest, stiff)
+    fi, fk = _folds(folds, fold_stiffness, x)
     return Network(nodes=x, edges=e, is_cable=cable, rest_length=rest, ea=stiff, fixed=fix, loads=f,
                    ground=bool(ground), laws=laws, hinges=h, hinge_stiffness=k,
-                   contacts=ci, contact_gap=cd, contact_sign=cs, contact_stiffness=ck)
+                   contacts=ci, contact_gap=cd, contact_sign=cs, contact_stiffness=ck,
+                   folds=fi, fold_stiffness=fk)
+
+
+def _folds(folds: object | None, stiffness: object | None, x: FloatNx3) -> tuple[IntArray, FloatArray]:
+    """Fold rows and stiffnesses, checked: four distinct nodes in range, neither triangle degenerate
+    at the start, k finite and >= 0."""
+    if folds is None:
+        return np.zeros((0, 4), np.int64), np.zeros(0)
+    f = np.array(folds, dtype=np.int64)
+    f = f.reshape(-1, 4) if f.size else np.zeros((0, 4), np.int64)
+    k = np.array(stiffness if stiffness is not None else [], dtype=np.float64).reshape(-1)
+    if k.size == 1 and len(f) > 1:
+        k = np.full(len(f), k[0])
+    if k.size != len(f):
+        raise NetworkError("folds", f"needs one stiffness per fold ({len(f)}), got {k.size}")
+    n = len(x)
+    for q, row in enumerate(f):
+        where = f"folds[{q}]"
+        if row.min() < 0 or row.max() >= n:
+            raise NetworkError(f"{where}.nodes", f"node indices must be in 0..{n - 1}")
+        if len(set(row.tolist())) != 4:
+            raise NetworkError(f"{where}.nodes", "needs four distinct nodes (the edge a, b and the wings c, d)")
+        if not (np.isfinite(k[q]) and k[q] >= 0.0):
+            raise NetworkError(f"{where}.stiffness", f"must be a finite number >= 0 (got {k[q]})")
+        a, b, c, d = x[row]
+        if min(float(np.linalg.norm(np.cross(b - a, c - a))), float(np.linalg.norm(np.cross(d - a, b - a)))) <= 0.0:
+            raise NetworkError(f"{where}.nodes", "a triangle of the fold is degenerate (its three nodes on a line)")
+    return f, k
 
 
 def _contacts(  # noqa: C901 - one check per rule, each naming its field

@@ -20,6 +20,7 @@ import numba as nb
 import numpy as np
 
 from core.engine.contact import gap_gradient
+from core.engine.folds import FOLD_MASS_FACTOR, fold_gradient
 from core.engine.laws import law_arrays
 from core.engine.network import Network
 from core.types import FloatNx3
@@ -182,10 +183,26 @@ def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragm
                     v[node, p] -= back * minv[k, p] * grad[k, p]
 
 
+@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+def _fold_step(x, fi, fk, r, s):  # pragma: no cover - compiled
+    """The folds' forces into ``r`` and their stiffness bounds into ``s`` (the compiled twin of
+    :func:`core.engine.folds.fold_forces`)."""
+    grad = np.empty((4, 3))
+    for q in range(fi.shape[0]):
+        _, w = fold_gradient(x, fi, q, grad)
+        k = fk[q]
+        bound = FOLD_MASS_FACTOR * k * w * w
+        for a in range(4):
+            node = fi[q, a]
+            for p in range(3):
+                r[node, p] += k * grad[a, p]
+                s[node, p] += bound
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
 def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
     x, v, ke_prev, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, free, loads, ground, tol_rel, max_iter,
-    limit, x0, floor, slack_start, hi, hk, ci, cd, cs
+    limit, x0, floor, slack_start, hi, hk, ci, cd, cs, fi, fk
 ):  # pragma: no cover - compiled
     n = x.shape[0]
     m = ei.shape[0]
@@ -262,6 +279,8 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
             r[j, 2] -= q * dz
         if hi.shape[0]:
             _hinge_step(x, hi, hk, r, s)
+        if fi.shape[0]:
+            _fold_step(x, fi, fk, r, s)
         if ci.shape[0]:
             _contact_step(x, v, r, s, free, ci, cd, cs, False)
         # residual over free, unsupported directions (ground reactions excluded)
@@ -399,5 +418,7 @@ def relax(
         net.contacts,
         net.contact_gap,
         net.contact_sign,
+        net.folds,
+        net.fold_stiffness,
     )
     return int(it), int(code), float(res), float(tmax)

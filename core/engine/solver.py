@@ -42,7 +42,7 @@ membrane resolution levels and their metrics (membrane nodes, knit tension per w
 estimates), crossing struts drawn end to end in the openings' sections. 1.5.1: two-petal designs' level 0 counts each
 hub triangle once (it counted them twice); at a resolution level with crossing contact the struts' lines
 are mesh edges and the first strut's crossing a membrane node; a free piece's verdict by spectrum
-slicing."""
+slicing; meshes finer than 1.5 cm meet their area bound."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from core.engine.contact import CONTACT_HOLD, gap_gradient
+from core.engine.folds import fold_gradient
 from core.engine.laws import law_arrays
 from core.engine.mechanics import residual
 from core.engine.network import Network
@@ -424,7 +425,67 @@ def _contact_kernel(x, ci, cd, cs, ck, cpos, r, data, with_tangent):  # noqa: C9
     return energy
 
 
+FOLD_FD_STEP = 1e-7
+"""Step of the central differences of a fold's gradient, in units of its edge's length."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _fold_kernel(x, fi, fk, fpos, r, data, with_tangent):  # noqa: C901  # pragma: no cover - compiled
+    """The folds' forces ``k grad c`` into ``r`` and (``with_tangent``) their tangent ``-k d2c`` into
+    ``data``; returns their energy ``k (1 - c)``. ``d2c`` is the central difference of the exact
+    gradient (:func:`core.engine.folds.fold_gradient`), a 12 x 12 block a fold, symmetrized.
+    ``fpos[q, P, Q]``: data positions of the block of the fold's nodes P and Q (-1: lower triangle or
+    held)."""
+    energy = 0.0
+    grad = np.empty((4, 3))
+    gp = np.empty((4, 3))
+    gm = np.empty((4, 3))
+    hess = np.empty((12, 12))
+    for q in range(fi.shape[0]):
+        c, _ = fold_gradient(x, fi, q, grad)
+        k = fk[q]
+        energy += k * (1.0 - c)
+        for a in range(4):
+            node = fi[q, a]
+            for p in range(3):
+                r[node, p] += k * grad[a, p]
+        if not with_tangent or k == 0.0:
+            continue
+        span = 0.0
+        for a in range(3):
+            d = x[fi[q, 1], a] - x[fi[q, 0], a]
+            span += d * d
+        h = FOLD_FD_STEP * np.sqrt(span)
+        for b in range(4):
+            node = fi[q, b]
+            for p in range(3):
+                keep = x[node, p]
+                x[node, p] = keep + h
+                fold_gradient(x, fi, q, gp)
+                x[node, p] = keep - h
+                fold_gradient(x, fi, q, gm)
+                x[node, p] = keep
+                for a in range(4):
+                    for t in range(3):
+                        hess[3 * a + t, 3 * b + p] = (gp[a, t] - gm[a, t]) / (2.0 * h)
+        for i in range(12):
+            for j in range(i + 1, 12):
+                mean = 0.5 * (hess[i, j] + hess[j, i])
+                hess[i, j] = mean
+                hess[j, i] = mean
+        for a in range(4):
+            for b in range(4):
+                for p in range(3):
+                    for t in range(3):
+                        e = fpos[q, a, b, p, t]
+                        if e >= 0:
+                            data[e] -= k * hess[3 * a + p, 3 * b + t]
+    return energy
+
+
 _NO_POS = np.full((0, 3, 4, 3, 3), -1, np.int64)
+_NO_FPOS = np.full((0, 4, 4, 3, 3), -1, np.int64)
+_FPAIRS = [(p, q) for p in range(4) for q in range(p + 1, 4)]
 _NO_CPOS = np.full((0, 6, 6, 3, 3), -1, np.int64)
 _PAIRS = [(p, q) for p in range(6) for q in range(p + 1, 6)]
 
@@ -440,9 +501,11 @@ class Assembler:
         self.key = dof.tobytes()
         self._ei = np.ascontiguousarray(net.edges[:, 0])
         self._ej = np.ascontiguousarray(net.edges[:, 1])
-        m, hinges, contacts = net.n_members, net.hinges, net.contacts
-        pi = np.r_[self._ei, hinges[:, 0], hinges[:, 1], hinges[:, 0], *(contacts[:, p] for p, _ in _PAIRS)]
-        pj = np.r_[self._ej, hinges[:, 1], hinges[:, 2], hinges[:, 2], *(contacts[:, q] for _, q in _PAIRS)]
+        m, hinges, contacts, folds = net.n_members, net.hinges, net.contacts, net.folds
+        pi = np.r_[self._ei, hinges[:, 0], hinges[:, 1], hinges[:, 0], *(contacts[:, p] for p, _ in _PAIRS),
+                   *(folds[:, p] for p, _ in _FPAIRS)]
+        pj = np.r_[self._ej, hinges[:, 1], hinges[:, 2], hinges[:, 2], *(contacts[:, q] for _, q in _PAIRS),
+                   *(folds[:, q] for _, q in _FPAIRS)]
         indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi, dtype=np.int64),
                                                np.ascontiguousarray(pj, dtype=np.int64), dof)
         self._pos = np.ascontiguousarray(pos[:m])
@@ -450,11 +513,18 @@ class Assembler:
         self._hpos = np.ascontiguousarray(pos[m:m + 3 * h].reshape(3, h, 4, 3, 3).transpose(1, 0, 2, 3, 4))
         c = len(contacts)
         cpos = np.full((c, 6, 6, 3, 3), -1, np.int64)
-        at = pos[m + 3 * h:].reshape(len(_PAIRS), c, 4, 3, 3)
+        at = pos[m + 3 * h:m + 3 * h + len(_PAIRS) * c].reshape(len(_PAIRS), c, 4, 3, 3)
         for t, (p, q) in enumerate(_PAIRS):
             cpos[:, p, p], cpos[:, q, q] = at[t, :, 0], at[t, :, 1]
             cpos[:, p, q], cpos[:, q, p] = at[t, :, 2], at[t, :, 3]
         self._cpos = cpos
+        f = len(folds)
+        fpos = np.full((f, 4, 4, 3, 3), -1, np.int64)
+        at = pos[m + 3 * h + len(_PAIRS) * c:].reshape(len(_FPAIRS), f, 4, 3, 3)
+        for t, (p, q) in enumerate(_FPAIRS):
+            fpos[:, p, p], fpos[:, q, q] = at[t, :, 0], at[t, :, 1]
+            fpos[:, p, q], fpos[:, q, p] = at[t, :, 2], at[t, :, 3]
+        self._fpos = fpos
         self.n = len(indptr) - 1
         self._indptr = indptr.astype(np.int32)
         self._indices = indices.astype(np.int32)
@@ -472,6 +542,8 @@ class Assembler:
         if len(net.contacts):
             energy += _contact_kernel(x.copy(), net.contacts, net.contact_gap, net.contact_sign,  # type: ignore[call-arg]
                                       net.contact_stiffness, self._cpos, r, data, True)
+        if len(net.folds):
+            energy += _fold_kernel(x.copy(), net.folds, net.fold_stiffness, self._fpos, r, data, True)  # type: ignore[call-arg]
         return r, float(energy), data
 
     def matrix(self, data: FloatArray) -> sp.csc_matrix:
@@ -491,6 +563,8 @@ def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, flo
     if len(net.contacts):
         energy += _contact_kernel(x, net.contacts, net.contact_gap, net.contact_sign,  # type: ignore[call-arg]
                                   net.contact_stiffness, _NO_CPOS, r, np.zeros(0), False)
+    if len(net.folds):
+        energy += _fold_kernel(x.copy(), net.folds, net.fold_stiffness, _NO_FPOS, r, np.zeros(0), False)  # type: ignore[call-arg]
     act = active_mask(net, x, r)
     res = float(np.max(np.abs(r[act]), initial=0.0))
     scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())

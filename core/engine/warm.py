@@ -4,8 +4,9 @@ Numba compiles each kernel on its first call and caches the machine code beside 
 (``__pycache__``, or ``NUMBA_CACHE_DIR``); a fresh install has no cache and its first form-finding
 spends about 25 s compiling. :func:`warm_up` solves two tiny networks that between them call every
 kernel with the argument types real networks use: a pinned net on the ground (relaxation, Newton's
-tangent and energy, the stability check) and two crossing struts with bending, a contact and
-non-linear cables. ``make`` runs it after installing; a worker runs it before its first claim.
+tangent and energy, the stability check) and two crossing struts with bending, a contact,
+non-linear cables and a fold of the knit between them. ``make`` runs it after installing; a worker
+runs it before its first claim.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ def warm_up() -> float:
     net = build_network(nodes=nodes, edges=[(0, 4), (1, 4), (2, 4), (3, 4)], is_cable=False,
                         rest_length=1.6, ea=1e4, fixed=fixed, loads=loads, ground=True)
     solve(net, options=SolverOptions(max_seconds=120.0))
-    # two crossing struts, bent at their middles and bearing on each other, held by four knit strips
+    # two crossing struts, bent at their middles and bearing on each other, held by four knit strips,
+    # the knit folding across the first strut's line
     a, b = 0.45, 0.75
     x = [(-a, 0, 0), (0, 0, 0), (a, 0, 0), (0, -b, 0), (0, 0, 0), (0, b, 0)]
     edges = [(0, 1), (1, 2), (3, 4), (4, 5), (0, 3), (3, 2), (2, 5), (5, 0)]
@@ -44,7 +46,7 @@ def warm_up() -> float:
     cross = build_network(nodes=x, edges=edges, is_cable=[False] * 4 + [True] * 4,
                           rest_length=[a, a, b, b] + [0.98 * flat] * 4, ea=[4.6e6] * 4 + [10.0] * 4, laws=laws,
                           hinges=[(0, 1, 2), (3, 4, 5)], hinge_ei=100.0, contacts=[(0, 1, 2, 3, 4, 5)],
-                          contact_gap=0.014)
+                          contact_gap=0.014, folds=[(0, 2, 3, 5)], fold_stiffness=1e-3)
     solve(cross, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3), max_seconds=120.0))
     return time.perf_counter() - t0
 

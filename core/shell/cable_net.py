@@ -289,7 +289,7 @@ def _mesh_sector(ends: FloatArray, sector: IntArray, region: IntArray, h: float,
     points = [pool]
     area = math.sqrt(3.0) / 4.0 * h * h
     mesh = tr.triangulate({"vertices": np.vstack(points), "segments": np.array(segments)},
-                          f"pq{MIN_ANGLE:g}a{area:.12g}YQ")
+                          f"pq{MIN_ANGLE:g}a{area:.15f}YQ")  # fixed point: Triangle reads an "e" as a switch
     xy, faces = np.asarray(mesh["vertices"], float), np.asarray(mesh["triangles"], np.int64)
     home = locate(xy[faces].mean(axis=1), ends, sector)
     return verts, xy, faces[home >= 0], region[home[home >= 0]]

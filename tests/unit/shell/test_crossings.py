@@ -174,3 +174,16 @@ def test_at_a_resolution_level_the_first_strut_lies_on_the_knit(name: str, h: fl
     assert np.array_equal(c[:, 1], net.crossing_nodes)  # the first strut's node: the membrane's
     assert np.all(c[:, 4] >= net.n_nodes)  # the second's: its own
     assert model.network.n_nodes == net.n_nodes + len(pairs)
+
+
+
+def test_a_fine_level_meets_its_area_bound() -> None:
+    """Below 1.5 cm the area bound is under 1e-4 m^2; written with an exponent ("a1.08e-05"), Triangle
+    read the "e" as a switch and meshed the study at 5 mm with 480 nodes instead of about 840."""
+    design = preset("study-1-20-course-first").model_copy(update={"membrane_resolution": 0.005})
+    pattern = strut_pattern(design)
+    net = cable_net(pattern, design)
+    xy, tri = net.nodes, net.triangles
+    a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
+    area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    assert area.max() <= np.sqrt(3) / 4 * 0.005**2 * (1 + 1e-9)
