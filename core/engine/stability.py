@@ -165,7 +165,8 @@ def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatA
     Lanczos run for the smallest eigenvalue with the modes deflated crawled instead: 320,000 ARPACK
     steps, 31 s, for a loose study piece of 1,600 unknowns whose contacts are 1e9 times stiffer than
     its softest mode."""
-    sigma = -1e-9 * scale
+    first = -1e-9 * scale
+    sigma = first
     found = None
     for _ in range(SLICES):
         found = _inertia(k, sigma)
@@ -180,7 +181,7 @@ def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatA
     ldl = found[1]
     steps, tol = max(200, n), EIG_TOL
     m = 0 if modes is None else modes.shape[1]
-    if sigma == -1e-9 * scale:
+    if sigma > 4.0 * first:  # no eigenvalue below the first shift (or its nudges): the smallest is near zero
         above = _inertia(k, ROUNDOFF * scale)
         if above is not None and above[0] > m:
             # the smallest eigenvalue lies within round-off of zero (the singular verdict is known);

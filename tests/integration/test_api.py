@@ -10,18 +10,14 @@ from core.engine.solver import SOLVER_VERSION
 from service.api.main import create_app
 from service.store.auth import create_key
 from service.store.settings import Settings
+from tests.support.api import keyed_client
 
 
 @pytest.fixture
 def client(migrated: str):
-    app = create_app(Settings(database_url=migrated, max_sweep_points=50, max_body_bytes=4096))
-    with Session(app.state.engine) as s:
-        key = create_key(s, "t")
-        s.commit()
-    with TestClient(app) as c:
-        c.headers["X-API-Key"] = key
+    with keyed_client(migrated, max_sweep_points=50, max_body_bytes=4096) as c:
         yield c
-    app.state.engine.dispose()
+    c.app.state.engine.dispose()
 
 
 def _fields(response) -> list[str]:

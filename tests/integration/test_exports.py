@@ -27,22 +27,13 @@ from service.store.auth import create_key
 from service.store.models import Export, Result, Worker
 from service.store.queue import enqueue
 from service.store.settings import Settings
+from tests.support.api import keyed_client
 from workers.loop import work_next_export
-
-
-def _client(url: str, **settings: object):
-    app = create_app(Settings(database_url=url, **settings))  # type: ignore[arg-type]
-    with Session(app.state.engine) as s:
-        key = create_key(s, "t")
-        s.commit()
-    client = TestClient(app)
-    client.headers["X-API-Key"] = key
-    return client
 
 
 @pytest.fixture
 def client(migrated: str):
-    with _client(migrated) as c:
+    with keyed_client(migrated) as c:
         yield c
     c.app.state.engine.dispose()
 
@@ -165,7 +156,7 @@ def test_progress_is_reported_and_an_export_nobody_waits_for_stops_its_check(mig
     polls for a while, sees the progress rise, then leaves: within the abandon time (3 s) plus a
     report period the worker stops, kills the interpreter processes and stores the export as
     cancelled. Asking again queues it again."""
-    c = _client(migrated, export_abandon_seconds=3.0)
+    c = keyed_client(migrated, export_abandon_seconds=3.0)
     shell = _stored_shell(c, preset("study-1-10").model_dump(mode="json"))
     r = c.post(f"/api/v1/shells/{shell}/exports", json={"format": "knitout", "validate": "true"})
     export_id = r.json()["id"]
@@ -194,7 +185,7 @@ def test_progress_is_reported_and_an_export_nobody_waits_for_stops_its_check(mig
 
 
 def test_the_cap_holds_across_workers_and_a_dead_workers_export_is_taken_again(migrated: str) -> None:
-    c = _client(migrated, max_concurrent_exports=1)
+    c = keyed_client(migrated, max_concurrent_exports=1)
     engine = c.app.state.engine
     shell = _stored_shell(c, preset("study-1-10").model_dump(mode="json"))
     a = c.post(f"/api/v1/shells/{shell}/exports", json={"format": "manifest"}).json()["id"]

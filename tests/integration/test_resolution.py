@@ -14,10 +14,8 @@ from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
 
 from core.shell.presets import PRESETS
-from service.api.main import create_app
-from service.store.auth import create_key
 from service.store.queue import claim, complete, enqueue
-from service.store.settings import Settings
+from tests.support.api import keyed_client
 from workers.loop import work_next_export
 from workers.task import run_design
 
@@ -27,14 +25,9 @@ COARSE = {**PRESETS["pavilion-2019"], "self_weight": False, "check_structure": F
 
 @pytest.fixture
 def client(migrated: str):
-    app = create_app(Settings(database_url=migrated))
-    with Session(app.state.engine) as s:
-        key = create_key(s, "t")
-        s.commit()
-    with TestClient(app) as c:
-        c.headers["X-API-Key"] = key
+    with keyed_client(migrated) as c:
         yield c
-    app.state.engine.dispose()
+    c.app.state.engine.dispose()
 
 
 def _store(client: TestClient, params: dict) -> dict:
