@@ -48,7 +48,7 @@ chromium:
 	command -v chromium >/dev/null || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium \
 	  || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium))
 
-# the engine's compiled kernels, cached beside their sources: compiled once here (about 25 s), not
+# the engine's compiled kernels, cached in a directory keyed by the engine's source (core/engine/jit.py): compiled once here (about 25 s), not
 # in the first job a worker claims or the first test that solves
 WARM_STAMP := $(VENV)/.warm
 $(WARM_STAMP): $(STAMP) $(wildcard core/engine/*.py)

@@ -61,6 +61,17 @@ RECIPROCAL = {"row_spacing": 0.019, "column_spacing": 0.017}
 0.55 course-wise; 60 mm struts at stretches 2.0 and 1.9)."""
 
 
+SPACED = {"row_spacing": 0.04, "column_spacing": 0.03}
+"""The loose study presets' spacing: units 40 and 30 mm apart, the struts not reaching their
+neighbours."""
+
+
+def _layout(r: dict[str, Any]) -> str:
+    if r["preset"].startswith("study-1-20-table"):
+        return "spaced" if "row_spacing" in r else "reciprocal"
+    return "reciprocal" if "row_spacing" in r else "preset"
+
+
 def _run(name: str, **update: Any) -> dict[str, Any]:
     design = preset(name).model_copy(update=update)
     design = type(design)(**design.model_dump())  # validated, as a job's would be
@@ -77,7 +88,8 @@ def _run(name: str, **update: Any) -> dict[str, Any]:
     strut = model.strut_forces(r.forces)
     slack = float(np.mean(r.forces[net.is_cable] <= 0.0)) if net.is_cable.any() else 0.0
     return {"preset": name, **{k: v for k, v in update.items() if isinstance(v, (bool, int, float, str))},
-            "status": r.status.value, "stable": r.stable, "seconds": seconds, "nodes": net.n_nodes,
+            "status": r.status.value, "message": r.message, "stable": r.stable, "seconds": seconds,
+            "nodes": net.n_nodes,
             "energy": float(energy_state(net, x)[3]), "min_eigenvalue": r.min_stiffness_eigenvalue,
             "slack_share": slack,
             "apex": float(ev.metrics.get("apex_height") or 0.0),
@@ -85,6 +97,39 @@ def _run(name: str, **update: Any) -> dict[str, Any]:
             "max_compression": float(max(0.0, -strut.min())),
             "max_moment": float(moment.max(initial=0.0)), "max_contact": float(contact.max(initial=0.0)),
             **curvatures(x[:len(ev.pattern.ends)])}
+
+
+def effect(runs: list[dict[str, Any]]) -> str:
+    """The paper's test (Sec. 4.1) on the table runs: along each axis, is the curvature (chord and
+    height) greater when the strut perpendicular to that axis goes in first? Per layout and face, from
+    the runs that converged; each order's starts must agree to be counted as one form."""
+    lines = []
+    groups: dict[tuple[str, str], dict[str, list[dict[str, Any]]]] = {}
+    for r in runs:
+        if r["status"] != "converged":
+            continue
+        key = (_layout(r), r["table_face"])
+        groups.setdefault(key, {}).setdefault(r["preset"].rsplit("-", 2)[-2] + "-first", []).append(r)
+    for (layout, face), by_order in groups.items():
+        cf, wf = by_order.get("course-first", []), by_order.get("wale-first", [])
+        if not cf or not wf:
+            lines.append(f"- {layout}, {face} down: an order has no converged run")
+            continue
+        if min(len(cf), len(wf)) > 1:
+            spread = max(float(np.ptp([r[k] for r in rs])) for rs in (cf, wf) for k in ("arc_wale", "arc_course"))
+            starts = f"starts agree to {spread:.1e} 1/m"
+        else:
+            starts = "one start converged for an order"
+        c = {k: float(np.mean([r[k] for r in cf])) for k in ("arc_wale", "arc_course")}
+        w = {k: float(np.mean([r[k] for r in wf])) for k in ("arc_wale", "arc_course")}
+        wale_ok, course_ok = c["arc_wale"] > w["arc_wale"], w["arc_course"] > c["arc_course"]
+        lines.append(
+            f"- {layout}, {face} down ({starts}): wale axis {c['arc_wale']:.2f} course-first "
+            f"against {w['arc_wale']:.2f} wale-first ({'paper' if wale_ok else 'NOT the paper'}'s direction, "
+            f"{100 * (c['arc_wale'] / w['arc_wale'] - 1):+.0f} %); course axis {w['arc_course']:.2f} wale-first "
+            f"against {c['arc_course']:.2f} course-first ({'paper' if course_ok else 'NOT the paper'}'s direction, "
+            f"{100 * (w['arc_course'] / c['arc_course'] - 1):+.0f} %)")
+    return "The paper's insertion-order effect on the table (arc curvature, 1/m):\n\n" + "\n".join(lines)
 
 
 def _eig(value: float | None) -> str:
@@ -98,10 +143,13 @@ def main() -> None:
               for order in ("course-first", "wale-first") for bias in (0.005, -0.005, 0.01, -0.01, 0.02, -0.02)]
     fine = [_run(f"study-1-20-{order}", membrane_resolution=0.005, upward_bias=bias, **layout)
             for layout in ({}, RECIPROCAL) for order in ("course-first", "wale-first") for bias in (0.005, -0.005)]
+    on_table = [_run(f"study-1-20-table-{order}", table_face=face, upward_bias=bias, **layout)
+                for layout in ({}, SPACED) for face in ("membrane", "struts")
+                for order in ("course-first", "wale-first") for bias in (0.005, -0.005)]
     pavilion = [_run("pavilion-2019", crossing_contact=contact) for contact in (False, True)]
     OUT.mkdir(exist_ok=True)
     (OUT / "contact.json").write_text(json.dumps(
-        {"study": study, "starts": starts, "fine": fine, "pavilion": pavilion}, indent=1))
+        {"study": study, "starts": starts, "fine": fine, "table": on_table, "pavilion": pavilion}, indent=1))
     rows = [[r["preset"][11:], r["crossing_contact"], r["status"], f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}",
              f"{r['arc_wale']:.2f}", f"{r['arc_course']:.2f}", f"{r['max_contact']:.3f}", f"{r['seconds']:.2f}"]
             for r in study]
@@ -118,6 +166,15 @@ def main() -> None:
     body += "\n\nThe study at a 5 mm membrane resolution (the first strut's crossing a node of the knit):\n\n" + table(
         ["layout", "order", "start mm", "nodes", "status", "min eigenvalue N/m", "slack knit", "energy J",
          "k wale", "k course", "s"], rows)
+    rows = [[_layout(r), r["table_face"], r["preset"][17:],
+             f"{1e3 * r['upward_bias']:+.0f}", r["status"], _eig(r["min_eigenvalue"]), f"{r['energy']:.6f}",
+             f"{r['k_wale']:.2f}", f"{r['k_course']:.2f}", f"{r['arc_wale']:.2f}", f"{r['arc_course']:.2f}",
+             f"{r['seconds']:.1f}"] for r in on_table]
+    body += ("\n\nThe study at 5 mm on a table under its own weight (form-found free, then laid on the face "
+             "named):\n\n") + table(
+        ["layout", "face down", "order", "start mm", "status", "min eigenvalue N/m", "energy J", "k wale",
+         "k course", "arc wale", "arc course", "s"], rows)
+    body += "\n\n" + effect(on_table)
     rows = [[r["crossing_contact"], r["status"], f"{r['apex']:.3f}", f"{r['min_opening']:.2f}",
              f"{r['max_compression']:.1f}", f"{r['max_moment']:.2f}", f"{r['max_contact']:.1f}", f"{r['seconds']:.2f}"]
             for r in pavilion]

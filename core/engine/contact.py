@@ -31,9 +31,9 @@ shared by the relaxation and the tangent kernels.
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
+from core.engine.jit import njit
 from core.types import FloatArray, FloatNx3, IntArray
 
 __all__ = ["contact_forces", "contact_gaps", "contact_gradient"]
@@ -85,7 +85,7 @@ def contact_forces(x: FloatNx3, contacts: IntArray, gap: FloatArray, sign: Float
     return forces, lam, float(np.sum(0.5 * lam * lam / stiffness))
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def gap_gradient(x, ci, q, d, s, grad):  # noqa: PLR0915  # pragma: no cover - compiled
     """The gap of contact row ``q`` at ``x``; its gradient (6, 3) into ``grad``."""
     a0 = ci[q, 0]

@@ -28,9 +28,9 @@ exact gradient (a 12 x 12 block a fold), as the contacts do.
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
+from core.engine.jit import njit
 from core.types import FloatArray, FloatNx3, IntArray
 
 __all__ = ["fold_angles", "fold_forces", "fold_stiffness"]
@@ -86,7 +86,7 @@ def fold_forces(x: FloatNx3, folds: IntArray, stiffness: FloatArray) -> tuple[Fl
     return forces, float(np.sum(stiffness * (1.0 - c)))
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def fold_gradient(x, fi, q, grad):  # noqa: PLR0915  # pragma: no cover - compiled
     """``c = n1 . n2`` of fold ``q`` at ``x``; its gradient (4, 3) over the fold's nodes into
     ``grad``; returns (c, w) with w the relaxation bound's factor (see FOLD_MASS_FACTOR)."""

@@ -7,8 +7,8 @@ without one (index -1) is the linear spring ``T = EA eps``. Each table starts at
 increasing strains and non-decreasing forces, and goes on past its last point with its last slope;
 below zero strain it goes on with its first slope, so a tension-only cable falls slack there.
 
-The compiled twins live beside the kernels that inline them, so that numba's on-disk cache, which
-only watches a kernel's own file, recompiles a kernel whenever its law code changes:
+The compiled twins live beside the kernels that inline them (written before the kernels' cache was
+keyed by the whole engine's source, :mod:`core.engine.jit`; they stay where they are read):
 ``core.engine.relax.law_force`` (force and tangent, for the relaxation) and
 ``core.engine.tangent.law_state`` (also the stored energy, for Newton and the stability check).
 :func:`law_forces` and :func:`law_tangents` here are the vectorized versions for reporting.

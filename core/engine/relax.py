@@ -16,11 +16,11 @@ the result. Codes: 0 converged, 1 iteration budget used, 2 diverged.
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
 from core.engine.contact import gap_gradient
 from core.engine.folds import FOLD_MASS_FACTOR, fold_gradient
+from core.engine.jit import njit
 from core.engine.laws import law_arrays
 from core.engine.network import Network
 from core.types import FloatNx3
@@ -35,7 +35,7 @@ MASS_SAFETY = 1.0
 """Factor on the Gershgorin mass bound (dimensionless, >= 1 keeps the scheme stable)."""
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def law_force(k, length, rest, cable, idx, scl, ls, lf, ln):  # pragma: no cover - compiled
     """(force N, tangent dT/dL N/m) of law member k (``idx[k, 0] >= 0``) at ``length``:
     :func:`law_state` without the energy, for the relaxation. The caller handles linear members
@@ -64,7 +64,7 @@ def law_force(k, length, rest, cable, idx, scl, ls, lf, ln):  # pragma: no cover
     return t, kt
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def _hinge_step(x, hi, hk, r, s):  # pragma: no cover - compiled
     """The bent struts' forces into ``r`` and their stiffness bounds into ``s``: the compiled twin of
     :func:`core.engine.bending.hinge_forces`. The bound ``6 k (1/|u| + 1/|v|)^2`` on every axis of
@@ -115,7 +115,7 @@ CONTACT_TOUCH = 1e-9
 """A contact counts as touching (its reaction is taken) while its gap is below this share of d."""
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _mass_floor(s):  # pragma: no cover - compiled
     """The relaxation's smallest mass, as its integration step sets it."""
     smax = 0.0
@@ -126,18 +126,22 @@ def _mass_floor(s):  # pragma: no cover - compiled
     return 1e-9 * smax if smax > 0.0 else 1.0
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def _contact_masses(s, free, ci, q, mfloor, minv):  # pragma: no cover - compiled
-    """The inverse masses (6, 3) of contact row ``q``'s nodes, 0 on held dofs."""
+@njit(nogil=True, error_model="numpy")
+def _contact_masses(x, s, free, ground, ci, q, mfloor, minv):  # pragma: no cover - compiled
+    """The inverse masses (6, 3) of contact row ``q``'s nodes, 0 on held dofs: supported ones, and
+    the vertical of a node on the ground (the ground holds it there; without this a crossing resting
+    on the floor shared its reaction between the floor and the strut above, and the two took turns:
+    measured, the relaxation of the 1:20 study on a table stalled at a relative residual of 1e-2)."""
     for k in range(6):
         node = ci[q, k]
         for p in range(3):
             ma = 0.5 * MASS_SAFETY * s[node, p]
-            minv[k, p] = 1.0 / (ma if ma > mfloor else mfloor) if free[node, p] else 0.0
+            held = not free[node, p] or (ground and p == 2 and x[node, 2] <= 0.0)
+            minv[k, p] = 0.0 if held else 1.0 / (ma if ma > mfloor else mfloor)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragma: no cover - compiled
+@njit(nogil=True, error_model="numpy")
+def _contact_step(x, v, r, s, free, ground, ci, cd, cs, project):  # noqa: C901  # pragma: no cover - compiled
     """Crossing struts in the relaxation (:mod:`core.engine.contact`), held like the ground.
 
     ``project`` False: a touching contact's reaction ``lambda grad g`` is added to ``r``, with
@@ -153,7 +157,7 @@ def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragm
             continue
         if mfloor < 0.0:
             mfloor = _mass_floor(s)
-        _contact_masses(s, free, ci, q, mfloor, minv)
+        _contact_masses(x, s, free, ground, ci, q, mfloor, minv)
         gmg = 0.0
         push = 0.0
         vel = 0.0
@@ -183,7 +187,7 @@ def _contact_step(x, v, r, s, free, ci, cd, cs, project):  # noqa: C901  # pragm
                     v[node, p] -= back * minv[k, p] * grad[k, p]
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def _fold_step(x, fi, fk, r, s):  # pragma: no cover - compiled
     """The folds' forces into ``r`` and their stiffness bounds into ``s`` (the compiled twin of
     :func:`core.engine.folds.fold_forces`)."""
@@ -199,7 +203,7 @@ def _fold_step(x, fi, fk, r, s):  # pragma: no cover - compiled
                 s[node, p] += bound
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
+@njit(nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
 def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
     x, v, ke_prev, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, free, loads, ground, tol_rel, max_iter,
     limit, x0, floor, slack_start, hi, hk, ci, cd, cs, fi, fk
@@ -282,7 +286,7 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
         if fi.shape[0]:
             _fold_step(x, fi, fk, r, s)
         if ci.shape[0]:
-            _contact_step(x, v, r, s, free, ci, cd, cs, False)
+            _contact_step(x, v, r, s, free, ground, ci, cd, cs, False)
         # residual over free, unsupported directions (ground reactions excluded)
         res = 0.0
         smax = 0.0
@@ -346,7 +350,7 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
                     if v[a, 2] < 0.0:
                         v[a, 2] = 0.0
         if ci.shape[0]:
-            _contact_step(x, v, r, s, free, ci, cd, cs, True)
+            _contact_step(x, v, r, s, free, ground, ci, cd, cs, True)
         if it % 64 == 0:
             for a in range(n):
                 for c in range(3):

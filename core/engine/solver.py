@@ -30,7 +30,7 @@ from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.5.1"
+SOLVER_VERSION = "1.6.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
 checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
@@ -42,7 +42,9 @@ membrane resolution levels and their metrics (membrane nodes, knit tension per w
 estimates), crossing struts drawn end to end in the openings' sections. 1.5.1: two-petal designs' level 0 counts each
 hub triangle once (it counted them twice); at a resolution level with crossing contact the struts' lines
 are mesh edges and the first strut's crossing a membrane node; a free piece's verdict by spectrum
-slicing; meshes finer than 1.5 cm meet their area bound."""
+slicing; meshes finer than 1.5 cm meet their area bound. 1.6.0: a crossing resting on the floor is held by the
+floor, not shared with the strut above (relaxation); a piece on a table with crossing contact is form-found free
+and weightless, then laid on its table_face under its own weight."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""

@@ -9,12 +9,12 @@ only fills the numbers, as the upper triangle in CSC form for the LDL^T solver.
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
 from core.engine.contact import CONTACT_HOLD, gap_gradient
 from core.engine.folds import fold_gradient
+from core.engine.jit import njit
 from core.engine.laws import law_arrays
 from core.engine.mechanics import residual
 from core.engine.network import Network
@@ -50,7 +50,7 @@ def residual_norms(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, F
     return res, rel, r, force
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - compiled
     """Upper-triangle CSC structure of the tangent over the active dofs, and for every member
     the data position of each of its 4 x 3 x 3 block entries (-1: lower triangle or held dof).
@@ -123,7 +123,7 @@ def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - c
     return indptr, indices, pos
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def _table(q, eps, ls, lf, le, ln):  # pragma: no cover - compiled
     """(g, dg/deps, integral of g from 0) of table q at strain eps."""
     n = ln[q]
@@ -140,7 +140,7 @@ def _table(q, eps, ls, lf, le, ln):  # pragma: no cover - compiled
     return g, slope, le[q, seg] + lf[q, seg] * de + 0.5 * slope * de * de
 
 
-@nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+@njit(nogil=True, inline="always", error_model="numpy")
 def law_state(k, length, rest, ea, cable, idx, scl, ls, lf, le, ln):  # pragma: no cover - compiled
     """(force N, tangent dT/dL N/m, stored energy J, slack) of member k at ``length``.
 
@@ -172,7 +172,7 @@ def law_state(k, length, rest, ea, cable, idx, scl, ls, lf, le, ln):  # pragma: 
     return t, kt, en, False
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _fill_kernel(x, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, loads, pos, nnz):  # noqa: C901  # pragma: no cover - compiled
     """Residual, potential energy and the upper-triangle CSC data of the tangent at ``x``.
 
@@ -236,7 +236,7 @@ def _fill_kernel(x, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, loads, po
     return r, energy, data
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _state_kernel(x, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, loads):  # pragma: no cover - compiled
     """Residual, potential energy and largest |member force| at ``x``."""
     linear_only = idx.shape[0] == 0
@@ -277,7 +277,7 @@ def _state_kernel(x, ei, ej, rest, ea, cable, idx, scl, ls, lf, le, ln, loads): 
     return r, energy, tmax
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _hinge_kernel(x, hi, hk, hpos, r, data, with_tangent):  # noqa: C901, PLR0915  # pragma: no cover - compiled
     """The bent struts' forces into ``r`` and (``with_tangent``) their tangent into ``data``;
     returns their energy. The compiled twin of :func:`core.engine.bending.hinge_forces`, with
@@ -364,7 +364,7 @@ CONTACT_FD_STEP = 1e-7
 """Step of the central differences of a contact's gap gradient, in units of its struts' length."""
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _contact_kernel(x, ci, cd, cs, ck, cpos, r, data, with_tangent):  # noqa: C901  # pragma: no cover - compiled
     """The contacts' penalty ``k g^2 / 2`` (g < 0) into ``r`` (forces ``-k g grad g``) and
     (``with_tangent``) ``k (grad g grad g^T + g d2g)`` into ``data``; returns the energy. A contact
@@ -429,7 +429,7 @@ FOLD_FD_STEP = 1e-7
 """Step of the central differences of a fold's gradient, in units of its edge's length."""
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@njit(nogil=True, error_model="numpy")
 def _fold_kernel(x, fi, fk, fpos, r, data, with_tangent):  # noqa: C901  # pragma: no cover - compiled
     """The folds' forces ``k grad c`` into ``r`` and (``with_tangent``) their tangent ``-k d2c`` into
     ``data``; returns their energy ``k (1 - c)``. ``d2c`` is the central difference of the exact

@@ -1,7 +1,7 @@
 """Compile every kernel once, so that the first real solve does not pay for it.
 
-Numba compiles each kernel on its first call and caches the machine code beside the source
-(``__pycache__``, or ``NUMBA_CACHE_DIR``); a fresh install has no cache and its first form-finding
+Numba compiles each kernel on its first call and caches the machine code in a directory keyed by
+the engine's source (:mod:`core.engine.jit`); a fresh install has no cache and its first form-finding
 spends about 25 s compiling. :func:`warm_up` solves two tiny networks that between them call every
 kernel with the argument types real networks use: a pinned net on the ground (relaxation, Newton's
 tangent and energy, the stability check) and two crossing struts with bending, a contact,

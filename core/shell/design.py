@@ -194,6 +194,12 @@ class Design(_Strict):
         description="which strut ends stand on the ground: 'outer_row' pins the outer wale struts' outer ends; "
                     "'table': none pinned, the piece rests on the ground where it touches (a study model on a "
                     "table); 'none': a free piece, no supports and no ground (only its prestress shapes it)")
+    table_face: Literal["membrane", "struts"] = Field(
+        default="membrane",
+        description="feet 'table' with crossing_contact: the face the piece rests on. 'membrane': as it was "
+                    "assembled, the knit on the table and the struts inserted on top of it (paper Sec. 4.2); "
+                    "'struts': turned over. The piece is form-found free and weightless first, then laid on "
+                    "that face under its own weight")
     footprint_radius: float | None = Field(
         default=None, gt=0.0, le=50.0,
         description="radius the feet stand on, m; when set it replaces footprint_contraction")

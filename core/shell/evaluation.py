@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from core.engine.contact import contact_gradient
 from core.engine.newton import newton_polish
 from core.engine.solver import SolveResult, SolverOptions, Status, solve
 from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
@@ -274,6 +275,8 @@ def _form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellMode
     flat start (a strut hinged at its crossing would fold at half its length, where the flat start
     holds it), then from that form with the crossings bending and bearing."""
     levels = [] if levels is None else levels
+    if design.crossing_contact and design.feet == "table":
+        return _on_table(design, pattern, net, model, opts)
     if not design.crossing_contact:
         if net.resolution is None:
             return solve(model.network, options=opts)
@@ -292,6 +295,49 @@ def _form(design: Design, pattern: StrutPattern, net: CableNet, model: ShellMode
                                           max_newton_iterations=max(opts.max_newton_iterations, 40)))
     return replace(second, solve_ms=second.solve_ms + t0, iterations=second.iterations + first.iterations,
                    newton_iterations=second.newton_iterations + first.newton_iterations)
+
+
+TABLE_RELAX_STEPS = 2_000_000
+"""Relaxation steps at most for a piece laid on the table: its slack knit settles onto the floor
+(about 250,000 steps for the 1:20 study at 5 mm)."""
+TABLE_NEWTON_STEPS = 60
+
+
+def _on_table(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel,
+              opts: SolverOptions) -> SolveResult:
+    """``feet: table`` with crossing contact: the piece form-found free and weightless first, then laid
+    on ``design.table_face`` and solved under its own weight with the floor under it.
+
+    Why in that order, measured on the 1:20 study at 5 mm: from the flat start on the floor the
+    crossings must lift the whole piece off it at once, and neither Newton nor relaxation got there
+    (relative residual 0.64 after 200,000 steps). The free piece's curl is a zero-energy motion (its
+    lifted and lowered forms have the same energy to six digits); on the table its weight takes that
+    motion out, and each order settles to one form from either start (``benchmarks.contact``). A
+    resolution level's coarser levels are the free piece's, so this form has no error estimate."""
+    free_design = design.model_copy(update={"feet": "none", "self_weight": False})
+    free = _form(free_design, pattern, net, shell_network(pattern, net, free_design), opts)
+    if not free.converged:
+        return replace(free, message=f"the free piece, before it is laid on the table: {free.message}")
+    start = laid_on_table(model, free.nodes, design.table_face)
+    found = solve(model.network.at(start), options=replace(
+        opts, perturbation=None, max_iterations=max(opts.max_iterations, TABLE_RELAX_STEPS),
+        max_newton_iterations=max(opts.max_newton_iterations, TABLE_NEWTON_STEPS)))
+    return replace(found, solve_ms=found.solve_ms + free.solve_ms, iterations=found.iterations + free.iterations,
+                   newton_iterations=found.newton_iterations + free.newton_iterations)
+
+
+def laid_on_table(model: ShellModel, x: FloatArray, face: str) -> FloatArray:
+    """The free form ``x`` turned (half a turn about the x axis, if need be) so that ``face`` is down,
+    and lowered onto z = 0. The membrane lies on the first strut's side of each crossing (the contact's
+    ``sign n``): 'membrane' puts that side's mean down, 'struts' up."""
+    net = model.network
+    _, grad = contact_gradient(x, net.contacts, net.contact_gap, net.contact_sign)
+    up = float(np.mean(grad[:, 1, 2]))  # z of sign n, d gap / d x_a: towards the membrane
+    out = np.array(x, dtype=float)
+    if (up > 0.0) == (face == "membrane"):
+        out[:, 1:] *= -1.0  # a half turn about x: the wale axis stays the wale axis
+    out[:, 2] -= out[:, 2].min()
+    return out
 
 
 def _structure_stage(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, result: SolveResult,

@@ -70,6 +70,11 @@ STUDY_1_20: dict[str, Any] = dict(
              "reinforcement_margin": 0.0005, "seam_allowance": 0.001},
 )
 
+STUDY_1_20_TABLE: dict[str, Any] = {
+    **STUDY_1_20, "row_spacing": 0.019, "column_spacing": 0.017, "membrane_resolution": 0.005,
+    "feet": "table", "self_weight": True, "table_face": "membrane",
+}
+
 PRESETS: dict[str, dict[str, Any]] = {
     "pavilion-2019-linear": PAVILION,
     "pavilion-2019": PAVILION_PHYSICAL,
@@ -93,6 +98,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "study-1-20-course-first": {**STUDY_1_20, "insertion_order": "course_first"},
     "study-1-20-wale-first": {**STUDY_1_20, "insertion_order": "wale_first"},
+    # the study as the paper measured it (docs/structure.md, "On a table"): on a table, under its own
+    # weight, the knit down; a 5 mm membrane (the first strut's crossing a node of the knit); the units
+    # at the pavilion's ratios of unit spacing to flat strut span (0.64 wale-wise, 0.55 course-wise:
+    # each strut reaching past its neighbours' ends; assumed, the models' layout is not published)
+    "study-1-20-table-course-first": {**STUDY_1_20_TABLE, "insertion_order": "course_first"},
+    "study-1-20-table-wale-first": {**STUDY_1_20_TABLE, "insertion_order": "wale_first"},
 }
 
 

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from core.engine.contact import contact_forces, contact_gradient
 from core.engine.mechanics import residual
 from core.engine.network import NetworkError, NetworkSpec, build_network, network_from_spec
+from core.engine.relax import RELAX_CONVERGED, RelaxState, relax
 from core.engine.solver import SolverOptions, solve
 from core.engine.tangent import Assembler
 from tests.support.references import strut_distance
@@ -178,3 +179,32 @@ def test_contacts_from_json_match_the_arrays() -> None:
     a = solve(parsed, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3)))
     b = solve(net, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3)))
     np.testing.assert_array_equal(a.nodes, b.nodes)
+
+
+def test_relaxation_holds_a_crossing_that_rests_on_the_floor() -> None:
+    """Strut A lies on the floor; strut B crosses over it, its ends pinned at the height of the gap, a
+    load P pressing its crossing node down. The relaxation alone must bring this to rest: the floor
+    holds A, the contact holds B, and B's crossing node sits on A's at exactly the gap with nothing
+    left over. Before the floor's hold was taken into the contact's reaction the two shared it and
+    took turns, and the relaxation never finished (the 1:20 study on a table stalled at 1e-2)."""
+    p = 3.0  # N
+    nodes = [(-0.45, 0, 0), (0, 0, 0), (0.45, 0, 0), (0, -0.75, GAP), (0, 0, GAP + 0.002), (0, 0.75, GAP)]
+    fixed = np.zeros((6, 3), bool)
+    fixed[[0, 2], :2] = True  # A's ends slide up and down only: the floor alone holds them vertically
+    fixed[[3, 5]] = True
+    loads = np.zeros((6, 3))
+    loads[4, 2] = -p
+    net = build_network(nodes=nodes, edges=[(0, 1), (1, 2), (3, 4), (4, 5)], is_cable=False,
+                        rest_length=[0.45, 0.45, 0.75, 0.75], ea=4.6e6, fixed=fixed, loads=loads, ground=True,
+                        hinges=[(0, 1, 2), (3, 4, 5)], hinge_ei=EI, contacts=[(0, 1, 2, 3, 4, 5)],
+                        contact_gap=GAP, contact_side=(0.0, 0.0, -1.0))
+    state = RelaxState(net.nodes)
+    steps, code, res, scale = relax(net, state, tol_rel=1e-9, max_iter=200_000, limit=10.0)
+    assert code == RELAX_CONVERGED, f"relaxation ended with code {code}: residual {res / scale:.1e} after {steps} steps"
+    x = state.x
+    assert np.allclose(x[:3, 2], 0.0, atol=1e-12)  # A on the floor
+    gap = contact_gradient(x, net.contacts, net.contact_gap, net.contact_sign)[0]
+    assert abs(float(gap[0])) <= 1e-6 * GAP  # B on A, at the gap
+    # B's crossing node: P down, B's two halves (straight to within the hinge's bending) and the contact
+    # up; B is pinned level with the crossing, so its members take almost none of P: the floor takes it
+    assert x[4, 2] == pytest.approx(GAP, abs=1e-6)

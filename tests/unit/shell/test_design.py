@@ -70,7 +70,8 @@ def test_cables_never_cross_the_gap_between_petals(name: str) -> None:
     pocket lies inside its petal (s in [0, L], |t| within the local half width)."""
     d = preset(name)
     p = strut_pattern(d)
-    net = cable_net(p, d)
+    # level 0 (a resolution level meshes inside level 0's triangles: tests/unit/shell/test_resolution.py)
+    net = cable_net(p, d.model_copy(update={"membrane_resolution": None}))
     sides = []
     for o in p.outlines:
         sides += [(o[0], o[1]), (o[3], o[2])]
