@@ -14,7 +14,11 @@ pavilion with contact on and off.
    spacing-to-span ratios (units 19 mm apart wale-wise, 17 mm course-wise: each strut reaching past
    its neighbours' ends), lifted and lowered 5 mm at the start. Reported besides: the potential
    energy, the smallest tangent eigenvalue and the share of slack knit.
-4. ``pavilion-2019`` at the form stage with contact off and on: status, apex, lowest opening,
+4. The study on a table under its own weight (the presets ``study-1-20-table-*``: 5 mm, the
+   pavilion's spacing, and the loose presets' spacing for comparison), on either face, from starts
+   lifted 10 and 5 mm and lowered 5 mm, and the paper's test on the converged runs: along each axis,
+   is the arc greater when the perpendicular strut goes in first?
+5. ``pavilion-2019`` at the form stage with contact off and on: status, apex, lowest opening,
    largest strut compression and moment, largest contact force, run time.
 
 Writes ``benchmarks/results/contact.json`` and the ``contact`` section of docs/benchmarks.md.
@@ -145,7 +149,7 @@ def main() -> None:
             for layout in ({}, RECIPROCAL) for order in ("course-first", "wale-first") for bias in (0.005, -0.005)]
     on_table = [_run(f"study-1-20-table-{order}", table_face=face, upward_bias=bias, **layout)
                 for layout in ({}, SPACED) for face in ("membrane", "struts")
-                for order in ("course-first", "wale-first") for bias in (0.005, -0.005)]
+                for order in ("course-first", "wale-first") for bias in (0.01, 0.005, -0.005)]
     pavilion = [_run("pavilion-2019", crossing_contact=contact) for contact in (False, True)]
     OUT.mkdir(exist_ok=True)
     (OUT / "contact.json").write_text(json.dumps(

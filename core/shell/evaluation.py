@@ -301,6 +301,11 @@ TABLE_RELAX_STEPS = 2_000_000
 """Relaxation steps at most for a piece laid on the table: its slack knit settles onto the floor
 (about 250,000 steps for the 1:20 study at 5 mm)."""
 TABLE_NEWTON_STEPS = 60
+TABLE_NEWTON_START = 1e-6
+"""Relative residual the relaxation reaches before Newton on the table. From looser starts Newton
+(penalty contacts, where the relaxation holds reactions) ran out of damped steps, and relaxation
+resumed from where its steps had got to, again and again: the course-first study from a 10 mm
+start used 2,000,000 steps and 131 s without converging; relaxed to 1e-6 first, Newton finishes."""
 
 
 def _on_table(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel,
@@ -321,6 +326,7 @@ def _on_table(design: Design, pattern: StrutPattern, net: CableNet, model: Shell
     start = laid_on_table(model, free.nodes, design.table_face)
     found = solve(model.network.at(start), options=replace(
         opts, perturbation=None, max_iterations=max(opts.max_iterations, TABLE_RELAX_STEPS),
+        newton_start=min(opts.newton_start, TABLE_NEWTON_START),
         max_newton_iterations=max(opts.max_newton_iterations, TABLE_NEWTON_STEPS)))
     return replace(found, solve_ms=found.solve_ms + free.solve_ms, iterations=found.iterations + free.iterations,
                    newton_iterations=found.newton_iterations + free.newton_iterations)
