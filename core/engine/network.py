@@ -233,18 +233,31 @@ def build_network(
                    folds=fi, fold_stiffness=fk)
 
 
+def _node_rows(rows: object, width: int) -> IntArray:
+    """``rows`` as an (R, width) array of node indices (hinges, contacts, folds)."""
+    a = np.array(rows, dtype=np.int64)
+    return a.reshape(-1, width) if a.size else np.zeros((0, width), np.int64)
+
+
+def _one_each(field: str, values: object | None, count: int, what: str, width: int = 1) -> FloatArray:
+    """One value (of ``width`` numbers) for each of ``count`` rows, a single one repeated; a
+    NetworkError naming ``field`` otherwise ("needs one {what} (count), got n")."""
+    arr = np.array([] if values is None else values, dtype=np.float64)
+    arr = arr.reshape(-1, width) if width > 1 else arr.reshape(-1)
+    if len(arr) == 1 and count > 1:
+        arr = np.repeat(arr, count, axis=0)
+    if len(arr) != count:
+        raise NetworkError(field, f"needs one {what} ({count}), got {len(arr)}")
+    return arr
+
+
 def _folds(folds: object | None, stiffness: object | None, x: FloatNx3) -> tuple[IntArray, FloatArray]:
     """Fold rows and stiffnesses, checked: four distinct nodes in range, neither triangle degenerate
     at the start, k finite and >= 0."""
     if folds is None:
         return np.zeros((0, 4), np.int64), np.zeros(0)
-    f = np.array(folds, dtype=np.int64)
-    f = f.reshape(-1, 4) if f.size else np.zeros((0, 4), np.int64)
-    k = np.array(stiffness if stiffness is not None else [], dtype=np.float64).reshape(-1)
-    if k.size == 1 and len(f) > 1:
-        k = np.full(len(f), k[0])
-    if k.size != len(f):
-        raise NetworkError("folds", f"needs one stiffness per fold ({len(f)}), got {k.size}")
+    f = _node_rows(folds, 4)
+    k = _one_each("folds", stiffness, len(f), "stiffness per fold")
     n = len(x)
     for q, row in enumerate(f):
         where = f"folds[{q}]"
@@ -268,25 +281,15 @@ def _contacts(  # noqa: C901 - one check per rule, each naming its field
     and > 0, the two struts not parallel and the side not in their plane at the start."""
     if contacts is None:
         return np.zeros((0, 6), np.int64), np.zeros(0), np.zeros(0), np.zeros(0)
-    c = np.array(contacts, dtype=np.int64)
-    c = c.reshape(-1, 6) if c.size else np.zeros((0, 6), np.int64)
+    c = _node_rows(contacts, 6)
     count = len(c)
     n = len(x)
 
     if not count:
         return c, np.zeros(0), np.zeros(0), np.zeros(0)
 
-    def per_contact(name: str, values: object, width: int) -> FloatArray:
-        arr = np.array(values, dtype=np.float64)
-        arr = arr.reshape(-1, width) if width > 1 else arr.reshape(-1)
-        if len(arr) == 1 and count > 1:
-            arr = np.repeat(arr, count, axis=0)
-        if len(arr) != count:
-            raise NetworkError(name, f"needs one value per contact ({count}), got {len(arr)}")
-        return arr
-
-    d = per_contact("contact_gap", [] if gap is None else gap, 1)
-    sides = per_contact("contact_side", side if side is not None else [0.0, 0.0, 1.0], 3)
+    d = _one_each("contact_gap", gap, count, "value per contact")
+    sides = _one_each("contact_side", side if side is not None else [0.0, 0.0, 1.0], count, "value per contact", 3)
     member_k = ea / rest
     node_k = np.zeros(n)
     np.maximum.at(node_k, e[:, 0], member_k)
@@ -294,7 +297,7 @@ def _contacts(  # noqa: C901 - one check per rule, each naming its field
     if stiffness is None:
         k = CONTACT_PENALTY * np.maximum(node_k[np.clip(c[:, 1], 0, n - 1)], node_k[np.clip(c[:, 4], 0, n - 1)])
     else:
-        k = per_contact("contact_stiffness", stiffness, 1)
+        k = _one_each("contact_stiffness", stiffness, count, "value per contact")
     sign = np.zeros(count)
     for q, row in enumerate(c):
         where = f"contacts[{q}]"
@@ -325,13 +328,8 @@ def _hinges(hinges: object | None, hinge_ei: object | None, e: IntMx2, rest: Flo
     distinct, a-b and b-c members, EI finite and > 0."""
     if hinges is None:
         return np.zeros((0, 3), np.int64), np.zeros(0)
-    h = np.array(hinges, dtype=np.int64)
-    h = h.reshape(-1, 3) if h.size else np.zeros((0, 3), np.int64)
-    ei = np.array(hinge_ei if hinge_ei is not None else [], dtype=np.float64).reshape(-1)
-    if ei.size == 1 and len(h) > 1:
-        ei = np.full(len(h), ei[0])
-    if ei.size != len(h):
-        raise NetworkError("bending", f"needs one EI per hinge ({len(h)}), got {ei.size}")
+    h = _node_rows(hinges, 3)
+    ei = _one_each("bending", hinge_ei, len(h), "EI per hinge")
     member = {(int(min(i, j)), int(max(i, j))): k for k, (i, j) in enumerate(e)}
     stiffness = np.zeros(len(h))
     for q, (a, b, c) in enumerate(h):
