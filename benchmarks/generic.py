@@ -5,8 +5,9 @@ same run.
     python -m benchmarks.generic [--networks cable-net-10,...] [--tolerance 1e-6] [--budget 60]
 
 Per network (``benchmarks.networks.GENERIC``): knitshell's full solve (form and stability verdict, the
-median of 5 warm runs), the same with the stability verdict as it was before this change (a dense
-eigensolver up to 2,500 degrees of freedom: ``stability.DENSE_LIMIT``), without the verdict, and
+median of 5 warm runs), the same with 0.9.0's method (every tangent factored by qdldl, no stiffness
+continuation: ``linsolve.PARDISO_MIN_DOF`` and ``solver._stiffness_ladder`` switched off) and the
+largest distance between the two forms, without the verdict, and
 the peers (compas_dr's viscous-damping relaxation, scipy's L-BFGS-B on the energy) to the same
 relative residual, measured on each output with one definition. Writes
 ``benchmarks/results/generic.json``, ``docs/generic.png`` and the ``generic`` section of docs/benchmarks.md.
@@ -27,13 +28,13 @@ import numpy as np
 from benchmarks.networks import GENERIC
 from benchmarks.peers import PEERS
 from benchmarks.report import PAGE, publish, table
-from core.engine import stability as stability_module
+from core.engine import linsolve
+from core.engine import solver as solver_module
 from core.engine.solver import SOLVER_VERSION, SolverOptions, solve
 from core.engine.tangent import residual_norms
 
 OUT = Path(__file__).resolve().parent / "results"
-BEFORE_DENSE_LIMIT = 2500
-"""The dense eigensolver's reach before this change (degrees of freedom)."""
+BEFORE = "knitshell 0.9.0 (qdldl, no continuation)"
 
 
 def _time(fn: Any, repeats: int) -> tuple[float, Any]:
@@ -56,15 +57,18 @@ def measure(name: str, tol: float, budget: float, peers: list[str]) -> list[dict
     rows.append(dict(base, solver="knitshell", status=res.status.value, seconds=seconds, residual_rel=res.residual_rel,
                      stable=res.stable, min_eigenvalue=res.min_stiffness_eigenvalue,
                      relaxation_steps=res.iterations, newton_steps=res.newton_iterations))
-    saved = stability_module.DENSE_LIMIT
+    saved = linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder
     try:
-        stability_module.DENSE_LIMIT = BEFORE_DENSE_LIMIT
+        linsolve.PARDISO_MIN_DOF = 1 << 62
+        solver_module._stiffness_ladder = lambda *_: []  # type: ignore[assignment]
         seconds_b, res_b = _time(lambda: solve(net, options=opts), repeats)
     finally:
-        stability_module.DENSE_LIMIT = saved
-    rows.append(dict(base, solver="knitshell, dense verdict (before)", status=res_b.status.value,
+        linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder = saved
+    rows[0]["distance_to_before_m"] = float(np.max(np.linalg.norm(res.nodes - res_b.nodes, axis=1)))
+    rows.append(dict(base, solver=BEFORE, status=res_b.status.value,
                      seconds=seconds_b, residual_rel=res_b.residual_rel, stable=res_b.stable,
-                     min_eigenvalue=res_b.min_stiffness_eigenvalue))
+                     min_eigenvalue=res_b.min_stiffness_eigenvalue, relaxation_steps=res_b.iterations,
+                     newton_steps=res_b.newton_iterations))
     no_stab = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9,
                             compute_stability=False)
     seconds_n, res_n = _time(lambda: solve(net, options=no_stab), repeats)
@@ -111,6 +115,19 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
     fig.savefig(path, dpi=100)
 
 
+def _targets(rows: list[dict[str, Any]], mine: dict[str, float]) -> str:
+    """Issue 17's ratios per network: compas_dr's time over knitshell's where compas_dr converges, and
+    the best converged peer's."""
+    lines = ["| network | compas_dr / knitshell (converged) | best converged peer / knitshell |", "|---|---|---|"]
+    for name, t in mine.items():
+        done = [r for r in rows if r["network"] == name and r["solver"] in PEERS
+                and not r["solver"].startswith("knitshell") and r.get("status") == "converged"]
+        dr = next((f"{r['seconds'] / t:.1f}x" for r in done if r["solver"] == "compas_dr"), "does not converge")
+        best = min(done, key=lambda r: r["seconds"], default=None)
+        lines.append(f"| {name} | {dr} | " + (f"{best['solver']} {best['seconds'] / t:.1f}x |" if best else "none |"))
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--networks", default=",".join(GENERIC))
@@ -130,9 +147,12 @@ def main() -> None:
     body = [[r["network"], r["nodes"], r["solver"], r["status"][:40],
              f"{r['seconds'] * 1e3:.1f}" if "seconds" in r else "-",
              f"{r['residual_rel']:.1e}" if "residual_rel" in r else "-",
-             f"{r['seconds'] / mine[r['network']]:.1f}x" if "seconds" in r and r["solver"] != "knitshell" else ""]
+             f"{r['seconds'] / mine[r['network']]:.1f}x" if "seconds" in r and r["solver"] != "knitshell" else "",
+             f"{r['distance_to_before_m']:.1e}" if "distance_to_before_m" in r else ""]
             for r in rows]
-    text = table(["network", "nodes", "solver", "status", "ms", "rel. residual", "time / knitshell"], body)
+    text = table(["network", "nodes", "solver", "status", "ms", "rel. residual", "time / knitshell",
+                  "form's distance to 0.9.0's (m)"], body)
+    text += "\n\n" + _targets(rows, mine)
     print(text)
     publish("generic", f"python -m benchmarks.generic --tolerance {args.tolerance:g}",
             text + "\n\n![generic networks](generic.png)")

@@ -1,10 +1,18 @@
 """Linear solves with the tangent: sparse LDL^T that reuses its symbolic factorization, a
 pivoting LU fallback (optionally bordered by constraint modes), and the zero-energy modes that
 the supports leave free.
+
+Two LDL^T codes, by size: qdldl (a simplicial up-looking factorization: no threads, no BLAS, the
+least overhead) below :data:`PARDISO_MIN_DOF` unknowns, Intel MKL's PARDISO (supernodal, BLAS-3 on
+every core; Schenk and Gaertner 2004) from there up. Both give the inertia of what they factor.
 """
 
 from __future__ import annotations
 
+import copy
+import ctypes
+import functools
+import importlib.util
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,7 +24,23 @@ import scipy.sparse.linalg as spla
 from core.engine.tangent import Assembler
 from core.types import FloatArray
 
-__all__ = ["Factor", "SymmetricSolver", "solve_bordered", "zero_energy_modes"]
+HAS_PARDISO = importlib.util.find_spec("pypardiso") is not None
+"""MKL ships for x86_64 only (pyproject.toml): elsewhere every tangent goes to qdldl. The module is
+imported at the first large factorization, not here: importing it takes 0.6 s, which every process
+(a command, a worker, a small solve) would pay."""
+
+__all__ = ["HAS_PARDISO", "LDLT", "PARDISO_MIN_DOF", "Factor", "SymmetricSolver", "ldlt", "solve_bordered",
+           "zero_energy_modes"]
+
+PARDISO_MIN_DOF = 5000
+"""Unknowns from which a tangent is factored by PARDISO instead of qdldl. Measured on this 2-core
+machine (numeric factorization, ms, qdldl against PARDISO with its AMD ordering): 2.5 against 1.6 at
+2,352 unknowns (cable-net-30: PARDISO's analysis, 3.0, and its slower solves, 0.40 against 0.16 ms,
+eat the gain), 29 against 7 at 10,788 (hanging-net-60), 160 against 26 at 28,812 (cable-net-100),
+198 against 51 at 53,730 (the 18,000-node shell)."""
+PARDISO_PERTURBATION = 13
+"""PARDISO replaces a pivot below 10^-this times the matrix's norm (iparm 10) and counts it; a count
+above zero is read as a zero pivot, as qdldl's would be (qdldl stops there)."""
 
 
 def zero_energy_modes(k: sp.spmatrix, modes: FloatArray | None, tol: float = 1e-9) -> FloatArray | None:
@@ -36,26 +60,150 @@ def zero_energy_modes(k: sp.spmatrix, modes: FloatArray | None, tol: float = 1e-
     return (q @ vec[:, keep]) if keep.any() else None
 
 
+@functools.cache
+def _pardiso_library() -> Any:
+    """One PyPardisoSolver, for its handle on MKL: finding the library takes 0.4 s (ctypes.util.find_library).
+
+    From here on OpenBLAS (numpy's and scipy's BLAS) runs on one thread. PARDISO's threads take both
+    cores, and between its solves ARPACK orthogonalises with OpenBLAS, whose idle threads spin: measured,
+    cable-net-100's solve took 476 ms with OpenBLAS on two threads and 325 ms on one."""
+    import pypardiso
+    from threadpoolctl import ThreadpoolController
+
+    ThreadpoolController().select(internal_api="openblas").limit(limits=1)
+    return pypardiso.PyPardisoSolver(mtype=-2)
+
+
+def _pardiso_handle() -> Any:
+    """A PARDISO instance of its own (its internal pointers, parameters and permutation) on the loaded library."""
+    handle = copy.copy(_pardiso_library())
+    handle.pt = np.zeros_like(handle.pt)
+    handle.iparm = np.zeros_like(handle.iparm)
+    handle.perm = np.zeros(0, dtype=np.int32)
+    return handle
+
+
+class _Pardiso:
+    """PARDISO on one sparsity pattern (real symmetric indefinite, matrix type -2): the analysis
+    (AMD ordering, symbolic factorization) once, then numeric factorizations and solves."""
+
+    def __init__(self, upper: sp.csc_matrix) -> None:
+        n, nnz = upper.shape[0], upper.nnz
+        self.pattern = (upper.indptr.copy(), upper.indices.copy())
+        # PARDISO reads the upper triangle row by row: the CSC pattern transposed, as a gather of the data
+        order = sp.csc_matrix((np.arange(nnz, dtype=np.float64), upper.indices, upper.indptr), shape=(n, n)).tocsr()
+        order.sort_indices()
+        self._gather = order.data.astype(np.int64)
+        # one-based row pointers and column indices, made once (pypardiso's own call makes them at every call)
+        self._ia = (order.indptr + 1).astype(np.int32)
+        self._ja = (order.indices + 1).astype(np.int32)
+        self._data = np.zeros(nnz)
+        self._n = n
+        self._solver = _pardiso_handle()
+        for index, value in ((1, 1), (2, 0), (10, PARDISO_PERTURBATION)):  # own settings, AMD, perturbation
+            self._solver.set_iparm(index, value)
+        self._call(11, np.zeros(n))
+
+    def _call(self, phase: int, rhs: FloatArray) -> FloatArray:
+        """One call of MKL's ``pardiso`` (phase 11 analysis, 22 numeric factorization, 33 solve, -1 release)."""
+        solver = self._solver
+        out = np.zeros_like(rhs)
+        error = ctypes.c_int32(0)
+        i32 = ctypes.POINTER(ctypes.c_int32)
+        f64 = ctypes.POINTER(ctypes.c_double)
+        solver._mkl_pardiso(solver.pt.ctypes.data_as(ctypes.POINTER(solver._pt_type[0])),
+                            ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),  # maxfct, mnum
+                            ctypes.byref(ctypes.c_int32(-2)), ctypes.byref(ctypes.c_int32(phase)),
+                            ctypes.byref(ctypes.c_int32(self._n)), self._data.ctypes.data_as(f64),
+                            self._ia.ctypes.data_as(i32), self._ja.ctypes.data_as(i32),
+                            solver.perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(1)),  # one right-hand side
+                            solver.iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(0)),  # no messages
+                            rhs.ctypes.data_as(f64), out.ctypes.data_as(f64), ctypes.byref(error))
+        if error.value != 0:
+            raise ArithmeticError(f"PARDISO error {error.value} in phase {phase}")
+        return out
+
+    def factor(self, upper: sp.csc_matrix) -> None:
+        np.take(upper.data, self._gather, out=self._data)
+        self._call(22, np.zeros(self._n))
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        return self._call(33, np.ascontiguousarray(rhs, dtype=np.float64))
+
+    def inertia(self) -> tuple[int, int, int]:
+        iparm = self._solver.iparm
+        return int(iparm[21]), int(iparm[22]), int(iparm[13])
+
+    def __del__(self) -> None:  # MKL holds the factors outside Python's heap
+        try:
+            self._call(-1, np.zeros(self._n))
+        except Exception:  # noqa: BLE001, S110 - at interpreter exit the library may be gone
+            pass
+
+
+class _Qdldl:
+    """qdldl's LDL^T behind the same face as :class:`_Pardiso` (a zero pivot raises in ``factor``)."""
+
+    def __init__(self, upper: sp.csc_matrix) -> None:
+        self.pattern = (upper.indptr.copy(), upper.indices.copy())
+        self._ldl = qdldl.Solver(upper, upper=True)
+
+    def factor(self, upper: sp.csc_matrix) -> None:
+        self._ldl.update(upper, upper=True)
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        return np.asarray(self._ldl.solve(rhs))
+
+    def inertia(self) -> tuple[int, int, int]:
+        d = self._ldl.factors()[1]
+        if not np.all(np.isfinite(d)):
+            return 0, 0, d.size
+        return int(np.count_nonzero(d > 0.0)), int(np.count_nonzero(d < 0.0)), int(np.count_nonzero(d == 0.0))
+
+
+LDLT = _Pardiso | _Qdldl
+"""A factorization: ``solve(rhs)``, and ``inertia()`` as (positive, negative, zero) pivot counts."""
+
+
+def ldlt(upper: sp.csc_matrix, previous: LDLT | None = None) -> LDLT:
+    """LDL^T of the upper-triangle CSC ``upper``: a numeric factorization on ``previous``'s analysis
+    when given (the same pattern), else a new one by size (:data:`PARDISO_MIN_DOF`). Raises on a zero pivot."""
+    if previous is not None and not (np.array_equal(previous.pattern[0], upper.indptr)
+                                     and np.array_equal(previous.pattern[1], upper.indices)):
+        previous = None
+    if previous is not None:
+        previous.factor(upper)  # qdldl raises on a zero pivot itself
+        out = previous
+    elif HAS_PARDISO and upper.shape[0] >= PARDISO_MIN_DOF:
+        out = _Pardiso(upper)
+        out.factor(upper)
+    else:
+        return _Qdldl(upper)  # qdldl factors as it analyses
+    if isinstance(out, _Pardiso) and out.inertia()[2]:
+        raise ZeroDivisionError("a zero pivot")
+    return out
+
+
 class SymmetricSolver:
-    """Sparse LDL^T (qdldl) that reuses its symbolic factorization while the pattern holds;
+    """Sparse LDL^T (:func:`ldlt`) that reuses its symbolic factorization while the pattern holds;
     SuperLU when LDL^T without pivoting breaks down."""
 
     def __init__(self) -> None:
         self._key: bytes | None = None
-        self._ldl: Any = None
+        self._ldl: LDLT | None = None
 
-    def _factor(self, upper: sp.csc_matrix, key: bytes) -> Any:
+    def _factor(self, upper: sp.csc_matrix, key: bytes) -> LDLT:
         """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's.
-        Raises (qdldl's error) on a zero pivot, leaving no factorization behind."""
+        Raises on a zero pivot, leaving the analysis for the next matrix of the pattern."""
+        same = self._ldl is not None and key == self._key
         try:
-            if self._ldl is not None and key == self._key:
-                self._ldl.update(upper, upper=True)
-            else:
-                self._ldl, self._key = qdldl.Solver(upper, upper=True), key
+            ldl = ldlt(upper, self._ldl if same else None)
         except Exception:
-            self._ldl = None
+            if not isinstance(self._ldl, _Pardiso) or not same:
+                self._ldl = None  # qdldl leaves nothing usable behind a zero pivot
             raise
-        return self._ldl
+        self._ldl, self._key = ldl, key
+        return ldl
 
     def solve(self, upper: sp.csc_matrix, rhs: FloatArray, key: bytes, asm: Assembler) -> FloatArray | None:
         """Solve with the upper-triangle matrix ``upper`` (pattern identified by ``key``)."""
@@ -67,13 +215,13 @@ class SymmetricSolver:
             pass
         return solve_bordered(asm.full(upper.data), rhs, None)
 
-    def factor_positive(self, upper: sp.csc_matrix, key: bytes) -> Any | None:
-        """The LDL^T solver of ``upper`` when every pivot is positive (positive definite), else None."""
+    def factor_positive(self, upper: sp.csc_matrix, key: bytes) -> LDLT | None:
+        """The LDL^T of ``upper`` when every pivot is positive (positive definite), else None."""
         try:
             ldl = self._factor(upper, key)
         except Exception:  # noqa: BLE001 - a zero pivot: not positive definite by this route
             return None
-        return ldl if np.all(ldl.factors()[1] > 0.0) else None
+        return ldl if ldl.inertia()[0] == upper.shape[0] else None
 
 
 @dataclass(frozen=True)

@@ -23,14 +23,14 @@ from core.engine.linsolve import Factor
 from core.engine.mechanics import member_state, unconstrained_modes
 from core.engine.network import Network
 from core.engine.newton import newton_polish
-from core.engine.relax import RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax, starts_slack
+from core.engine.relax import RELAX_BUDGET, RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax, starts_slack
 from core.engine.stability import load_work_on_modes, stability
 from core.engine.tangent import energy_state, residual_norms
 from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.6.0"
+SOLVER_VERSION = "1.7.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
 checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
@@ -44,7 +44,9 @@ hub triangle once (it counted them twice); at a resolution level with crossing c
 are mesh edges and the first strut's crossing a membrane node; a free piece's verdict by spectrum
 slicing; meshes finer than 1.5 cm meet their area bound. 1.6.0: a crossing resting on the floor is held by the
 floor, not shared with the strut above (relaxation); a piece on a table with crossing contact is form-found free
-and weightless, then laid on its table_face under its own weight."""
+and weightless, then laid on its table_face under its own weight. 1.7.0: tangents of 5,000 unknowns and more
+factored by PARDISO (their last digits move); a loaded net of linear cables only relaxes first on softened copies
+(the same equilibrium, other last digits)."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""
@@ -56,6 +58,14 @@ RELAX_STIFFNESS_RATIO = 300.0
 stiffer than this times the stiffest law member's nominal stiffness: a 14 mm carbon tube is about
 1e5 times stiffer than its knit, which would take dynamic relaxation 1e5 steps; the softened copy
 gives Newton a start as good in a few hundred, and Newton then solves the real network."""
+CONTINUATION_STRAIN = 1e-2
+"""A network of linear cables only whose cables would strain less than this under its loads relaxes
+first on softened copies (:func:`_stiffness_ladder`): the relaxation's step count grows as the square
+root of the cables' axial over their geometric stiffness, EA over T, the inverse of the strain."""
+CONTINUATION_MAX_FACTOR = 1e3
+"""The softest copy's stiffness is the network's over at most this factor; each next copy ten times stiffer."""
+CONTINUATION_STEPS = 10_000
+"""Relaxation steps at most on one softened copy before the next (stiffer) one takes over."""
 LOAD_WORK_TOL = 1e-8
 """Relative work rate of the loads on a free rigid motion above which the network is a mechanism."""
 
@@ -299,6 +309,65 @@ def _softened(net: Network) -> Network:
     return replace(net, ea=ea)  # bent struts keep their bending: it is what they resist with
 
 
+def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
+    """Softening factors, softest first, for a stiffness continuation of the relaxation; none for most
+    networks.
+
+    Only a network of linear tension-only cables (no struts, laws, hinges, contacts or folds) qualifies:
+    its energy, a sum of ``EA/(2 L0) max(0, |d| - L0)^2`` less the loads' work, is convex in the
+    positions, so it has one equilibrium and the path taken to it cannot change which (a strut's
+    compression breaks the convexity: a shell's form depends on the path, so it keeps its plain
+    relaxation). A hanging net of stiff cables is where the plain relaxation crawls (hanging-net-60:
+    35,644 steps): relaxed first on copies a thousand, a hundred and ten times softer, each from the last
+    one's form, the same equilibrium takes 4,200 steps. The strain is estimated as the larger of the
+    cables' largest strain at the start (a prestressed net) and each loaded node's load over its cables'
+    stiffness, ``|f| / (n EA)`` (a lower bound); the softest factor brings that to CONTINUATION_STRAIN."""
+    if (net.laws is not None or not net.is_cable.all() or len(net.hinges) or len(net.contacts)
+            or len(net.folds) or not np.any(net.loads[net.free.any(axis=1)])):
+        return []
+    lengths = np.linalg.norm(x[net.edges[:, 1]] - x[net.edges[:, 0]], axis=1)
+    prestrain = float(np.max((lengths - net.rest_length) / net.rest_length, initial=0.0))
+    ends = net.edges.reshape(-1)
+    count = np.bincount(ends, minlength=net.n_nodes)
+    stiffest = np.zeros(net.n_nodes)
+    np.maximum.at(stiffest, ends, np.repeat(net.ea, 2))
+    load = np.linalg.norm(np.where(net.free, net.loads, 0.0), axis=1)
+    loaded = (load > 0.0) & (count > 0)
+    strain = max(prestrain, float(np.max(load[loaded] / (count[loaded] * stiffest[loaded]), initial=0.0)))
+    if not strain > 0.0:
+        return []
+    factor = min(CONTINUATION_MAX_FACTOR, CONTINUATION_STRAIN / strain)
+    ladder = []
+    while factor >= 10.0 - 1e-9:
+        ladder.append(factor)
+        factor /= 10.0
+    return ladder
+
+
+def _continuation(net: Network, state: RelaxState, options: SolverOptions, target: float, limit: float,
+                  slack: bool, t0: float) -> tuple[int, RelaxState]:
+    """Relax ``state`` on the softened copies of :func:`_stiffness_ladder`, softest first, each to
+    ``target`` or CONTINUATION_STEPS; returns the steps taken and the state the network's own
+    relaxation goes on from (the start again when a copy diverged)."""
+    steps = 0
+    for factor in _stiffness_ladder(net, state.x):
+        softer = replace(net, ea=net.ea / factor)
+        state.members = None  # the member arrays hold the stiffness
+        taken, code = 0, RELAX_BUDGET
+        while code == RELAX_BUDGET and taken < CONTINUATION_STEPS and steps < options.max_iterations \
+                and time.perf_counter() - t0 < options.max_seconds:
+            budget = min(CHUNK_STEPS, CONTINUATION_STEPS - taken, options.max_iterations - steps)
+            it, code, _, _ = relax(softer, state, tol_rel=target, max_iter=budget, limit=limit, slack_start=slack)
+            taken += it
+            steps += it
+        state.members = None
+        if code == RELAX_DIVERGED or not np.all(np.isfinite(state.x)):
+            return steps, _start(net, options)
+        state.v[:] = 0.0  # each copy starts at rest in the last one's form
+        state.ke[0] = 0.0
+    return steps, state
+
+
 def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, finish: _Finish,
                       t0: float) -> SolveResult:
     """Relax in chunks to the Newton start, polish; after a failed polish relax on to a tighter
@@ -318,6 +387,8 @@ def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, fi
     # level and 130 Newton steps back)
     near = options.newton and options.initial_velocity is None and target > options.tolerance \
         and energy_state(net, state.x)[1] <= target
+    if not near:
+        steps, state = _continuation(net, state, options, target, limit, slack, t0)
     while True:
         chunk = max(16, min(CHUNK_STEPS, int(CHUNK_WORK / max(1, net.n_members))))
         budget = min(chunk, options.max_iterations - steps)

@@ -18,7 +18,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from core.engine.linsolve import Factor, SymmetricSolver, zero_energy_modes
+from core.engine.linsolve import LDLT, Factor, SymmetricSolver, ldlt, zero_energy_modes
 from core.engine.mechanics import residual, unconstrained_modes
 from core.engine.network import Network
 from core.engine.tangent import Assembler, active_mask
@@ -135,20 +135,21 @@ def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: fl
     return _sliced_min_eigenvalue(k, scale, n, modes)
 
 
-def _inertia(k: sp.csc_matrix, sigma: float) -> tuple[int, Any] | None:
+def _inertia(k: sp.csc_matrix, sigma: float, previous: LDLT | None = None) -> tuple[int, LDLT] | None:
     """(negative eigenvalues of ``k - sigma I``, its LDL^T) by Sylvester's law of inertia: the negative
-    pivots of an LDL^T factorization (qdldl, fill-reducing order, no pivoting); None when a pivot is zero."""
-    import qdldl
-
+    pivots of an LDL^T factorization (:func:`core.engine.linsolve.ldlt`: fill-reducing order, no
+    pivoting across its blocks), on ``previous``'s analysis when given (every shift has ``k``'s pattern);
+    None when a pivot is zero."""
     upper = sp.triu(k - sigma * sp.identity(k.shape[0], format="csc"), format="csc")
+    upper.sort_indices()
     try:
-        ldl = qdldl.Solver(upper, upper=True)
+        ldl = ldlt(upper, previous)
     except Exception:  # noqa: BLE001 - a zero pivot: sigma is (numerically) an eigenvalue
         return None
-    d = ldl.factors()[1]
-    if not np.all(np.isfinite(d)):
+    positive, negative, zero = ldl.inertia()
+    if zero or positive + negative != k.shape[0]:
         return None
-    return int(np.count_nonzero(d < 0.0)), ldl
+    return negative, ldl
 
 
 def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatArray | None = None) -> float:
@@ -168,11 +169,13 @@ def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatA
     first = -1e-9 * scale
     sigma = first
     found = None
+    analysed: LDLT | None = None
     for _ in range(SLICES):
-        found = _inertia(k, sigma)
+        found = _inertia(k, sigma, analysed)
         if found is None:
             sigma *= 1.001
             continue
+        analysed = found[1]
         if found[0] == 0:
             break
         sigma *= 4.0
