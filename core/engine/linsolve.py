@@ -142,14 +142,20 @@ class _Pardiso:
 
 
 class _Qdldl:
-    """qdldl's LDL^T behind the same face as :class:`_Pardiso` (a zero pivot raises in ``factor``)."""
+    """qdldl's LDL^T behind the same face as :class:`_Pardiso` (a zero pivot raises when it analyses)."""
 
     def __init__(self, upper: sp.csc_matrix) -> None:
         self.pattern = (upper.indptr.copy(), upper.indices.copy())
         self._ldl = qdldl.Solver(upper, upper=True)
 
     def factor(self, upper: sp.csc_matrix) -> None:
-        self._ldl.update(upper, upper=True)
+        try:
+            self._ldl.update(upper, upper=True)
+        except Exception:
+            # qdldl leaves nothing usable behind a zero pivot: no pattern matches this one any more,
+            # so the next ldlt() on it analyses afresh
+            self.pattern = (np.zeros(0, np.int32), np.zeros(0, np.int32))
+            raise
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         return np.asarray(self._ldl.solve(rhs))
@@ -167,12 +173,14 @@ LDLT = _Pardiso | _Qdldl
 
 def ldlt(upper: sp.csc_matrix, previous: LDLT | None = None) -> LDLT:
     """LDL^T of the upper-triangle CSC ``upper``: a numeric factorization on ``previous``'s analysis
-    when given (the same pattern), else a new one by size (:data:`PARDISO_MIN_DOF`). Raises on a zero pivot."""
+    when given (the same pattern), else a new one by size (:data:`PARDISO_MIN_DOF`). A zero pivot raises,
+    except in a qdldl refactorization, which shows it in ``inertia()`` and in non-finite solutions
+    (checking its pivots on every Newton step would cost a copy of the factor)."""
     if previous is not None and not (np.array_equal(previous.pattern[0], upper.indptr)
                                      and np.array_equal(previous.pattern[1], upper.indices)):
         previous = None
     if previous is not None:
-        previous.factor(upper)  # qdldl raises on a zero pivot itself
+        previous.factor(upper)
         out = previous
     elif HAS_PARDISO and upper.shape[0] >= PARDISO_MIN_DOF:
         out = _Pardiso(upper)
@@ -194,14 +202,8 @@ class SymmetricSolver:
 
     def _factor(self, upper: sp.csc_matrix, key: bytes) -> LDLT:
         """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's.
-        Raises on a zero pivot, leaving the analysis for the next matrix of the pattern."""
-        same = self._ldl is not None and key == self._key
-        try:
-            ldl = ldlt(upper, self._ldl if same else None)
-        except Exception:
-            if not isinstance(self._ldl, _Pardiso) or not same:
-                self._ldl = None  # qdldl leaves nothing usable behind a zero pivot
-            raise
+        Raises on a zero pivot (what is kept for the next matrix, :func:`ldlt` decides)."""
+        ldl = ldlt(upper, self._ldl if key == self._key else None)
         self._ldl, self._key = ldl, key
         return ldl
 

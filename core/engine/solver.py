@@ -319,7 +319,7 @@ def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
     compression breaks the convexity: a shell's form depends on the path, so it keeps its plain
     relaxation). A hanging net of stiff cables is where the plain relaxation crawls (hanging-net-60:
     35,644 steps): relaxed first on copies a thousand, a hundred and ten times softer, each from the last
-    one's form, the same equilibrium takes 4,200 steps. The strain is estimated as the larger of the
+    one's form, the same equilibrium takes 4,771. The strain is estimated as the larger of the
     cables' largest strain at the start (a prestressed net) and each loaded node's load over its cables'
     stiffness, ``|f| / (n EA)`` (a lower bound); the softest factor brings that to CONTINUATION_STRAIN."""
     if (net.laws is not None or not net.is_cable.all() or len(net.hinges) or len(net.contacts)

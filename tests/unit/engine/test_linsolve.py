@@ -100,3 +100,20 @@ def test_openblas_gives_pardiso_the_cores() -> None:
     openblas = [pool for pool in threadpool_info() if pool["internal_api"] == "openblas"]
     assert openblas
     assert all(pool["num_threads"] == 1 for pool in openblas)
+
+
+def test_after_a_zero_pivot_the_next_matrix_of_the_pattern_still_factors(backend: str) -> None:
+    """Spectrum slicing nudges a shift that hit an eigenvalue and factors again on the same analysis:
+    the failed factorization must not spoil the next one (qdldl keeps nothing usable behind it)."""
+    a = _laplacian(M)
+    ldl = ldlt(_upper(a))
+    zero = _upper(a)
+    zero.data[:] = 0.0  # the same pattern, every pivot zero
+    try:  # PARDISO and a fresh qdldl raise; a qdldl refactorization shows it in its pivots
+        broken = ldlt(zero, ldl)
+    except Exception:  # noqa: BLE001
+        broken = None
+    assert broken is None or broken.inertia()[0] < M * M
+    b = np.ones(M * M)
+    again = ldlt(_upper(a), ldl)
+    assert np.max(np.abs(a @ again.solve(b) - b)) < 1e-9
