@@ -46,6 +46,22 @@ def _time(fn: Any, repeats: int) -> tuple[float, Any]:
     return statistics.median(times), out
 
 
+PEER_REPEAT_BELOW = 5.0
+"""A peer whose first run takes less than this (s) runs twice more and gives the median of the three, as
+knitshell gives the median of five: measured, compas_dr's single run on cable-net-30 took from 950 to
+1,757 ms on different runs of this benchmark."""
+
+
+def _peer_time(fn: Any) -> tuple[float, Any]:
+    times: list[float] = []
+    out = None
+    while len(times) < 3 and (not times or times[0] < PEER_REPEAT_BELOW):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
 def measure(name: str, tol: float, budget: float, peers: list[str]) -> list[dict[str, Any]]:
     net, lift, label = GENERIC[name]()
     opts = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9)
@@ -76,9 +92,7 @@ def measure(name: str, tol: float, budget: float, peers: list[str]) -> list[dict
                      residual_rel=res_n.residual_rel))
     for peer in peers:
         try:
-            t0 = time.perf_counter()
-            x, status = PEERS[peer](net, lift, tol, budget)
-            seconds_p = time.perf_counter() - t0
+            seconds_p, (x, status) = _peer_time(lambda p=peer: PEERS[p](net, lift, tol, budget))
             rel = residual_norms(net, x)[1]
             rows.append(dict(base, solver=peer, status=status, seconds=seconds_p, residual_rel=rel,
                              geometric_error_m=float(np.max(np.linalg.norm(x - res.nodes, axis=1)))))

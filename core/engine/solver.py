@@ -30,7 +30,7 @@ from core.types import FloatM, FloatNx3
 
 __all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
 
-SOLVER_VERSION = "1.7.0"
+SOLVER_VERSION = "1.8.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
 results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
 checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
@@ -268,6 +268,16 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
             f"({name}) and the loads push the network along it",
         )
     return _relax_and_polish(net, opts, bool(modes.shape[1]), finish, t0)
+
+
+def stopped_at(net: Network, x: FloatNx3, options: SolverOptions, why: str, iterations: int = 0,
+               newton_iterations: int = 0) -> SolveResult:
+    """The result for a state ``x`` that a stage outside :func:`solve` ended at without converging (a
+    resolution level's Newton from the coarser form): the same residuals, stability verdict and message
+    as a solve that ran out of steps there."""
+    rigid_free = bool(unconstrained_modes(net).shape[1])
+    return _result(net, x, Status.MAX_ITERATIONS, why, options, time.perf_counter(), iterations,
+                   newton_iterations, rigid_free)
 
 
 def _input_problems(net: Network, options: SolverOptions) -> str:

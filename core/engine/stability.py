@@ -111,8 +111,10 @@ NEAREST_ZERO_STEPS = 300
 tangent singular to round-off, whose pivots are noise: a refined weightless membrane's floating slack
 knit sat in it for 170 s at 21,000 unknowns) the verdict goes to spectrum slicing, whose shifts sit
 safely below zero."""
-EIG_TOL = 1e-8
-"""Relative accuracy of the smallest eigenvalue from shift-invert Lanczos."""
+EIG_TOL = 1e-6
+"""Relative accuracy of the Ritz vector in shift-invert Lanczos for the smallest eigenvalue; the eigenvalue
+itself is a Rayleigh quotient, accurate to about its square (measured: the same 12 digits as at 1e-8 on
+cable-net-10, -30 and -100, in 9 solves instead of 13)."""
 
 
 def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float | None:

@@ -52,8 +52,9 @@ def residual_norms(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, F
 
 @njit(nogil=True)
 def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - compiled
-    """Upper-triangle CSC structure of the tangent over the active dofs, and for every member
-    the data position of each of its 4 x 3 x 3 block entries (-1: lower triangle or held dof).
+    """Upper-triangle CSC structure of the tangent over the active dofs (numbered in node and axis order,
+    -1 where held), and for every member the data position of each of its 4 x 3 x 3 block entries (-1:
+    lower triangle or held dof).
 
     Column ``c`` (node a, axis p) holds the active dofs <= c of node a and of its neighbours,
     sorted, so the diagonal closes each column."""
@@ -81,23 +82,34 @@ def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - c
     for a in range(n):
         cap += 3 * 3 * (deg[a + 1] - deg[a] + 1)
     indices = np.empty(cap, np.int64)
-    mark = np.full(ndof, -1, np.int64)
+    near = np.empty(n, np.int64)  # node a's neighbours below it and a itself, ascending, no repeats
+    seen = np.full(n, -1, np.int64)
     nnz = 0
     for a in range(n):
+        count = 0
+        for t in range(deg[a], deg[a + 1] + 1):
+            b = a if t == deg[a + 1] else adj[t]
+            if b <= a and seen[b] != a:
+                seen[b] = a
+                u = count  # insertion sort: a node has a handful of neighbours
+                while u > 0 and near[u - 1] > b:
+                    near[u] = near[u - 1]
+                    u -= 1
+                near[u] = b
+                count += 1
+        # active dofs are numbered in node and axis order, so walking the sorted nodes lists each
+        # column's rows in order (no sort per column)
         for p in range(3):
             c = dof[3 * a + p]
             if c < 0:
                 continue
-            start = nnz
-            for t in range(deg[a], deg[a + 1] + 1):
-                b = a if t == deg[a + 1] else adj[t]
+            for t in range(count):
+                b = near[t]
                 for q in range(3):
                     d = dof[3 * b + q]
-                    if d >= 0 and d <= c and mark[d] != c:
-                        mark[d] = c
+                    if d >= 0 and d <= c:
                         indices[nnz] = d
                         nnz += 1
-            indices[start:nnz] = np.sort(indices[start:nnz])
             indptr[c + 1] = nnz
     indices = indices[:nnz]
     pos = np.full((m, 4, 3, 3), -1, np.int64)

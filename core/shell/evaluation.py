@@ -23,7 +23,7 @@ import numpy as np
 
 from core.engine.contact import contact_gradient
 from core.engine.newton import newton_polish
-from core.engine.solver import SolveResult, SolverOptions, Status, solve
+from core.engine.solver import SolveResult, SolverOptions, Status, solve, stopped_at
 from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
 from core.shell.design import Design
 from core.shell.fabrication import Fabrication, fabrication
@@ -237,7 +237,14 @@ def _levels_form(design: Design, pattern: StrutPattern, net: CableNet, model: Sh
 
 
 LEVEL_NEWTON_STEPS = 100
-"""Newton steps a finer level tries from the coarser form before it relaxes from there instead."""
+"""Newton steps the first refined level tries from level 0's form before it relaxes from there instead:
+level 0 is far from the membrane's answer (the weightless pavilion's apex rises from 3.54 to 4.45 m), and
+Newton from it did not converge in 400 steps either (measured: 5.6 s spent, then relaxation)."""
+REFINED_NEWTON_STEPS = 400
+"""...and a level from a refined coarser level, which is near its answer (the apex moves by 7 cm): Newton
+needs more than 100 steps there, most of them spent while some thousand cables go slack or taut, and then
+converges (measured, the weightless pavilion at 0.063 m, 4,620 nodes: 113 steps, 1.9 s, against 10.6 s
+for 100 steps and then relaxation; docs/resolution.md)."""
 
 
 def _from_coarse(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: SolveResult,
@@ -258,12 +265,22 @@ def _from_coarse(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: S
         x[ties[:, 1]] = x[ties[:, 0]] + d * (rest / np.where(length > 0, length, 1.0))[:, None]
     start = cur.network.at(x)
     t0 = time.perf_counter()
-    polish = newton_polish(start, x, tol_rel=opts.tolerance, max_iter=LEVEL_NEWTON_STEPS,
+    steps = LEVEL_NEWTON_STEPS if prev_net.resolution is None else REFINED_NEWTON_STEPS
+    polish = newton_polish(start, x, tol_rel=opts.tolerance, max_iter=steps,
                            deadline=t0 + opts.max_seconds)
     spent = (time.perf_counter() - t0) * 1e3
     begin = start.at(polish.x) if polish.converged else start
     result = solve(begin, options=replace(opts, perturbation=None, newton_start=1.0 if polish.converged
                                           else opts.newton_start, max_seconds=max(opts.max_seconds - spent / 1e3, 1.0)))
+    if not result.converged and polish.residual_rel < result.residual_rel:
+        # the relaxation from the start ended farther from equilibrium than Newton had got (measured at
+        # 17,826 nodes: Newton stalled at 4.7e-9 with some 670 cables at zero strain, the relaxation ended
+        # at 0.88 after 120 s): the level keeps Newton's state, and says so
+        result = stopped_at(start, polish.x, opts, f"Newton from the coarser level's form stalled after "
+                            f"{polish.iterations} steps ({polish.reason.value}) at relative residual "
+                            f"{polish.residual_rel:.2e}, and relaxation from that start ended at "
+                            f"{result.residual_rel:.2e}", result.iterations, result.newton_iterations)
+        spent = (time.perf_counter() - t0) * 1e3 - result.solve_ms  # the polish and the relaxation after it
     return replace(result, solve_ms=result.solve_ms + spent, newton_iterations=result.newton_iterations
                    + polish.iterations)
 

@@ -100,3 +100,22 @@ def test_a_free_piece_with_stiff_contacts_against_a_dense_solver() -> None:
         else:
             assert contrast == 1e9
             assert abs(found) <= stability_module.ROUNDOFF * scale
+
+
+@pytest.mark.parametrize("m", [10, 30])
+def test_a_flat_prestressed_net_has_the_closed_form_smallest_eigenvalue(m: int) -> None:
+    """A flat square net of m x m nodes, its boundary fixed, every cable at T = EA (1/0.9 - 1) and no
+    load: it starts in equilibrium. Out of its plane only the prestress holds it, with stiffness T/L on
+    the Dirichlet grid Laplacian of the (m-2)^2 inner nodes, whose smallest eigenvalue is
+    8 sin^2(pi / (2 (m - 1))) (LeVeque, Finite Difference Methods for ODEs and PDEs, 2007, section 3.4);
+    in its plane EA/L0 adds to it, far stiffer. m = 10 takes qdldl (192 unknowns), m = 30 PARDISO
+    (2,352, at least PARDISO_MIN_DOF where it is installed). The eigenvalue comes from shift-invert Lanczos
+    at a Ritz tolerance of EIG_TOL: a Rayleigh quotient, good to far more digits than that."""
+    ea, span = 1.0e5, 10.0
+    net, lift, _ = cable_net(m, span=span, prestress=0.9, ea=ea, load=0.0)
+    res = solve(net, options=SolverOptions(perturbation=lift))
+    spacing = span / (m - 1)
+    tension = ea * (1.0 / 0.9 - 1.0)
+    expected = tension / spacing * 8.0 * np.sin(np.pi / (2 * (m - 1))) ** 2
+    assert res.converged and res.stable is True
+    assert res.min_stiffness_eigenvalue == pytest.approx(expected, rel=1e-10)

@@ -196,3 +196,42 @@ def test_a_finer_level_is_found_by_newton_from_the_coarser_form() -> None:
     assert finest.iterations <= 10 and finest.newton_iterations <= 100, (finest.iterations, finest.newton_iterations)
     assert finest.residual_rel <= 1e-9
     assert ev.metrics["apex_height_error"] > 0 and ev.metrics["membrane_nodes"] == 7122
+
+
+def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A level whose Newton from the coarser form does not converge relaxes from the same start; when that
+    ends farther from equilibrium than Newton got, the level is Newton's state, not converged, and its
+    message says so (measured at 17,826 nodes: Newton 4.7e-9, relaxation 0.88). Here Newton gets 30
+    steps and the relaxation one, at 0.2 m (561 nodes)."""
+    from dataclasses import replace
+
+    from core.engine.solver import Status
+    from core.shell import evaluation
+
+    polished, relaxed = [], []
+    newton, solve = evaluation.newton_polish, evaluation.solve
+
+    def count_newton(*args, **kwargs):
+        polished.append(newton(*args, **kwargs))
+        return polished[-1]
+
+    def short_relaxation(net, *, options):
+        if options.perturbation is not None:  # level 0 from the flat start
+            return solve(net, options=options)
+        relaxed.append(solve(net, options=replace(options, max_iterations=1)))
+        return relaxed[-1]
+
+    monkeypatch.setattr(evaluation, "LEVEL_NEWTON_STEPS", 30)
+    monkeypatch.setattr(evaluation, "newton_polish", count_newton)
+    monkeypatch.setattr(evaluation, "solve", short_relaxation)
+    design = preset("pavilion-2019").model_copy(update={"self_weight": False, "membrane_resolution": 0.2})
+    ev = evaluation.evaluate(design, compute="form")
+    assert [lv.net.resolution for lv in ev.levels] == [None, 0.2]
+    assert len(polished) == len(relaxed) == 1 and not polished[0].converged and not relaxed[0].converged
+    assert polished[0].residual_rel < relaxed[0].residual_rel  # the case under test
+    level = ev.levels[-1].result
+    assert level.status is Status.MAX_ITERATIONS
+    assert level.residual_rel == pytest.approx(polished[0].residual_rel, rel=1e-12)
+    np.testing.assert_array_equal(level.nodes, polished[0].x)
+    assert "Newton from the coarser level's form stalled after 30 steps" in level.message
+    assert level.newton_iterations == 30 + relaxed[0].newton_iterations
