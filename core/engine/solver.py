@@ -28,7 +28,7 @@ from core.engine.stability import load_work_on_modes, stability
 from core.engine.tangent import energy_state, residual_norms
 from core.types import FloatM, FloatNx3
 
-__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve"]
+__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve", "stopped_at"]
 
 SOLVER_VERSION = "1.8.0"
 """Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
@@ -46,7 +46,9 @@ slicing; meshes finer than 1.5 cm meet their area bound. 1.6.0: a crossing resti
 floor, not shared with the strut above (relaxation); a piece on a table with crossing contact is form-found free
 and weightless, then laid on its table_face under its own weight. 1.7.0: tangents of 5,000 unknowns and more
 factored by PARDISO (their last digits move); a loaded net of linear cables only relaxes first on softened copies
-(the same equilibrium, other last digits)."""
+(the same equilibrium, other last digits). 1.8.0: PARDISO from 2,000 unknowns; the verdict's Lanczos at a Ritz
+tolerance of 1e-6 (the eigenvalue's last digits); a resolution level gets 400 Newton steps from a refined coarser
+level and keeps Newton's state where the relaxation ends farther (other equilibria of the slack knit)."""
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""
