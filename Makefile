@@ -51,7 +51,7 @@ chromium:
 # the engine's compiled kernels, cached in a directory keyed by the engine's source (core/engine/jit.py): compiled once here (about 25 s), not
 # in the first job a worker claims or the first test that solves
 WARM_STAMP := $(VENV)/.warm
-$(WARM_STAMP): $(STAMP) $(wildcard core/engine/*.py)
+$(WARM_STAMP): $(STAMP) $(wildcard core/engine/*.py core/engine/*/*.py)
 	$(VENV)/bin/knitshell warm
 	touch $(WARM_STAMP)
 
@@ -67,9 +67,10 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
 
-# the contributor's loop: lint, types, import contracts, unit tests (no server, no database server)
-check: lint
-	$(PY) -m pytest -q tests/unit
+# the contributor's loop (under a minute with warm caches): lint, types, import contracts, the unit tests not
+# marked slow (no server, no database server); make test runs the slow ones too
+check: lint $(WARM_STAMP)
+	$(PY) -m pytest -q -m "not slow" tests/unit
 
 # everything: unit, integration (SQLite and PostgreSQL, real processes) and e2e (chromium, compose, DAT)
 test: lint $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP) chromium

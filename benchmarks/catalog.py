@@ -24,7 +24,7 @@ from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
 from benchmarks.report import publish, table
-from core.engine.solver import SOLVER_VERSION
+from core.versions import SOLVER_VERSION
 from service import store
 from service.store import queue
 from service.store.db import make_engine

@@ -1,4 +1,4 @@
-"""Cold start: the first job of a new worker on a host whose compiled cache is empty (issue 17, item 6).
+"""Cold start: the first job of a new worker on a host whose compiled cache is empty.
 
     python -m benchmarks.coldstart
 

@@ -1,4 +1,4 @@
-"""Crossing contact (issue 16): the 1:20 study model's curvature by insertion order, and the
+"""Crossing contact: the 1:20 study model's curvature by insertion order, and the
 pavilion with contact on and off.
 
 ``python -m benchmarks.contact``
@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 
 from benchmarks.report import publish, table
-from core.engine.bending import hinge_moments
-from core.engine.contact import contact_forces
+from core.engine.elements.contacts import contact_forces
+from core.engine.elements.hinges import hinge_moments
 from core.engine.tangent import energy_state
 from core.shell.evaluation import evaluate
 from core.shell.presets import preset

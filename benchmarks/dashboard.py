@@ -3,7 +3,7 @@ and a filter change (a brush on an axis) in headless chromium, against the real 
 
 ``python -m benchmarks.dashboard [--shells 100000] [--repeat 3]`` writes
 ``benchmarks/results/dashboard.json`` and ``docs/dashboard-explorer.png`` (the screenshot) and
-prints the times; the target is under 2 s for each (issue 7). Not a timed test: measured, reported.
+prints the times; the target is under 2 s for each. Not a timed test: measured, reported.
 """
 
 from __future__ import annotations

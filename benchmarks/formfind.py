@@ -32,8 +32,9 @@ import numpy as np
 from benchmarks.networks import pavilion_network
 from benchmarks.peers import PEERS
 from benchmarks.report import PAGE, publish, table
-from core.engine.solver import SOLVER_VERSION, SolverOptions, solve
+from core.engine.solver import SolverOptions, solve
 from core.engine.tangent import residual_norms
+from core.versions import SOLVER_VERSION
 
 OUT = Path(__file__).resolve().parent / "results"
 TOLERANCES = [1e-3, 1e-6, 1e-9, 1e-12]

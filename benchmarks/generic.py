@@ -1,4 +1,4 @@
-"""The engine on networks beyond the design model (issue 17): prestressed cable nets with a fixed
+"""The engine on networks beyond the design model: prestressed cable nets with a fixed
 boundary, hanging nets, tensegrity prisms and towers of prisms, against compas_dr and scipy in the
 same run.
 
@@ -30,8 +30,9 @@ from benchmarks.peers import PEERS
 from benchmarks.report import PAGE, publish, table
 from core.engine import linsolve
 from core.engine import solver as solver_module
-from core.engine.solver import SOLVER_VERSION, SolverOptions, solve
+from core.engine.solver import SolverOptions, solve
 from core.engine.tangent import residual_norms
+from core.versions import SOLVER_VERSION
 
 OUT = Path(__file__).resolve().parent / "results"
 BEFORE = "knitshell 0.9.0 (qdldl, no continuation)"
@@ -130,7 +131,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
 
 
 def _targets(rows: list[dict[str, Any]], mine: dict[str, float]) -> str:
-    """Issue 17's ratios per network: compas_dr's time over knitshell's where compas_dr converges, and
+    """The ratios per network: compas_dr's time over knitshell's where compas_dr converges, and
     the best converged peer's."""
     lines = ["| network | compas_dr / knitshell (converged) | best converged peer / knitshell |", "|---|---|---|"]
     for name, t in mine.items():

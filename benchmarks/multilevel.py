@@ -1,4 +1,4 @@
-"""A solver that scales (issue 17, item 3): the multilevel form-finding of a resolution level against
+"""A solver that scales: the multilevel form-finding of a resolution level against
 today's method (one solve of that level from the flat start), on the same networks, in one run.
 
     python -m benchmarks.multilevel [--levels 0,0.2,0.1,0.05,0.0315,0.025] [--case pavilion-2019-weightless]
@@ -26,12 +26,13 @@ import numpy as np
 
 from benchmarks.report import PAGE, publish, table
 from benchmarks.resolution import CASES
-from core.engine.solver import SOLVER_VERSION, solve
+from core.engine.solver import solve
 from core.shell.cable_net import cable_net
 from core.shell.design import Design
 from core.shell.evaluation import DEFAULT_SOLVER, evaluate
+from core.shell.model import build_model
 from core.shell.pattern import strut_pattern
-from core.shell.shell import shell_network
+from core.versions import SOLVER_VERSION
 
 OUT = Path(__file__).resolve().parent / "results"
 
@@ -44,7 +45,7 @@ def measure(params: dict[str, Any], h: float | None, max_seconds: float) -> dict
     multi = time.perf_counter() - t0
     assert ev.result is not None
     pattern = strut_pattern(design)
-    model = shell_network(pattern, cable_net(pattern, design), design)
+    model = build_model(pattern, cable_net(pattern, design), design)
     t0 = time.perf_counter()
     direct = solve(model.network, options=replace(opts, perturbation=model.perturbation))
     direct_s = time.perf_counter() - t0

@@ -77,9 +77,9 @@ def pavilion_network(scale: int = 1) -> tuple[Network, np.ndarray, str]:
 
     from core.shell.cable_net import cable_net
     from core.shell.design import Design
+    from core.shell.model import build_model
     from core.shell.pattern import strut_pattern
     from core.shell.presets import PRESETS
-    from core.shell.shell import shell_network
 
     if scale == 100:
         net, lift = petal_shell(100)
@@ -95,11 +95,11 @@ def pavilion_network(scale: int = 1) -> tuple[Network, np.ndarray, str]:
         label = "pavilion-2019-linear refined 16x9 units a petal"
     design = Design(**base)
     pattern = strut_pattern(design)
-    model = shell_network(pattern, cable_net(pattern, design), design)
+    model = build_model(pattern, cable_net(pattern, design), design)
     return dataclasses.replace(model.network, ground=False), model.perturbation, label
 
 
-# generic networks beyond the design model (issue 17): the kinds every form-finding text starts with
+# generic networks beyond the design model: the kinds every form-finding text starts with
 def _grid(m: int, span: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A flat square grid of m x m nodes over ``span``: (nodes, their (m, m) index, the grid's edges)."""
     g = np.linspace(0.0, span, m)

@@ -1,4 +1,4 @@
-"""Membrane resolution (issue 17): each metric per resolution level, its discretization error
+"""Membrane resolution: each metric per resolution level, its discretization error
 (Richardson extrapolation from the three finest converged levels of ratio 2, with the observed order),
 and run time against that error.
 
@@ -26,10 +26,10 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.report import PAGE, publish, table
-from core.engine.solver import SOLVER_VERSION
 from core.shell.evaluation import DEFAULT_SOLVER, evaluate
 from core.shell.metrics import richardson
 from core.shell.presets import PRESETS
+from core.versions import SOLVER_VERSION
 
 OUT = Path(__file__).resolve().parent / "results"
 CASES: dict[str, dict[str, Any]] = {

@@ -1,4 +1,4 @@
-"""Load, abuse and recovery figures of the real service (issue 15).
+"""Load, abuse and recovery figures of the real service.
 
     python -m benchmarks.soak [--seconds 60] [--clients 8] [--workers 2]
 

@@ -1,4 +1,4 @@
-"""The store's ceiling: results stored per second against worker processes (issue 18).
+"""The store's ceiling: results stored per second against worker processes.
 
     python -m benchmarks.store [--workers 1,2,4,8,16] [--costs 0,1,10] [--jobs 6000] [--batch 4,50]
 

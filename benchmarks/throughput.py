@@ -8,7 +8,7 @@ count: start the API (uvicorn) and the workers, submit one Sobol sweep of pavili
 over HTTP, and time it from the first finished job to the last (steady state; process start-up
 and compiled-code loading are reported apart). Writes benchmarks/results/throughput.json and .png.
 
-``--contact`` (issue 16, performance): the same sweep with and without ``crossing_contact`` in one
+``--contact`` (performance): the same sweep with and without ``crossing_contact`` in one
 run, on SQLite, and the ratio; writes throughput-contact.json and the ``throughput-contact`` section.
 """
 

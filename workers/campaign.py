@@ -15,34 +15,23 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
-from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any
 
 from pydantic import ValidationError
-from sqlalchemy import func, or_, select, update
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
 from core.explore.objective import FAILED, CampaignSpec, apply_point, invalid_score, needs_form, point_of, score
 from core.explore.optimizer import Point, search
 from core.shell.design import Design as DesignModel
 from core.shell.evaluation import Compute, evaluate
-from service.store import queue
+from service.store import driving, queue
 from service.store.db import error_text
 from service.store.models import (
-    Campaign,
-    CampaignEvaluation,
     CampaignStatus,
-    Design,
     EvaluationStatus,
-    Job,
     JobStatus,
-    Result,
-    Worker,
     WorkerRole,
 )
 from service.store.requests import design_from_request
@@ -50,7 +39,7 @@ from service.store.settings import Settings
 from workers.loop import owner_id, work_job
 from workers.resilience import Backoff, attempt, is_transient
 
-__all__ = ["CampaignCancelled", "claim_campaign", "drive", "run_drivers"]
+__all__ = ["CampaignCancelled", "drive", "run_drivers"]
 
 
 class DriveOutcome(StrEnum):
@@ -93,41 +82,11 @@ def _same_design(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return queue.canonical(a) == queue.canonical(b)
 
 
-def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | None = None,
-                   dead_after: float | None = None) -> int | None:
-    """Take a campaign that has no live driver (queued; or running with its lease expired, its driver
-    not seen for ``dead_after`` seconds, or this driver's own after an interruption); its id, or None."""
-    now = time.time()
-    dead = now - (dead_after if dead_after is not None else lease)
-    with Session(engine) as session, session.begin():
-        session.connection(execution_options={"immediate": True})
-        gone = select(Worker.owner).where(Worker.last_seen < dead)
-        q = select(Campaign.id).where(
-            or_(Campaign.status == CampaignStatus.QUEUED,
-                (Campaign.status == CampaignStatus.RUNNING)
-                & or_(Campaign.driver_expires.is_(None), Campaign.driver_expires < now,
-                      Campaign.driver_owner == owner, Campaign.driver_owner.in_(gone))))
-        if campaign_id is not None:
-            q = q.where(Campaign.id == campaign_id)
-        if engine.dialect.name == "postgresql":
-            q = q.with_for_update(skip_locked=True)
-        found = session.scalar(q.order_by(Campaign.id).limit(1))
-        if found is None:
-            return None
-        session.execute(update(Campaign).where(Campaign.id == found).values(
-            status=CampaignStatus.RUNNING, driver_owner=owner, driver_expires=now + lease,
-            updated_at=datetime.now(UTC)))
-        return int(found)
-
-
 class _Driver:
     def __init__(self, engine: Engine, campaign_id: int, owner: str, settings: Settings) -> None:
         self.engine, self.cid, self.owner, self.settings = engine, campaign_id, owner, settings
-        with Session(engine) as s:
-            row = s.get(Campaign, campaign_id)
-            assert row is not None
-            self.spec = CampaignSpec.model_validate(row.spec)
-            self.state = row.state
+        spec, self.state = driving.campaign_row(engine, campaign_id)
+        self.spec = CampaignSpec.model_validate(spec)
         self.base = design_from_request(self.spec.design, self.spec.preset, self.spec.overrides)
         self.base_params = self.base.model_dump(mode="json")
         self.form = needs_form(self.spec)
@@ -135,31 +94,17 @@ class _Driver:
         self.last_seen = -1e9
 
     # ---------------------------------------------------------------- lease and bookkeeping
-    @contextmanager
-    def tx(self) -> Iterator[Session]:
-        """A write transaction; on SQLite it takes the write lock up front (BEGIN IMMEDIATE), so a
-        read-then-write never fails with "database is locked" beside the workers."""
-        with Session(self.engine) as s, s.begin():
-            s.connection(execution_options={"immediate": True})
-            yield s
-
     def beat(self) -> None:
         if STOP.is_set():
             raise DriverStopping
-        with self.tx() as s:
-            row = s.get(Campaign, self.cid)
-            if row is None or row.status == CampaignStatus.CANCELLED or row.driver_owner != self.owner:
-                raise CampaignCancelled(f"campaign {self.cid} was cancelled or taken over")
-            row.driver_expires = time.time() + self.settings.lease_seconds
-            row.updated_at = datetime.now(UTC)
+        if not driving.renew_lease(self.engine, self.cid, self.owner, self.settings.lease_seconds):
+            raise CampaignCancelled(f"campaign {self.cid} was cancelled or taken over")
         if time.monotonic() - self.last_seen > self.settings.heartbeat_seconds:
             queue.seen(self.engine, self.owner, WorkerRole.DRIVER)
             self.last_seen = time.monotonic()
 
     def save_state(self, state: bytes) -> None:
-        with self.tx() as s:
-            s.execute(update(Campaign).where(Campaign.id == self.cid, Campaign.driver_owner == self.owner)
-                      .values(state=state, updated_at=datetime.now(UTC)))
+        driving.save_state(self.engine, self.cid, self.owner, state)
 
     # ---------------------------------------------------------------- evaluation
     def params_of(self, point: Point) -> tuple[dict[str, Any] | None, str | None]:
@@ -174,13 +119,12 @@ class _Driver:
         self.beat()
         pending: dict[int, tuple[int, Point, int]] = {}  # index -> (design_id, point, job_id)
         values: dict[int, float] = {}
-        with self.tx() as s:
+        with driving.write(self.engine) as s:
             for k, p in enumerate(points):
                 params, error = self.params_of(p)
                 raw_params = params if params is not None else _raw_params(self.base_params, p)
                 design_id = queue.design_row_id(s, raw_params)
-                old = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
-                                                                CampaignEvaluation.design_id == design_id))
+                old = driving.evaluation_of(s, self.cid, design_id)
                 if old is not None:
                     if old.status != EvaluationStatus.PENDING:
                         values[k] = old.value
@@ -214,41 +158,21 @@ class _Driver:
 
     def _record(self, s: Session, design_id: int, job_id: int | None, point: Point, value: float,
                 raw: float | None, status: str) -> None:
-        seq = (s.scalar(select(func.max(CampaignEvaluation.seq)).where(CampaignEvaluation.campaign_id == self.cid))
-               or 0) + 1
-        s.add(CampaignEvaluation(campaign_id=self.cid, seq=seq, design_id=design_id, job_id=job_id, point=point,
-                                 value=value, raw=raw, status=status))
-        s.flush()
-        if status != EvaluationStatus.PENDING:
-            self._progress(s, value, design_id)
-
-    def _progress(self, s: Session, value: float, design_id: int) -> None:
-        row = s.get(Campaign, self.cid)
-        assert row is not None
-        row.evaluations = (s.scalar(select(func.count()).select_from(CampaignEvaluation).where(
-            CampaignEvaluation.campaign_id == self.cid, CampaignEvaluation.status != EvaluationStatus.PENDING)) or 0)
-        if row.best_value is None or value < row.best_value:
-            row.best_value, row.best_design_id = value, design_id
+        driving.record_evaluation(s, self.cid, design_id, job_id, point, value, raw, status)
 
     def _collect(self, pending: dict[int, tuple[int, Point, int]]) -> dict[int, float]:
         out: dict[int, float] = {}
-        with self.tx() as s:
+        with driving.write(self.engine) as s:
             for k, (design_id, _, job_id) in pending.items():
-                status = s.scalar(select(Job.status).where(Job.id == job_id))
+                status, metrics = driving.job_outcome(s, job_id, design_id)
                 if status == JobStatus.DONE:
-                    metrics = s.scalar(select(Result.metrics).where(Result.design_id == design_id,
-                                                                    Result.solver_version == SOLVER_VERSION))
                     value, raw = score(self.spec, metrics, self.bed)
                     state = EvaluationStatus.DONE
                 elif status in (JobStatus.FAILED, JobStatus.CANCELLED):
                     value, raw, state = FAILED, None, EvaluationStatus.FAILED
                 else:
                     continue
-                ev = s.scalar(select(CampaignEvaluation).where(CampaignEvaluation.campaign_id == self.cid,
-                                                               CampaignEvaluation.design_id == design_id))
-                assert ev is not None
-                ev.value, ev.raw, ev.status = value, raw, state
-                self._progress(s, value, design_id)
+                driving.finish_evaluation(s, self.cid, design_id, value, raw, state)
                 out[k] = value
         return out
 
@@ -267,13 +191,8 @@ class _Driver:
             return []
         names = list(self.spec.bounds())
         out: list[tuple[Point, float]] = []
-        with Session(self.engine) as s:
-            rows = s.execute(select(Design.params, Result.metrics).join(Result, Result.design_id == Design.id)
-                             .where(Result.solver_version == SOLVER_VERSION).limit(20_000)).all()
         lo_hi = self.spec.bounds()
-        for row in rows:
-            params: dict[str, Any] = row[0]
-            metrics: dict[str, Any] | None = row[1]
+        for params, metrics in driving.catalog_designs(self.engine):
             point = point_of(params, names)
             if point is None or not _same_design(apply_point(self.base_params, point), params):
                 continue  # differs from the base in more than the variables
@@ -287,14 +206,8 @@ class _Driver:
         target = 0.0 if self.spec.objective == "paper" else None
         result = search(self.spec, self.evaluate, state=self.state, on_state=self.save_state, known=self.known(),
                         target=target)
-        with self.tx() as s:
-            row = s.get(Campaign, self.cid)
-            assert row is not None
-            if row.status == CampaignStatus.RUNNING and row.driver_owner == self.owner:
-                row.status = CampaignStatus.DONE
-                row.message = f"stopped: {result.stopped}; best value {result.best_value:.6g}"
-                row.finished_at = datetime.now(UTC)
-                row.driver_owner = None
+        driving.finish_campaign(self.engine, self.cid, self.owner,
+                                f"stopped: {result.stopped}; best value {result.best_value:.6g}")
 
 
 def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> DriveOutcome:
@@ -304,25 +217,17 @@ def drive(engine: Engine, campaign_id: int, owner: str, settings: Settings) -> D
     except CampaignCancelled:
         return DriveOutcome.CANCELLED
     except DriverStopping:
-        with Session(engine) as s, s.begin():
-            s.execute(update(Campaign).where(Campaign.id == campaign_id, Campaign.driver_owner == owner)
-                      .values(driver_owner=None, driver_expires=None))
+        driving.release_campaign(engine, campaign_id, owner)
         return DriveOutcome.RELEASED
     except Exception as exc:  # noqa: BLE001 - stored with the campaign
         if is_transient(exc):
             log.warning("campaign %s: database unavailable (%s); it stays with this driver", campaign_id,
                         error_text(exc))
             return DriveOutcome.INTERRUPTED
-        with Session(engine) as s, s.begin():
-            s.connection(execution_options={"immediate": True})
-            row = s.get(Campaign, campaign_id)
-            if row is not None and row.status == CampaignStatus.RUNNING:
-                row.status, row.message = CampaignStatus.FAILED, f"{type(exc).__name__}: {exc}"[:4000]
-                row.finished_at = datetime.now(UTC)
+        driving.fail_campaign(engine, campaign_id, f"{type(exc).__name__}: {exc}")
         return DriveOutcome.FAILED
-    with Session(engine) as s:
-        row = s.get(Campaign, campaign_id)
-        return DriveOutcome(row.status) if row is not None else DriveOutcome.MISSING
+    status = driving.status_of(engine, campaign_id)
+    return DriveOutcome(status) if status is not None else DriveOutcome.MISSING
 
 
 def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
@@ -352,7 +257,7 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
     threading.Thread(target=announce, daemon=True).start()
     backoff = Backoff()
     while not stop.is_set():
-        ok, cid = attempt(lambda: claim_campaign(engine, owner, settings.lease_seconds, campaign_id,
+        ok, cid = attempt(lambda: driving.claim_campaign(engine, owner, settings.lease_seconds, campaign_id,
                                                  settings.dead_after_seconds), stop, backoff, "claim a campaign")
         if not ok:
             continue

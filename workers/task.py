@@ -6,9 +6,10 @@ import math
 from typing import Any
 
 from core.engine.formpack import pack_form
-from core.engine.solver import SOLVER_VERSION
+from core.engine.solver import Status
 from core.shell.design import Design
 from core.shell.evaluation import Compute, evaluate
+from core.versions import SOLVER_VERSION
 from service.store.models import METRIC_COLUMNS
 
 __all__ = ["run_design"]
@@ -32,7 +33,8 @@ def run_design(params: dict[str, Any]) -> dict[str, Any]:
     metrics["reasons"] = ev.reasons
     row: dict[str, Any] = {k: metrics.get(k) for k in METRIC_COLUMNS}
     form = None
-    if ev.result is not None and ev.model is not None:
+    if ev.result is not None and ev.model is not None and ev.result.status is not Status.TIMEOUT:
+        # a form capped by the wall clock depends on the host's speed: no form is stored for it
         found = ev.structure
         edges, forces, rest = ev.model.drawn_members(ev.result.forces)
         form = pack_form(nodes=ev.result.nodes, edges=edges, forces=forces,

@@ -1,10 +1,9 @@
 """The engine's compiled kernels: numba's ``njit`` with an on-disk cache keyed by the engine's source.
 
 Numba checks a cached kernel against its own file only (modification time and size). The engine's
-kernels inline helpers from other files (``core.engine.folds.fold_gradient`` and
-``core.engine.contact.contact_gradient`` into the relaxation's and the tangent's loops), so an edit
-to a helper left the kernels that inline it running the old machine code, with no error: measured
-here, a change to ``fold_gradient`` had no effect on ``relax`` until the cache was cleared by hand.
+kernels inline helpers from other files (each element's forces into the relaxation's loop, the law
+lookup and the finite-difference Hessian into the elements' kernels), so an edit to a helper would
+leave the kernels that inline it running the old machine code, with no error.
 
 So every kernel's cache lives in a directory named after a hash of all the engine's sources
 (``<root>/engine-<hash>``): any edit under ``core/engine`` starts an empty cache, and a checkout
@@ -32,11 +31,11 @@ ENGINE = Path(__file__).resolve().parent
 
 
 def source_hash(folder: Path = ENGINE) -> str:
-    """The first 16 hex digits of the SHA-256 of every ``*.py`` file in ``folder`` (names and bytes,
-    in name order)."""
+    """The first 16 hex digits of the SHA-256 of every ``*.py`` file under ``folder`` (relative paths and
+    bytes, in path order)."""
     digest = hashlib.sha256()
-    for path in sorted(folder.glob("*.py")):
-        digest.update(path.name.encode())
+    for path in sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts):
+        digest.update(path.relative_to(folder).as_posix().encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())
         digest.update(b"\0")

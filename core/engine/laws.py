@@ -7,11 +7,9 @@ without one (index -1) is the linear spring ``T = EA eps``. Each table starts at
 increasing strains and non-decreasing forces, and goes on past its last point with its last slope;
 below zero strain it goes on with its first slope, so a tension-only cable falls slack there.
 
-The compiled twins live beside the kernels that inline them (written before the kernels' cache was
-keyed by the whole engine's source, :mod:`core.engine.jit`; they stay where they are read):
-``core.engine.relax.law_force`` (force and tangent, for the relaxation) and
-``core.engine.tangent.law_state`` (also the stored energy, for Newton and the stability check).
-:func:`law_forces` and :func:`law_tangents` here are the vectorized versions for reporting.
+:func:`law_segment` is the one compiled lookup of a table's segment, which the law members' kernels
+(:mod:`core.engine.elements.members`) inline; :func:`law_forces` and :func:`law_tangents` here are the
+vectorized versions for reporting.
 """
 
 from __future__ import annotations
@@ -21,9 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.engine.jit import njit
 from core.types import FloatArray, FloatM
 
-__all__ = ["MemberLaws", "law_arrays", "law_forces", "law_tangents", "make_laws"]
+__all__ = ["MemberLaws", "law_arrays", "law_forces", "law_segment", "law_tangents", "make_laws"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,3 +128,16 @@ def law_tangents(laws: MemberLaws, length: FloatM, rest: FloatM, ea: FloatM) -> 
     eps = (length - rest) / rest
     linear = laws.index[:, 0] < 0
     return np.where(linear, ea, _tables(laws, eps, with_slope=True))
+
+
+@njit(nogil=True, inline="always", error_model="numpy")
+def law_segment(q, eps, strain, npts):  # pragma: no cover - compiled
+    """The segment of table ``q`` that holds strain ``eps``: the first below the first point, the last
+    past the last (both go on with their slope)."""
+    n = npts[q]
+    if eps >= strain[q, n - 1]:
+        return n - 2
+    seg = 0
+    while seg < n - 2 and eps >= strain[q, seg + 1]:
+        seg += 1
+    return seg

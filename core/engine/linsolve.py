@@ -33,13 +33,8 @@ __all__ = ["HAS_PARDISO", "LDLT", "PARDISO_MIN_DOF", "Factor", "SymmetricSolver"
            "zero_energy_modes"]
 
 PARDISO_MIN_DOF = 2000
-"""Unknowns from which a tangent is factored by PARDISO instead of qdldl. Measured on this 2-core
-machine (numeric factorization, ms, qdldl against PARDISO with its AMD ordering): 1.6 against 0.8 at
-2,352 unknowns (cable-net-30; PARDISO's analysis 2.4 against qdldl's first factorization 2.8, but its
-solves cost 0.17 against 0.11 ms), 18 against 4 at 10,788 (hanging-net-60), 160 against 26 at 28,812
-(cable-net-100), 198 against 51 at 53,730 (the 18,000-node shell). Whole warm solves to 1e-6 with the
-verdict, qdldl over PARDISO (0.11.0): 0.74 at 252 nodes (cable-net-16), 0.81 at 396, 1.04 at 572
-(about 1,450 unknowns), 1.12 at 896 (cable-net-30), 1.37 at 1,596, 1.36 on the 1,728-node pavilion."""
+"""Unknowns from which a tangent is factored by PARDISO instead of qdldl: whole warm solves cross over
+near 1,450 unknowns on the developers' 2-core machine (the measurements: CHANGELOG 0.10.0 and 0.11.0)."""
 PARDISO_PERTURBATION = 13
 """PARDISO replaces a pivot below 10^-this times the matrix's norm (iparm 10) and counts it; a count
 above zero is read as a zero pivot, as qdldl's would be (qdldl stops there)."""
@@ -67,8 +62,8 @@ def _pardiso_library() -> Any:
     """One PyPardisoSolver, for its handle on MKL: finding the library takes 0.4 s (ctypes.util.find_library).
 
     From here on OpenBLAS (numpy's and scipy's BLAS) runs on one thread. PARDISO's threads take both
-    cores, and between its solves ARPACK orthogonalises with OpenBLAS, whose idle threads spin: measured,
-    cable-net-100's solve took 476 ms with OpenBLAS on two threads and 325 ms on one."""
+    cores, and between its solves ARPACK orthogonalises with OpenBLAS, whose idle threads would spin
+    against them."""
     import pypardiso
     from threadpoolctl import ThreadpoolController
 

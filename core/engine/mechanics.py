@@ -1,7 +1,7 @@
-"""Member forces, nodal residuals and the tangent stiffness, vectorized.
+"""Nodal residuals and rigid-body modes, vectorized: the elements' reference twins summed.
 
 Used by the solver front, the Newton polish and the stability check (the
-tangent stiffness itself is assembled by the compiled kernel in core.engine.tangent).
+tangent stiffness itself is assembled by the compiled kernels, core.engine.tangent).
 The tests' independent checks are *not* built on this module.
 Sign convention: member force ``T`` is positive in tension; the residual is the
 out-of-balance force on each node, ``R = loads + sum of member pulls``.
@@ -11,29 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.engine.bending import hinge_forces
-from core.engine.contact import contact_forces
-from core.engine.folds import fold_forces
-from core.engine.laws import law_forces
+from core.engine.elements import FORCES
+from core.engine.elements.members import member_state
 from core.engine.network import Network
 from core.types import FloatArray, FloatM, FloatNx3
 
 __all__ = ["member_state", "residual", "rigid_body_modes", "unconstrained_modes"]
-
-
-def member_state(net: Network, x: FloatNx3) -> tuple[FloatArray, FloatM, FloatM]:
-    """Member vectors ``d = x_j - x_i``, lengths ``L`` and forces ``T`` (N).
-
-    A cable shorter than its rest length is slack and carries exactly zero.
-    """
-    d = x[net.edges[:, 1]] - x[net.edges[:, 0]]
-    length = np.sqrt(np.einsum("ij,ij->i", d, d))
-    if net.laws is None:
-        force = net.ea * (length - net.rest_length) / net.rest_length
-    else:
-        force = law_forces(net.laws, length, net.rest_length, net.ea)
-    force = np.where(net.is_cable & (force < 0.0), 0.0, force)
-    return d, length, force
 
 
 def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
@@ -47,12 +30,10 @@ def residual(net: Network, x: FloatNx3) -> tuple[FloatNx3, FloatM, FloatM]:
     for axis in range(3):
         r[:, axis] += np.bincount(net.edges[:, 0], weights=pull[:, axis], minlength=n)
         r[:, axis] -= np.bincount(net.edges[:, 1], weights=pull[:, axis], minlength=n)
-    if len(net.hinges):
-        r += hinge_forces(x, net.hinges, net.hinge_stiffness)[0]
-    if len(net.contacts):
-        r += contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[0]
-    if len(net.folds):
-        r += fold_forces(x, net.folds, net.fold_stiffness)[0]
+    for element in FORCES:
+        data = element.bundle(net)
+        if len(data.nodes):
+            r += element.forces(x, data)[0]
     return r, length, force
 
 

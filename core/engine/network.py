@@ -64,17 +64,17 @@ class Network:
     laws : non-linear force-strain tables for some members (:mod:`core.engine.laws`); for those,
         ``ea`` is only a nominal stiffness (it sets the residual's force floor).
     hinges : (H, 3) node triples (a, b, c) of a bent member: a strut made of the members a-b and
-        b-c resists the angle between them (:mod:`core.engine.bending`).
+        b-c resists the angle between them (:mod:`core.engine.elements.hinges`).
     hinge_stiffness : (H,) k = 2 EI / (L0_ab + L0_bc), N m: the energy ``k (1 - cos theta)``,
         the discrete elastic rod's bending (a beam's ``EI kappa^2 / 2`` over the two half segments).
     contacts : (C, 6) node rows (a0, a, a1, b0, b, b1) of crossing struts that bear on each other
-        (:mod:`core.engine.contact`): node a of the strut a0-a1 stays at least ``contact_gap`` from
+        (:mod:`core.engine.elements.contacts`): node a of the strut a0-a1 stays at least ``contact_gap`` from
         node b of the strut b0-b1 along their common normal, on the side ``contact_sign``.
     contact_gap : (C,) least distance of the two axes, m.
     contact_sign : (C,) +-1: the first strut lies on the side ``sign (u x w)`` of the second.
     contact_stiffness : (C,) penalty stiffness, N/m.
     folds : (F, 4) node rows (a, b, c, d) of a membrane's bending: the triangles (a, b, c) and
-        (a, b, d) on either side of the edge a-b resist their dihedral angle (:mod:`core.engine.folds`).
+        (a, b, d) on either side of the edge a-b resist their dihedral angle (:mod:`core.engine.elements.folds`).
     fold_stiffness : (F,) k, N m: the energy ``k (1 - n1 . n2)``, ``k theta^2 / 2`` when small.
     """
 

@@ -59,8 +59,7 @@ SINGULAR_FLOOR = 1e-12
 """Added to the tangent's diagonal on every step, times its largest entry (N/m). A membrane refined
 past its taut parts has nodes joined only by slack knit (no stiffness, no force: weightless, they may
 sit anywhere); without a floor the tangent is singular there and the step, mostly motion of those
-nodes, is capped to nothing (measured: a 7,122-node pavilion level stalled at relative residual 0.83
-for 200 steps). With it those nodes stay put and the rest converges (1e-9 in 60 steps)."""
+nodes, is capped to nothing and Newton stalls. With it those nodes stay put and the rest converges."""
 
 
 class NewtonExit(StrEnum):

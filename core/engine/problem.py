@@ -20,7 +20,8 @@ class SolverSpec(BaseModel):
 
     tolerance: float = Field(default=1e-9, gt=0, lt=1, description="relative residual")
     max_iterations: int = Field(default=200_000, ge=0, le=100_000_000)
-    max_seconds: float = Field(default=60.0, gt=0, le=86_400, description="s")
+    max_seconds: float = Field(default=600.0, gt=0, le=86_400,
+                               description="a wall-clock safety cap, s: a solve that reaches it ends timeout")
     newton: bool = True
     compute_stability: bool = True
     perturbation: list[float] | list[list[float]] | None = Field(

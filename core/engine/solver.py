@@ -22,33 +22,14 @@ import numpy as np
 from core.engine.linsolve import Factor
 from core.engine.mechanics import member_state, unconstrained_modes
 from core.engine.network import Network
-from core.engine.newton import newton_polish
+from core.engine.newton import NewtonExit, NewtonOutcome, newton_polish
 from core.engine.relax import RELAX_BUDGET, RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax, starts_slack
 from core.engine.stability import load_work_on_modes, stability
 from core.engine.tangent import energy_state, residual_norms
 from core.types import FloatM, FloatNx3
+from core.versions import SOLVER_VERSION
 
-__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "solve", "stopped_at"]
-
-SOLVER_VERSION = "1.8.0"
-"""Bumped whenever a change can alter the numbers a result holds (solver or scoring): catalog
-results are keyed by it. 1.1.0: pocket overlaps and reinforcement margins in the fabricability
-checks, the hub triangle in each knit piece. 1.2.0: Newton line search, relaxation resumes from
-a failed polish's state. 1.3.0: non-linear member laws, the structure stage, the stage reached,
-the overhang diameter and the openings' clear width at head height. 1.4.0: self-weight on by
-default from the materials, free edges sag, the wale-wise curvature over the full arch. 1.5.0: the
-stability verdict from sparse factorizations above 48 unknowns (its eigenvalue's last digits move),
-membrane resolution levels and their metrics (membrane nodes, knit tension per width, error
-estimates), crossing struts drawn end to end in the openings' sections. 1.5.1: two-petal designs' level 0 counts each
-hub triangle once (it counted them twice); at a resolution level with crossing contact the struts' lines
-are mesh edges and the first strut's crossing a membrane node; a free piece's verdict by spectrum
-slicing; meshes finer than 1.5 cm meet their area bound. 1.6.0: a crossing resting on the floor is held by the
-floor, not shared with the strut above (relaxation); a piece on a table with crossing contact is form-found free
-and weightless, then laid on its table_face under its own weight. 1.7.0: tangents of 5,000 unknowns and more
-factored by PARDISO (their last digits move); a loaded net of linear cables only relaxes first on softened copies
-(the same equilibrium, other last digits). 1.8.0: PARDISO from 2,000 unknowns; the verdict's Lanczos at a Ritz
-tolerance of 1e-6 (the eigenvalue's last digits); a resolution level gets 400 Newton steps from a refined coarser
-level and keeps Newton's state where the relaxation ends farther (other equilibria of the slack knit)."""
+__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "polish", "solve", "stopped_at"]
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""
@@ -78,6 +59,9 @@ class Status(StrEnum):
     DIVERGED = "diverged"
     MECHANISM = "mechanism"
     INVALID_INPUT = "invalid_input"
+    TIMEOUT = "timeout"
+    """The wall-clock safety cap ended the solve: where it stopped depends on the host's speed, so its
+    state is no result (no metrics are reported from it)."""
 
 
 MESSAGES = {
@@ -86,6 +70,7 @@ MESSAGES = {
     Status.DIVERGED: "diverged: {why}",
     Status.MECHANISM: "mechanism: {why}",
     Status.INVALID_INPUT: "invalid input: {why}",
+    Status.TIMEOUT: "timeout: {why}; the state is where the wall-clock cap stopped it, not a result",
 }
 
 
@@ -95,8 +80,10 @@ class SolverOptions:
 
     tolerance : target relative residual: largest free-DOF imbalance over the largest member force
         or load (at least the force of a 1e-6 strain in the softest member, see Network.force_floor).
-    max_iterations : relaxation steps at most (Newton steps are counted apart).
-    max_seconds : wall-clock bound, s.
+    max_iterations : relaxation steps at most (Newton steps are counted apart): the budget that decides
+        how a solve ends, the same on every host.
+    max_seconds : a safety cap on the wall clock, s, far above what the budgets take: a solve that
+        reaches it ends ``timeout``, never with a result.
     newton : polish with Newton once relaxation reaches ``newton_start``; a polish that has not
         converged within ``max_newton_iterations`` hands back to relaxation, which tries again
         from a ten times smaller residual.
@@ -109,7 +96,7 @@ class SolverOptions:
 
     tolerance: float = 1e-9
     max_iterations: int = 200_000
-    max_seconds: float = 60.0
+    max_seconds: float = 600.0
     newton: bool = True
     newton_start: float = 1e-3
     max_newton_iterations: int = 15
@@ -208,8 +195,7 @@ def _result(
         status, why = Status.MAX_ITERATIONS, "the final state does not meet the tolerance"
     stable: bool | None = None
     lam: float | None = None
-    out_of_time = status is Status.MAX_ITERATIONS and time.perf_counter() - t0 > options.max_seconds
-    if options.compute_stability and status in (Status.CONVERGED, Status.MAX_ITERATIONS) and not out_of_time:
+    if options.compute_stability and status in (Status.CONVERGED, Status.MAX_ITERATIONS):
         st = stability(net, x, rigid_free, factor)
         lam = _finite_or(st.min_eigenvalue, 0.0)
         stable = bool(st.stable) and status is Status.CONVERGED
@@ -273,13 +259,34 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
 
 
 def stopped_at(net: Network, x: FloatNx3, options: SolverOptions, why: str, iterations: int = 0,
-               newton_iterations: int = 0) -> SolveResult:
+               newton_iterations: int = 0, status: Status = Status.MAX_ITERATIONS) -> SolveResult:
     """The result for a state ``x`` that a stage outside :func:`solve` ended at without converging (a
     resolution level's Newton from the coarser form): the same residuals, stability verdict and message
-    as a solve that ran out of steps there."""
+    as a solve that ran out of steps (or time, ``status`` TIMEOUT) there."""
     rigid_free = bool(unconstrained_modes(net).shape[1])
-    return _result(net, x, Status.MAX_ITERATIONS, why, options, time.perf_counter(), iterations,
-                   newton_iterations, rigid_free)
+    return _result(net, x, status, why, options, time.perf_counter(), iterations, newton_iterations, rigid_free)
+
+
+def polish(net: Network, *, options: SolverOptions, rigid_free: bool = False) -> SolveResult:
+    """Newton steps alone from ``net.nodes`` (at most ``options.max_newton_iterations``, undamped as long as
+    they can be, no relaxation): for a start known to be near equilibrium (a coarser level's form). Ends
+    converged, out of steps (``max_iterations``; ``extra["newton_exit"]`` says how Newton stopped) or at
+    the safety cap. ``rigid_free``: steps kept off the rigid motions the tangent does not resist."""
+    t0 = time.perf_counter()
+    out = newton_polish(net, net.nodes, tol_rel=options.tolerance, max_iter=options.max_newton_iterations,
+                        rigid_free=rigid_free, deadline=t0 + options.max_seconds)
+    if out.converged:
+        status, why = Status.CONVERGED, ""
+    elif out.reason is NewtonExit.TIME:
+        status, why = Status.TIMEOUT, f"the safety cap of {options.max_seconds:g} s was reached in a Newton polish"
+    else:
+        status, why = Status.MAX_ITERATIONS, f"Newton stopped after {out.iterations} steps: {out.reason.value}"
+    found = _result(net, out.x, status, why, options, t0, 0, out.iterations, rigid_free, out.factor)
+    return replace(found, extra={"newton_exit": out.reason.value})
+
+
+def _timed_out(t0: float, options: SolverOptions) -> bool:
+    return time.perf_counter() - t0 > options.max_seconds
 
 
 def _input_problems(net: Network, options: SolverOptions) -> str:
@@ -367,7 +374,7 @@ def _continuation(net: Network, state: RelaxState, options: SolverOptions, targe
         state.members = None  # the member arrays hold the stiffness
         taken, code = 0, RELAX_BUDGET
         while code == RELAX_BUDGET and taken < CONTINUATION_STEPS and steps < options.max_iterations \
-                and time.perf_counter() - t0 < options.max_seconds:
+                and not _timed_out(t0, options):
             budget = min(CHUNK_STEPS, CONTINUATION_STEPS - taken, options.max_iterations - steps)
             it, code, _, _ = relax(softer, state, tol_rel=target, max_iter=budget, limit=limit, slack_start=slack)
             taken += it
@@ -380,11 +387,55 @@ def _continuation(net: Network, state: RelaxState, options: SolverOptions, targe
     return steps, state
 
 
+def _newton_ending(out: NewtonOutcome, x: FloatNx3, x0: FloatNx3, limit: float, options: SolverOptions,
+                   finish: _Finish, steps: int, newton_steps: int, rigid_free: bool) -> SolveResult | None:
+    """The result a Newton polish from ``x`` ends the solve with (converged, diverged far away, or at the
+    safety cap), or None when the relaxation goes on."""
+    if out.converged and float(np.max(np.abs(out.x - x0))) > limit:
+        return finish(x, Status.DIVERGED,
+                      f"the only equilibrium near the start lies more than {options.divergence_factor:g} "
+                      f"times the network size ({limit:.3g} m) away: the loads cannot be resisted", steps, newton_steps)
+    if out.converged:
+        return finish(out.x, Status.CONVERGED, "", steps, newton_steps, rigid_free, out.factor)
+    if out.reason is NewtonExit.TIME:
+        why = f"the safety cap of {options.max_seconds:g} s was reached in a Newton polish after " \
+              f"{steps} relaxation and {newton_steps} Newton steps"
+        return finish(out.x, Status.TIMEOUT, why, steps, newton_steps)
+    return None
+
+
+class _Best:
+    """The state nearest equilibrium (least relative residual) that a solve has had: what it returns
+    when its budget runs out, so that the relaxation fallback never hands back a state farther from
+    equilibrium than one it had (a Newton polish that got to 2e-11 before relaxation wandered off)."""
+
+    def __init__(self, net: Network, x: FloatNx3) -> None:
+        self.net = net
+        self.x = x.copy()
+        self.rel = residual_norms(net, x)[1] if np.all(np.isfinite(x)) else np.inf
+
+    def offer(self, x: FloatNx3, rel: float | None = None) -> None:
+        if not np.all(np.isfinite(x)):
+            return
+        rel = residual_norms(self.net, x)[1] if rel is None else rel
+        if rel < self.rel:
+            self.x, self.rel = x.copy(), rel
+
+    def ending(self, x: FloatNx3, why: str) -> tuple[FloatNx3, str]:
+        """(the state to return, the reason) for a solve that ends at ``x`` out of steps."""
+        self.offer(x)
+        if self.x is x or np.array_equal(self.x, x):
+            return x, why
+        return self.x, f"{why}; the state returned is the nearest to equilibrium it had (relative residual " \
+                       f"{self.rel:.2e}), not where the relaxation ended"
+
+
 def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, finish: _Finish,
                       t0: float) -> SolveResult:
     """Relax in chunks to the Newton start, polish; after a failed polish relax on to a tighter
-    start. Ends converged, diverged, or out of steps or time."""
+    start. Ends converged, diverged, out of steps (in the best state it had), or at the safety cap."""
     state = _start(net, options)
+    best = _Best(net, state.x)
     soft = _softened(net)
     x0 = state.x.copy()
     slack = starts_slack(net, state.x)
@@ -395,13 +446,16 @@ def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, fi
     why = "relaxation step budget used"
     # a start already as near equilibrium as relaxation would bring it (a warm start, a finer level
     # from a polished coarser one) goes to Newton at once: relaxation runs on the softened struts, in
-    # whose balance that start is far out (measured: 15,927 steps away from a converged 7,122-node
-    # level and 130 Newton steps back)
+    # whose balance that start is far out
     near = options.newton and options.initial_velocity is None and target > options.tolerance \
         and energy_state(net, state.x)[1] <= target
     if not near:
         steps, state = _continuation(net, state, options, target, limit, slack, t0)
     while True:
+        if _timed_out(t0, options):
+            why = f"the safety cap of {options.max_seconds:g} s was reached after {steps} relaxation and " \
+                  f"{newton_steps} Newton steps"
+            return finish(state.x, Status.TIMEOUT, why, steps, newton_steps)
         chunk = max(16, min(CHUNK_STEPS, int(CHUNK_WORK / max(1, net.n_members))))
         budget = min(chunk, options.max_iterations - steps)
         backup = state.x.copy()
@@ -434,23 +488,14 @@ def _relax_and_polish(net: Network, options: SolverOptions, rigid_free: bool, fi
                 deadline=t0 + options.max_seconds,
             )
             newton_steps += out.iterations
-            if out.converged and float(np.max(np.abs(out.x - x0))) > limit:
-                return finish(
-                    state.x,
-                    Status.DIVERGED,
-                    f"the only equilibrium near the start lies more than {options.divergence_factor:g} "
-                    f"times the network size ({limit:.3g} m) away: the loads cannot be resisted",
-                    steps,
-                    newton_steps,
-                )
-            if out.converged:
-                return finish(out.x, Status.CONVERGED, "", steps, newton_steps, rigid_free, out.factor)
+            ended = _newton_ending(out, state.x, x0, limit, options, finish, steps, newton_steps, rigid_free)
+            if ended is not None:
+                return ended
+            best.offer(out.x, out.residual_rel)
             why = f"Newton polish failed ({out.reason}), relaxation alone could not finish"
             if out.energy_drop > 0.0:
                 state = RelaxState(out.x)  # relax on from where the Newton steps got to
             target = max(target * 0.1, options.tolerance)
         if steps >= options.max_iterations:
-            return finish(state.x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)
-        if time.perf_counter() - t0 > options.max_seconds:
-            why = f"time limit of {options.max_seconds:g} s reached after {steps} steps"
-            return finish(state.x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)
+            x, why = best.ending(state.x, why)
+            return finish(x, Status.MAX_ITERATIONS, why, steps, newton_steps, rigid_free)

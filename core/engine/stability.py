@@ -109,12 +109,10 @@ def _start(n: int) -> FloatArray:
 NEAREST_ZERO_STEPS = 300
 """Lanczos restarts at most for the eigenvalue nearest zero of a positive factorization; past them (a
 tangent singular to round-off, whose pivots are noise: a refined weightless membrane's floating slack
-knit sat in it for 170 s at 21,000 unknowns) the verdict goes to spectrum slicing, whose shifts sit
-safely below zero."""
+knit) the verdict goes to spectrum slicing, whose shifts sit safely below zero."""
 EIG_TOL = 1e-6
 """Relative accuracy of the Ritz vector in shift-invert Lanczos for the smallest eigenvalue; the eigenvalue
-itself is a Rayleigh quotient, accurate to about its square (measured: the same 12 digits as at 1e-8 on
-cable-net-10, -30 and -100, in 9 solves instead of 13)."""
+itself is a Rayleigh quotient, accurate to about its square (CHANGELOG 0.11.0)."""
 
 
 def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float | None:
@@ -191,7 +189,7 @@ def _sliced_min_eigenvalue(k: sp.csc_matrix, scale: float, n: int, modes: FloatA
         if above is not None and above[0] > m:
             # the smallest eigenvalue lies within round-off of zero (the singular verdict is known);
             # a cluster there (a refined membrane's floating slack knit: hundreds of them) keeps Lanczos
-            # from separating one to 1e-8 (measured: 160 s at 21,000 unknowns), so a rough value will do
+            # from separating one to 1e-8 in any reasonable time, so a rough value will do
             steps, tol = 100, 1e-3
     v0 = _start(n)
     if modes is not None and modes.shape[1]:

@@ -29,6 +29,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from core.shell.design import Design
+from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
     "DEFAULT_VARIABLES", "FABRICATION_METRICS", "FAILED", "PENALTY", "CampaignSpec", "apply_point", "bounds_of",
@@ -45,8 +46,8 @@ INDEXED = re.compile(r"^([a-z_]+)\[(\d+)\]$")
 """A variable that is one entry of a tuple parameter: ``wale_strut_lengths[1]``."""
 TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0)}
 """Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""
-FABRICATION_METRICS = frozenset({"n_struts", "n_feet", "petal_width", "max_pockets_per_course",
-                                 "pocket_intersections", "n_knit_sections", "pocket_overlaps", "fabricable"})
+FABRICATION_METRICS = frozenset(n for n in metrics_of_stage("pattern", "fabrication") if by_name(n).kind != "str")
+"""The metrics known without form-finding (from the score card): an objective of these alone needs no job."""
 MAX_BUDGET = 2000
 OPS = {">=": lambda a, b: a >= b, "<=": lambda a, b: a <= b, "==": lambda a, b: a == b}
 
@@ -294,7 +295,7 @@ def needs_form(spec: CampaignSpec) -> bool:
     return not used <= FABRICATION_METRICS
 
 
-def _num(metrics: dict[str, Any], name: str) -> float | None:
+def _num(metrics: Mapping[str, Any], name: str) -> float | None:
     v = metrics.get(name)
     if isinstance(v, bool):
         return float(v)
@@ -303,7 +304,7 @@ def _num(metrics: dict[str, Any], name: str) -> float | None:
     return None
 
 
-def score(spec: CampaignSpec, metrics: dict[str, Any] | None, bed_width: float) -> tuple[float, float | None]:
+def score(spec: CampaignSpec, metrics: Mapping[str, Any] | None, bed_width: float) -> tuple[float, float | None]:
     """(value to minimize with penalties, raw objective or None) of one evaluation."""
     raw = None if metrics is None else _raw_objective(spec.objective, metrics, bed_width)
     if metrics is None or raw is None:
@@ -311,7 +312,7 @@ def score(spec: CampaignSpec, metrics: dict[str, Any] | None, bed_width: float) 
     return _penalized(raw, spec.constraints, metrics), raw
 
 
-def _raw_objective(obj: dict[str, Any] | str, metrics: dict[str, Any], bed_width: float) -> float | None:
+def _raw_objective(obj: dict[str, Any] | str, metrics: Mapping[str, Any], bed_width: float) -> float | None:
     """The objective before penalties (to minimize), or None when a metric it needs is missing."""
     if obj == "paper":
         n, w = _num(metrics, "pocket_intersections"), _num(metrics, "petal_width")
@@ -338,7 +339,7 @@ def _raw_objective(obj: dict[str, Any] | str, metrics: dict[str, Any], bed_width
     return max(dists) + rho * sum(dists)
 
 
-def _penalized(raw: float, constraints: dict[str, Any], metrics: dict[str, Any]) -> float:
+def _penalized(raw: float, constraints: dict[str, Any], metrics: Mapping[str, Any]) -> float:
     """``raw`` plus what each broken constraint adds, in order: twice the penalty for a missing
     metric or a wrong flag, the penalty plus the relative violation for a broken bound."""
     total = raw

@@ -198,7 +198,7 @@ def local_evaluator(spec: CampaignSpec, base: dict, record: list[tuple[Point, fl
             except (ValidationError, ValueError):
                 value, metrics = FAILED, None
             else:
-                metrics = evaluate(design, compute=compute).metrics
+                metrics = dict(evaluate(design, compute=compute).metrics)
                 value = score(spec, metrics, design.machine.bed_width)[0]
             if record is not None:
                 record.append((p, value, metrics))

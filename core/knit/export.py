@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 
-from core.engine.solver import SOLVER_VERSION
 from core.knit.assembly import AssemblyOptions, assembly_png, footings_csv, insertion_order_csv, struts_csv
 from core.knit.geometry import glb_bytes, obj_text, rhino_3dm_bytes
 from core.knit.knitout import YARNS, KnitoutProgram, knitout
@@ -25,6 +24,7 @@ from core.knit.stitchmap import stitchmap_png
 from core.shell.design import Design
 from core.shell.evaluation import Compute, Evaluation, evaluate
 from core.shell.pattern import StrutPattern, strut_pattern
+from core.versions import SOLVER_VERSION
 
 __all__ = ["FORMATS", "NEEDS_FORM", "export_files", "knitout_for_bed", "manifest"]
 

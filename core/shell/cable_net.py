@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from scipy.spatial import Delaunay
@@ -132,11 +133,13 @@ def _symmetric_delaunay(pattern: StrutPattern) -> np.ndarray:
     return np.vstack(out)
 
 
-def cable_net(pattern: StrutPattern, design: Design, resolution: float | None = -1.0) -> CableNet:
-    """The cable net of the design's ``membrane_resolution`` (or of ``resolution``: None for level 0):
-    level 0 is the restricted Delaunay net on the strut ends; a resolution level meshes the same
-    membrane with a quality triangulation of that target edge length (see :func:`refined`)."""
-    h = design.membrane_resolution if resolution is not None and resolution < 0 else resolution
+def cable_net(pattern: StrutPattern, design: Design, *, resolution: float | None | Literal["design"] = "design"
+              ) -> CableNet:
+    """The cable net at ``resolution``: "design" for the design's ``membrane_resolution``, None for
+    level 0, or a target edge length in m. Level 0 is the restricted Delaunay net on the strut ends; a
+    resolution level meshes the same membrane with a quality triangulation of that edge length (see
+    :func:`refined`)."""
+    h = design.membrane_resolution if resolution == "design" else resolution
     coarse = _level0(pattern, design)
     return coarse if h is None else refined(pattern, design, coarse, h)
 

@@ -2,8 +2,8 @@
 
 Flat on purpose: sweeps and campaigns address parameters by name (``wale_stretch``); only the
 machine profile is a nested object. Every length is in metres, every stiffness in newtons
-(axial stiffness EA: force per unit strain). ``DESIGN_VERSION`` changes whenever a field's
-meaning changes.
+(axial stiffness EA: force per unit strain). ``DESIGN_VERSION`` (:mod:`core.versions`) changes whenever
+a field's meaning changes.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.shell.materials import POCKET_YARN, KnitMaterial, Loads, SafetyFactors, StrutSection
 from core.shell.pattern import outline_violations
+from core.versions import DESIGN_VERSION
 
 __all__ = ["DESIGN_VERSION", "Design", "MachineProfile"]
 
-DESIGN_VERSION = "1"
 MIN_RESOLUTION = 0.005
 """Finest membrane_resolution, m."""
 MAX_MEMBRANE_NODES = 60_000
@@ -176,7 +176,7 @@ class Design(_Strict):
     # crossings ----------------------------------------------------------------------------
     crossing_contact: bool = Field(
         default=False,
-        description="the two struts of a unit bear on each other where they cross (core.engine.contact) and "
+        description="the two struts of a unit bear on each other where they cross (core.engine.elements.contacts) and "
                     "bend there (EI of strut_section with its sleeve's knock-down); false lets them pass "
                     "through each other as axial members (faster: a sweep that needs only shapes)")
     insertion_order: Literal["course_first", "wale_first"] | tuple[Literal["course_first", "wale_first"], ...] = Field(

@@ -1,4 +1,4 @@
-"""The score card of a form-found shell (SI units; names documented in docs/design-model.md).
+"""The score card of a form-found shell (SI units; names documented in docs/guide/design-model.md).
 
 Openings: between adjacent petals, on the vertical half-plane at the bisecting angle, the clear
 height is the lowest point where the membrane (any cable or strut) crosses that half-plane;
@@ -30,13 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from core.engine.solver import SolveResult
+from core.engine import SolveResult
 from core.shell.cable_net import CableNet
+from core.shell.design import Design
+from core.shell.model import ShellModel, edge_index, tributary_widths
 from core.shell.pattern import StrutPattern, to_local
-from core.shell.shell import edge_index, tributary_widths
 from core.types import FloatArray
 
-__all__ = ["Extrapolation", "form_metrics", "knit_tension", "richardson"]
+__all__ = ["Extrapolation", "form_metrics", "knit_tension", "richardson", "shape_metrics"]
 
 
 @dataclass(frozen=True)
@@ -287,3 +288,16 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
         "n_feet": int(len(feet)),
         "membrane_area": float(area),
     }
+
+
+def shape_metrics(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel,
+                  result: SolveResult) -> dict[str, Any]:
+    """The form metrics of ``result`` on ``model`` (built on ``net``), with the membrane's size and, in the
+    physical model, the largest knit tension per width."""
+    out = form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
+                       model.strut_forces(result.forces), result.forces[model.cables])
+    out["membrane_nodes"] = net.n_nodes
+    out["membrane_resolution"] = net.resolution
+    if model.width is not None:
+        out["max_knit_tension"] = knit_tension(result.forces[model.cables], model.width)
+    return out

@@ -44,7 +44,7 @@ PAVILION_HEAD = 2.0
 PAVILION_PHYSICAL: dict[str, Any] = {
     # the same layout with the physical model: 14 mm carbon tubes, the assumed piquet lacoste
     # J-curve shared to the net by tributary width, self-weight on (core.shell.materials); the
-    # abstract stiffnesses above no longer apply. It does not stand: see docs/structure.md.
+    # abstract stiffnesses above no longer apply. It does not stand: see docs/studies/structure.md.
     **PAVILION, "membrane_model": "physical", "required_opening_height": 2.5,
 }
 
@@ -98,7 +98,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
     "study-1-20-course-first": {**STUDY_1_20, "insertion_order": "course_first"},
     "study-1-20-wale-first": {**STUDY_1_20, "insertion_order": "wale_first"},
-    # the study as the paper measured it (docs/structure.md, "On a table"): on a table, under its own
+    # the study as the paper measured it (docs/studies/structure.md, "On a table"): on a table, under its own
     # weight, the knit down; a 5 mm membrane (the first strut's crossing a node of the knit); the units
     # at the pavilion's ratios of unit spacing to flat strut span (0.64 wale-wise, 0.55 course-wise:
     # each strut reaching past its neighbours' ends; assumed, the models' layout is not published)

@@ -37,15 +37,16 @@ from typing import Any
 
 import numpy as np
 
-from core.engine.bending import hinge_moments
-from core.engine.contact import contact_forces
+from core.engine.elements.contacts import contact_forces
+from core.engine.elements.hinges import hinge_moments
 from core.engine.mechanics import residual
 from core.engine.network import Network
 from core.engine.solver import SolveResult, SolverOptions, solve
 from core.shell.cable_net import CableNet
 from core.shell.design import Design
+from core.shell.forms import checked
+from core.shell.model import ShellModel, edge_index, triangle_areas
 from core.shell.pattern import StrutPattern
-from core.shell.shell import ShellModel, edge_index, triangle_areas
 from core.types import GRAVITY, FloatArray, FloatNx3
 
 __all__ = ["CASES", "LoadCase", "Structure", "structure"]
@@ -59,8 +60,9 @@ WIND_PASSES = 6
 """Most re-computations of the follower wind pressure on the deformed surface."""
 WIND_SETTLED = 1e-3
 """Relative change of the wind loads between passes that counts as settled."""
-CASE_SOLVER = SolverOptions(tolerance=1e-9, max_seconds=30.0, newton_start=1.0, max_newton_iterations=40)
-"""From an equilibrium, Newton goes first; relaxation only if a polish fails."""
+CASE_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40)
+"""From an equilibrium, Newton goes first; relaxation only if a polish fails. Budgets in steps; a case that
+reaches the solver's wall-clock safety cap ends the evaluation as ``timeout`` (:class:`TimedOut`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -241,7 +243,7 @@ def structure(design: Design, pattern: StrutPattern, net: CableNet, model: Shell
 
     def run(name: str, loads: FloatNx3) -> LoadCase:
         net_case = base.with_loads(np.where(fixed_free, loads, 0.0))
-        return checks.case(name, net_case, x0, solve(net_case, options=solver))
+        return checks.case(name, net_case, x0, checked(solve(net_case, options=solver), f"load case {name}"))
 
     cases.append(run("self_weight", g * weight))
     cases.append(_wind_case(checks, base, x0, weight, q, net.triangles, design, solver))
@@ -268,7 +270,7 @@ def _wind_case(checks: _Checks, base: Network, x0: FloatNx3, weight: FloatNx3, q
             break
         prev = wind
         net_case = base.at(x).with_loads(np.where(base.free, weight + q * wind, 0.0))
-        result = solve(net_case, options=solver)
+        result = checked(solve(net_case, options=solver), "load case wind")
         if not result.converged:
             break
         x = result.nodes
@@ -282,7 +284,8 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
     load_factor = 1.0
     # a shell that does not stand under gamma_G G does not under more: skip the steps
     for factor in LOAD_FACTORS if cases[0].stands else ():
-        res = solve(base.with_loads(np.where(base.free, factor * weight, 0.0)), options=solver)
+        res = checked(solve(base.with_loads(np.where(base.free, factor * weight, 0.0)), options=solver),
+                      f"gravity x {factor:g}")
         case = checks.case("gravity", base, form.nodes, res)
         drop = apex0 - float(res.nodes[:, 2].max())
         if not case.stands or drop > APEX_DROP_LIMIT * apex0:
@@ -290,7 +293,7 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         load_factor = factor
     sag = 0.0
     if design.weighted:
-        res = solve(base.with_loads(np.zeros_like(weight)), options=solver)
+        res = checked(solve(base.with_loads(np.zeros_like(weight)), options=solver), "weight taken off")
         sag = float(res.nodes[:, 2].max()) - apex0 if res.converged else math.nan
     summaries = {c.name: c.summary() for c in cases}
     span = max(float(2 * np.linalg.norm(form.nodes[checks.pattern.feet, :2], axis=1).max(initial=0.0)), 1e-9)

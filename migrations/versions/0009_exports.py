@@ -1,4 +1,4 @@
-"""Knit exports are queued work with a cached file (issue 15): the ``exports`` table.
+"""Knit exports are queued work with a cached file: the ``exports`` table.
 
 Revision ID: 0009
 Revises: 0008

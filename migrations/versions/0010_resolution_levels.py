@@ -1,5 +1,5 @@
 """Results: the membrane's resolution level (target edge length, node count) and the discretization
-error estimates of a resolution level's metrics, as columns the catalog filters on (issue 17).
+error estimates of a resolution level's metrics, as columns the catalog filters on.
 
 Revision ID: 0010
 Revises: 0009

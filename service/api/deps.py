@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -12,7 +11,6 @@ from fastapi import Depends, Header, HTTPException, Path, Request
 from sqlalchemy.orm import Session
 
 from service.store.auth import key_info
-from service.store.requests import CatalogError
 from service.store.settings import Settings
 
 
@@ -30,6 +28,20 @@ def begin_write(session: Session) -> None:
     if session.in_transaction():
         session.rollback()
     session.connection(execution_options={"immediate": True})
+
+
+@contextmanager
+def writing(session: Session) -> Iterator[Session]:
+    """A route's write transaction: SQLite's write lock first (:func:`begin_write`), committed when the
+    block ends, rolled back when it raises; the exception goes on to its handler (a CatalogError is a
+    422, a QuotaExceeded a 429: :mod:`service.api.errors`). Nothing already stored is lost."""
+    begin_write(session)
+    try:
+        yield session
+    except BaseException:
+        session.rollback()
+        raise
+    session.commit()
 
 
 SessionDep = Annotated[Session, Depends(get_session)]
@@ -97,10 +109,3 @@ ReadKey = Depends(reader)
 ExportKey = Depends(exporter)
 
 
-def unprocessable(exc: CatalogError, where: str) -> HTTPException:
-    """422 in FastAPI's error shape: one entry per offending field, ``where`` is body or query."""
-    def loc(text: str) -> list[str]:
-        return [where, *(text.split(".") if re.fullmatch(r"[\w.]+", text) else [text])]
-
-    return HTTPException(status_code=422, detail=[{"loc": loc(field), "msg": msg, "type": "value_error"}
-                                                  for field, msg in exc.errors])

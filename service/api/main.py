@@ -13,6 +13,7 @@ from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
 
+from service.api import errors
 from service.api.guard import Guard
 from service.api.routes import campaigns, dashboard, exports, jobs, shells
 from service.store.db import error_text, make_engine, make_sessionmaker
@@ -62,6 +63,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.add_middleware(Guard, max_body_bytes=settings.max_body_bytes, exports_need_key=settings.exports_need_key)
     app.add_exception_handler(OperationalError, _database_unavailable)
+    errors.install(app)
     app.add_exception_handler(Exception, _server_error)
     app.include_router(jobs.router)
     app.include_router(shells.router)

@@ -1,12 +1,14 @@
-"""What each route returns: the response models the OpenAPI document publishes and FastAPI checks
-every response against. Open content (a design, a score card, a form) stays a JSON object."""
+"""What each route takes and returns: the request bodies and the response models the OpenAPI document
+publishes and FastAPI checks every response against. Open content (a design, a score card, a form)
+stays a JSON object."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from core.shell.scorecard import Metric, by_name
 from service.store.models import METRIC_COLUMNS
 
 __all__ = [
@@ -107,13 +109,20 @@ class CampaignOut(_Out):
     """The value of every evaluation in order (absent where the route leaves it out)."""
 
 
+def _describe(metric: Metric) -> str:
+    unit = f" ({metric.unit})" if metric.unit else ""
+    better = f"; {metric.better} is better" if metric.better else ""
+    return f"{metric.description}{unit}; stage {metric.stage}{better}"
+
+
 class _ShellItemBase(BaseModel):
     model_config = ConfigDict(extra="allow")  # the design parameters a client names in ``fields``
     id: int
     params: Json | None = None
 
 
-_METRIC_FIELDS: dict[str, Any] = {name: (kind | None, None) for name, kind in METRIC_COLUMNS.items()}
+_METRIC_FIELDS: dict[str, Any] = {
+    name: (kind | None, Field(None, description=_describe(by_name(name)))) for name, kind in METRIC_COLUMNS.items()}
 ShellItem = create_model("ShellItem", __base__=_ShellItemBase, **_METRIC_FIELDS)
 """One shell of a catalog page: the metrics asked for (all by default), the design (``params``)
 and any design parameters named in ``fields``."""
@@ -149,10 +158,19 @@ class RunsOut(_Out):
     campaigns: list[CampaignOut | None]
 
 
+class MetricInfo(_Out):
+    unit: str
+    description: str
+    stage: str
+    better: str | None
+
+
 class FieldsOut(_Out):
     metrics: dict[str, str]
-    """Metric column -> flag, int or float."""
+    """Metric column -> flag, int, float or text."""
     parameters: list[str]
+    about: dict[str, MetricInfo]
+    """Metric column -> its unit, meaning, stage and which way is better (the score card)."""
 
 
 class ShellOut(_Out):
@@ -190,3 +208,34 @@ class HealthOut(_Out):
     jobs_finished_last_minute: int
     exports_queued: int = Field(description="knit exports waiting for a worker")
     exports_running: int
+
+
+# ---------------------------------------------------------------- inputs
+
+class JobIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    design: dict[str, Any] | None = None
+    preset: str | None = None
+    overrides: dict[str, Any] | None = None
+
+
+class SweepIn(JobIn):
+    vary: dict[str, list[float]] = Field(description="parameter name -> [low, high]")
+    method: Literal["grid", "random", "lhs", "sobol"] = "sobol"
+    n: int = Field(default=100, ge=1, le=1_000_000, strict=True)
+    seed: int = Field(default=0, ge=0, le=2**32 - 1, strict=True)
+
+
+Format = Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"]
+Validate = Literal["auto", "true", "false"]
+class ExportIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    format: Format = "zip"
+    section: str | None = Field(default=None, max_length=100, description="one section (knitout, stitchmap, dat)")
+    validate_knitout: Validate = Field(default="auto", alias="validate",
+                                       description="run the knitout on knitout-interpreter; auto: when small enough")
+    dat: bool = Field(default=False, description="add Shima DAT files to the zip (about a minute a small section)")
+    membrane_resolution: float | None = Field(
+        default=None, description="re-evaluate the form at this membrane resolution (m) before exporting it "
+                                  "(geometry, assembly; the manifest says which level and its error): a sweep runs "
+                                  "coarse, the chosen shell is exported fine. Unset: the shell's own level")

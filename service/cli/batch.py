@@ -111,8 +111,9 @@ def optimize(
     from sqlalchemy.orm import Session
 
     from service.store import campaigns
+    from service.store.driving import claim_campaign
     from service.store.requests import CatalogError
-    from workers.campaign import DriveOutcome, claim_campaign, drive
+    from workers.campaign import DriveOutcome, drive
     from workers.loop import owner_id
 
     body = load_json(spec_file)

@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.table import Table
 
+from core.shell.scorecard import by_name, metrics_of_stage
 from service.cli.common import database, design_from, err, fail, out, read_input
 
 if TYPE_CHECKING:
@@ -56,12 +58,11 @@ def formfind(
     out.print("[green]feasible[/]" if ev.feasible else "[red]not feasible[/]: " + "; ".join(ev.reasons))
 
 
-STRUCTURAL = ("structurally_sound", "load_cases_converged", "load_factor", "sag_self_weight", "max_strut_utilization",
-              "max_membrane_utilization", "max_pocket_utilization", "max_displacement", "max_uplift",
-              "max_foot_horizontal", "slack_fraction")
+STRUCTURAL = tuple(n for n in metrics_of_stage("structure") if by_name(n).kind != "dict")
+"""The structure stage's scalar metrics, grouped in a table of their own (from the score card)."""
 
 
-def _print_metrics(metrics: dict[str, Any]) -> None:
+def _print_metrics(metrics: Mapping[str, Any]) -> None:
     """The form's metrics, then the structural ones grouped, then one row per load case."""
     table = Table(title="shell metrics (SI units)", show_header=False)
     for key, value in metrics.items():

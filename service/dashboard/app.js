@@ -5,16 +5,12 @@
 const SAMPLE = 3000;      // scatter points (WebGL)
 const LINES = 2000;       // parallel-coordinate lines (a 2D canvas draws them in about 0.2 s)
 const PAGE = 50;
-const UNITS = {apex_height: "m", footprint_diameter: "m", min_opening_height: "m", petal_width: "m",
-  curvature_wale: "1/m", curvature_course: "1/m", min_stiffness_eigenvalue: "N/m", max_strut_compression: "N",
-  max_cable_tension: "N", membrane_area: "m²", solve_ms: "ms", residual_rel: "", apex_curvature_max: "1/m",
-  apex_curvature_min: "1/m", membrane_resolution: "m", max_knit_tension: "N/m", apex_height_error: "m",
-  min_opening_height_error: "m", max_knit_tension_error: "N/m"};
 const DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
 const TABLE_FIELDS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections",
   "feasible"];
 
-let fields = {metrics: {}, parameters: []};
+let fields = {metrics: {}, parameters: [], about: {}};  // the score card, from /api/v1/fields
+const unitOf = (name) => fields.about[name]?.unit ?? "";
 let state = {view: "explore", dims: DEFAULT_DIMS.slice(), filters: {}, x: "footprint_diameter", y: "apex_height",
   sort: "id", order: "asc", feasible: false, shell: null, compare: [], section: null};
 let cursor = null;
@@ -150,7 +146,7 @@ async function cancelCampaign(id) {
 // ------------------------------------------------------------------ explorer
 function renderDimPicker() {
   const box = document.getElementById("dims"); box.replaceChildren();
-  const numeric = Object.entries(fields.metrics).filter(([, k]) => k !== "flag").map(([n]) => n);
+  const numeric = Object.entries(fields.metrics).filter(([, k]) => k === "int" || k === "float").map(([n]) => n);
   for (const name of [...numeric, ...fields.parameters]) {
     const cb = el("input", {type: "checkbox", checked: state.dims.includes(name)});
     cb.onchange = () => {
@@ -206,7 +202,7 @@ async function refreshParcoords() {
   pc.setOption({animation: false,
     parallel: {...PC, parallelAxisDefault: {scale: true, nameLocation: "end", nameGap: 12, nameTextStyle: {fontSize: 11},
       areaSelectStyle: {width: 18}}},
-    parallelAxis: state.dims.map((d, k) => ({id: "ax-" + d, dim: k, name: d + (UNITS[d] ? ` (${UNITS[d]})` : "")})),
+    parallelAxis: state.dims.map((d, k) => ({id: "ax-" + d, dim: k, name: d + (unitOf(d) ? ` (${unitOf(d)})` : "")})),
     legend: {top: 0, right: 0, data: ["feasible", "not feasible"]},
     series: [  // feasible drawn last, on top
       {type: "parallel", name: "not feasible", data: rows(false), lineStyle: {color: "#d62728", width: 1, opacity: 0.3}},
@@ -363,7 +359,7 @@ async function renderShell() {
   for (const [k, v] of Object.entries(m)) {
     if (k === "reasons") continue;
     table.append(el("tr", {}, el("th", {textContent: k}), el("td", {textContent: Array.isArray(v) ? v.map(fmt).join(", ") : fmt(v)}),
-      el("td", {textContent: UNITS[k] ?? ""})));
+      el("td", {textContent: unitOf(k)})));
   }
   const reasons = document.getElementById("shell-reasons");
   reasons.replaceChildren(...(m.reasons || []).map((r) => el("li", {textContent: r})));
@@ -387,7 +383,7 @@ async function renderCompare() {
     const plot = el("div", {className: "plot", id: `cmp-${k}`});
     const t = el("table");
     for (const f of [...TABLE_FIELDS, "curvature_wale", "curvature_course", "stable"]) t.append(el("tr", {},
-      el("th", {textContent: f}), el("td", {textContent: fmt(shell.metrics?.[f])}), el("td", {textContent: UNITS[f] ?? ""})));
+      el("th", {textContent: f}), el("td", {textContent: fmt(shell.metrics?.[f])}), el("td", {textContent: unitOf(f)})));
     const link = el("a", {href: `#shell=${shell.id}`, textContent: `shell ${shell.id}`});
     grid.append(el("div", {}, el("h3", {}, link), plot, t));
     if (g.form) Plotly.newPlot(plot, form3dTraces(g), {margin: {t: 0, l: 0, r: 0, b: 0}, showlegend: false,

@@ -27,12 +27,12 @@ if TYPE_CHECKING:
         sweep_progress,
     )
     from service.store.requests import CatalogError, design_from_request
-    from service.store.shells import export_rows, fields_info, get_shell, list_shells, pareto, sample_shells
+    from service.store.shells import catalog_rows, fields_info, get_shell, list_shells, pareto, sample_shells
     from service.store.status import health, list_runs
 
 __all__ = [
     "CatalogError", "campaign_status", "cancel_campaign", "check_quota", "design_from_request", "expand_sweeps",
-    "export_rows",
+    "catalog_rows",
     "fields_info",
     "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto", "sample_shells", "submit_campaign",
     "submit_design", "submit_sweep", "sweep_count", "sweep_progress",
@@ -43,7 +43,7 @@ _HOMES = {
     "submit_sweep": "jobs",
     "sweep_count": "jobs",
     "sweep_progress": "jobs", "CatalogError": "requests", "design_from_request": "requests",
-    "export_rows": "shells", "fields_info": "shells", "get_shell": "shells", "list_shells": "shells",
+    "catalog_rows": "shells", "fields_info": "shells", "get_shell": "shells", "list_shells": "shells",
     "pareto": "shells", "sample_shells": "shells", "health": "status", "list_runs": "status",
 }
 __getattr__, __dir__ = front_door(__name__, _HOMES)

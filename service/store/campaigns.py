@@ -11,8 +11,8 @@ from pydantic import ValidationError
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
 from core.explore.objective import CampaignSpec, objective_metrics
+from core.versions import SOLVER_VERSION
 from service.store.models import (
     METRIC_COLUMNS,
     Campaign,
@@ -128,7 +128,7 @@ def _fabrication_metrics(params: dict[str, Any]) -> dict[str, Any] | None:
     from core.shell.evaluation import Compute, evaluate
 
     try:
-        return evaluate(DesignModel.model_validate(params), compute=Compute.FABRICATION).metrics
+        return dict(evaluate(DesignModel.model_validate(params), compute=Compute.FABRICATION).metrics)
     except (ValidationError, ValueError):
         return None
 

@@ -29,7 +29,7 @@ def is_sqlite(engine: Engine) -> bool:
 def make_engine(url: str, pool_size: int = 5) -> Engine:
     """``pool_size``: PostgreSQL connections kept open (as many again may open under load). A worker
     process needs two (its loop and its heartbeat): ``workers/loop.py`` asks for that, so a hundred
-    hosts' workers stay within the server's ``max_connections`` (docs/scale-out.md)."""
+    hosts' workers stay within the server's ``max_connections`` (docs/operations/scale-out.md)."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
         return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=pool_size)

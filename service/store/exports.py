@@ -24,7 +24,7 @@ from sqlalchemy import Engine, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, undefer
 
-from core.engine.solver import SOLVER_VERSION
+from core.versions import SOLVER_VERSION
 from service.store.models import Design, Export, ExportStatus, Result
 
 __all__ = ["ExportOptions", "cache_key", "claim_export", "complete_export", "design_of_shell", "export_view",

@@ -8,7 +8,7 @@ from typing import Any
 
 from sqlalchemy import select
 
-from core.engine.solver import SOLVER_VERSION
+from core.versions import SOLVER_VERSION
 from service.store.models import METRIC_COLUMNS, Job, Result
 from service.store.models import Design as DesignRow
 from service.store.requests import NUMERIC_FIELDS

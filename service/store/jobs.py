@@ -9,9 +9,9 @@ from pydantic import ValidationError
 from sqlalchemy import Engine, and_, func, select, update
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
 from core.explore.sampling import sample
 from core.shell.design import Design
+from core.versions import SOLVER_VERSION
 from service.store.models import Job, JobStatus, Result, Sweep
 from service.store.queue import enqueue, enqueue_invalid
 from service.store.requests import INTEGER_FIELDS, CatalogError, sweep_errors

@@ -21,6 +21,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, deferred, mapped_column
 
+from core.shell.scorecard import COLUMNS
+
 __all__ = [
     "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "CampaignStatus", "Design",
     "EvaluationStatus", "Export", "ExportStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
@@ -166,21 +168,9 @@ class Job(Base):
     )
 
 
-METRIC_COLUMNS: dict[str, type] = {
-    "feasible": bool, "converged": bool, "stable": bool, "above_ground": bool, "fabricable": bool,
-    "residual_rel": float, "solve_ms": float, "apex_height": float, "footprint_diameter": float,
-    "min_opening_height": float, "curvature_wale": float, "curvature_course": float,
-    "min_stiffness_eigenvalue": float, "max_strut_compression": float, "max_cable_tension": float,
-    "membrane_area": float, "petal_width": float, "n_struts": int, "n_feet": int,
-    "max_pockets_per_course": int, "pocket_intersections": int, "n_knit_sections": int, "pocket_overlaps": int,
-    "stage": str, "structurally_sound": bool, "load_cases_converged": bool, "max_strut_utilization": float,
-    "max_membrane_utilization": float, "max_pocket_utilization": float, "max_displacement": float,
-    "max_uplift": float, "max_foot_horizontal": float, "slack_fraction": float, "load_factor": float,
-    "sag_self_weight": float, "overhang_diameter": float, "min_opening_clear_width": float,
-    "membrane_resolution": float, "membrane_nodes": int, "max_knit_tension": float, "apex_height_error": float,
-    "min_opening_height_error": float, "max_knit_tension_error": float,
-}
-"""Metrics stored as columns (filterable, sortable); all of them are in ``metrics`` too."""
+METRIC_COLUMNS: dict[str, type] = COLUMNS
+"""Metrics stored as columns (filterable, sortable), from the score card (core.shell.scorecard); all of
+them are in ``metrics`` too. The ``Result`` columns below match it (tests/unit/test_scorecard.py)."""
 
 
 class Result(Base):

@@ -20,7 +20,7 @@ from sqlalchemy import Engine, select, text, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
+from core.versions import SOLVER_VERSION
 from service.store.models import Design, Job, JobStatus, Result, Worker, WorkerRole
 
 __all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "complete_many",

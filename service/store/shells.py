@@ -11,13 +11,14 @@ from sqlalchemy.orm import Session
 
 from core.engine.formpack import unpack_form
 from core.explore.pareto import pareto_front
+from core.shell.scorecard import by_name
 from service.store import cursor as keyset
 from service.store.filters import conditions
 from service.store.models import METRIC_COLUMNS, Result
 from service.store.models import Design as DesignRow
 from service.store.requests import NUMERIC_FIELDS, CatalogError
 
-__all__ = ["export_rows", "fields_info", "get_shell", "list_shells", "pareto", "sample_shells"]
+__all__ = ["catalog_rows", "fields_info", "get_shell", "list_shells", "pareto", "sample_shells"]
 
 
 def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
@@ -102,8 +103,13 @@ def sample_shells(session: Session, filters: dict[str, Any], fields: list[str], 
 
 
 def fields_info() -> dict[str, Any]:
-    kinds = {k: ("flag" if v is bool else "int" if v is int else "float") for k, v in METRIC_COLUMNS.items()}
-    return {"metrics": kinds, "parameters": sorted(NUMERIC_FIELDS)}
+    """The metric columns with their kind (flag, int, float, text) and score-card entry, and the numeric
+    design parameters the filters accept."""
+    kinds = {"bool": "flag", "int": "int", "float": "float", "str": "text"}
+    about = {k: by_name(k) for k in METRIC_COLUMNS}
+    return {"metrics": {k: kinds[m.kind] for k, m in about.items()}, "parameters": sorted(NUMERIC_FIELDS),
+            "about": {k: {"unit": m.unit, "description": m.description, "stage": m.stage, "better": m.better}
+                      for k, m in about.items()}}
 
 
 def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[str, Any]:
@@ -136,11 +142,11 @@ def pareto(session: Session, objectives: str, filters: dict[str, Any]) -> dict[s
             "considered": len(items), "items": [items[k] for k in keep]}
 
 
-EXPORT_BATCH = 2000
+CATALOG_BATCH = 2000
 """Rows read per query while a bulk export streams."""
 
 
-def export_rows(engine: Engine, filters: dict[str, Any], batch: int = EXPORT_BATCH
+def catalog_rows(engine: Engine, filters: dict[str, Any], batch: int = CATALOG_BATCH
                 ) -> tuple[list[str], Iterator[list[list[Any]]]]:
     """Design Explorer CSV: ``in:`` columns for numeric design parameters, ``out:`` for metrics.
     The header at once (a CatalogError for bad filters), and the rows in batches: each batch one

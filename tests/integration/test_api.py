@@ -6,7 +6,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
+from core.versions import SOLVER_VERSION
 from service.api.main import create_app
 from service.store.auth import create_key
 from service.store.settings import Settings
@@ -168,7 +168,7 @@ def test_a_physical_design_is_stored_with_its_structural_verdict(client: TestCli
 
 
 def test_health_is_503_while_the_database_is_down() -> None:
-    """Issue 15, item 2: a load balancer reads /health; an unreachable database is a 503 with the
+    """A load balancer reads /health; an unreachable database is a 503 with the
     reason, not a plain-text 500."""
     app = create_app(Settings(database_url="postgresql+psycopg://nobody@127.0.0.1:1/none"))
     with TestClient(app, raise_server_exceptions=False) as c:
@@ -185,7 +185,7 @@ def _cursor(values: object) -> str:
 
 
 def test_hostile_inputs_are_422_naming_the_field_never_500(client: TestClient) -> None:
-    """What a fuzzer and an attacker sent (issue 15, items 6 and 10), on both databases."""
+    """What a fuzzer and an attacker sent, on both databases."""
     bad_cursors = [_cursor(["text", 1]), _cursor([1.0, 2**70]), _cursor([1.0, "1"]), _cursor([[1], 1]),
                    _cursor([True, 1]), _cursor([None, 0]), "A" * 5000]
     for cursor in bad_cursors:

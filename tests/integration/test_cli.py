@@ -72,7 +72,7 @@ def test_bad_inputs_exit_nonzero_naming_the_field(tmp_path: Path) -> None:
         "network.members.0.rest_length": lambda d: d["network"]["members"][0].update(rest_length=-1),
         "network.members[1]": lambda d: d["network"]["members"][1].update(j=1, i=1),
         "network.nodes.3.0": lambda d: d["network"]["nodes"].__setitem__(3, [float("nan"), 0, 0]),
-        # hostile numbers (issue 15): an input error naming the field and its limit, not a traceback
+        # hostile numbers: an input error naming the field and its limit, not a traceback
         "network.nodes.1.2: Input should be less than or equal to 1000000":
             lambda d: d["network"]["nodes"].__setitem__(1, [0, 0, 1e308]),
         "network.members.0.i: Input should be less than or equal to 2147483647":

@@ -1,4 +1,4 @@
-"""Concurrent writers on the embedded SQLite catalog, against a real server (issue 15, item 1).
+"""Concurrent writers on the embedded SQLite catalog, against a real server.
 
 Every write request reads the API key first. In a deferred transaction its first INSERT must
 then upgrade to the write lock, and SQLite answers SQLITE_BUSY at once if another connection has

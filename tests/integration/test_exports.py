@@ -1,4 +1,4 @@
-"""Knit exports as queued work (issue 15): asked for, computed by a worker, polled, downloaded,
+"""Knit exports as queued work: asked for, computed by a worker, polled, downloaded,
 cached per shell, options and solver version; checked at the door; capped; an export nobody
 waits for stops its knitout check. In process (TestClient on a real SQLite file) with the worker's
 own export function, and once through the real server and a real worker process."""
@@ -19,8 +19,8 @@ from fastapi.testclient import TestClient
 from sqlalchemy import update
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
 from core.shell.presets import PRESETS, preset
+from core.versions import SOLVER_VERSION
 from service.api.main import create_app
 from service.store import exports
 from service.store.auth import create_key

@@ -1,4 +1,4 @@
-"""Faults the workers must survive by themselves (issue 15): the database going away under them,
+"""Faults the workers must survive by themselves: the database going away under them,
 a worker killed with jobs in hand. Real processes, real databases; nothing lost or done twice."""
 
 from __future__ import annotations

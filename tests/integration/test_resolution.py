@@ -1,4 +1,4 @@
-"""Ask for the accuracy you need (issue 17, item 5): a job names its membrane resolution, the
+"""Ask for the accuracy you need: a job names its membrane resolution, the
 catalog stores the level, its node count and its error estimates and filters on them; a shell swept
 coarse is exported fine, and the manifest says which level its form is and how far off it may be.
 On SQLite and PostgreSQL, through the API and the worker's own functions."""

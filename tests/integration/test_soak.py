@@ -1,4 +1,4 @@
-"""A short soak (issue 15): 8 clients of mixed reads and writes with 2 worker processes, on SQLite
+"""A short soak: 8 clients of mixed reads and writes with 2 worker processes, on SQLite
 and PostgreSQL, then the abuse figures; ``python -m benchmarks.soak`` runs it for longer."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Results stored in bulk (issue 18): one transaction for a claimed batch of cheap jobs, on both
+"""Results stored in bulk: one transaction for a claimed batch of cheap jobs, on both
 databases; a job whose lease another worker took is left to it."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Sweeps are stored at once and expanded in chunks (issue 15, item 3), on both databases."""
+"""Sweeps are stored at once and expanded in chunks, on both databases."""
 
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ import numpy as np
 from sqlalchemy import insert
 from sqlalchemy.orm import Session
 
-from core.engine.solver import SOLVER_VERSION
 from core.shell.presets import preset
+from core.versions import SOLVER_VERSION
 from service.store.db import make_engine
 from service.store.models import Design, Job, JobStatus, Result
 from service.store.queue import design_hash

@@ -9,7 +9,8 @@ import pytest
 
 FRONT_DOORS = {
     "core.engine": ["SOLVER_VERSION", "InputError", "Network", "NetworkError", "SolveResult", "SolverOptions",
-                    "Status", "build_network", "pack_form", "parse_problem", "solve", "solve_problem", "unpack_form"],
+                    "Status", "build_network", "contact_gradient", "pack_form", "parse_problem", "polish", "solve",
+                    "solve_problem", "stopped_at", "unpack_form"],
     "core.shell": ["DESIGN_VERSION", "PRESETS", "Compute", "Design", "Evaluation", "MachineProfile", "evaluate",
                    "preset", "preview_png"],
     "core.knit": ["FORMATS", "NEEDS_FORM", "KnitPlan", "KnitPlanError", "export_files", "knit_plan",
@@ -17,7 +18,7 @@ FRONT_DOORS = {
     "core.explore": ["CampaignSpec", "SearchResult", "convergence_png", "pareto_front", "sample", "score", "search"],
     "service.store": ["CatalogError", "campaign_status", "cancel_campaign", "check_quota", "design_from_request",
                       "expand_sweeps",
-                      "export_rows",
+                      "catalog_rows",
                       "fields_info", "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto",
                       "sample_shells", "submit_campaign", "submit_design", "submit_sweep", "sweep_count",
                       "sweep_progress"],

@@ -20,7 +20,7 @@ def _lint(cwd: Path) -> subprocess.CompletedProcess[str]:
 def test_the_layers_hold() -> None:
     out = _lint(ROOT)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "0 broken" in out.stdout and "7 kept" in out.stdout, out.stdout
+    assert "0 broken" in out.stdout and "8 kept" in out.stdout, out.stdout
 
 
 def test_an_import_against_the_layers_breaks_them(tmp_path: Path) -> None:

@@ -7,11 +7,10 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Response
 
 from core.explore.objective import CampaignSpec
-from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, begin_write, unprocessable
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, writing
 from service.api.routes.jobs import ERRORS, LOCATION
 from service.api.schemas import CampaignOut
 from service.store import campaigns
-from service.store.requests import CatalogError
 
 router = APIRouter(prefix="/api/v1", tags=["campaigns"])
 
@@ -22,13 +21,8 @@ def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsD
                     response: Response) -> dict[str, Any]:
     """A campaign: base design, variables, objective, constraints, budget, seed, parallelism,
     method. A campaign driver (``knitshell driver``, started by ``knitshell run``) runs it."""
-    begin_write(session)
-    try:
+    with writing(session):
         row = campaigns.submit_campaign(session, body.model_dump(mode="json"), settings.max_campaign_budget)
-    except CatalogError as exc:
-        session.rollback()
-        raise unprocessable(exc, "body") from None
-    session.commit()
     response.headers["Location"] = f"/api/v1/campaigns/{row.id}"
     return campaigns.campaign_status(session, row.id) or {}
 
@@ -59,8 +53,7 @@ def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
                dependencies=[WriteKey], responses={404: {"description": "unknown"}})
 def delete_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
     """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled."""
-    begin_write(session)
-    if not campaigns.cancel_campaign(session, campaign_id):
-        raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
-    session.commit()
+    with writing(session):
+        if not campaigns.cancel_campaign(session, campaign_id):
+            raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
     return campaigns.campaign_status(session, campaign_id, with_history=False) or {}

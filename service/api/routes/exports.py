@@ -3,11 +3,10 @@ file, cached per shell, options and solver version. Workers compute them (``work
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import JSONResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
 
 from service import store
 from service.api.deps import (
@@ -15,36 +14,20 @@ from service.api.deps import (
     RowId,
     SessionDep,
     SettingsDep,
-    begin_write,
     export_slot,
     exporter,
-    unprocessable,
+    writing,
 )
-from service.api.schemas import ExportOut
+from service.api.errors import unprocessable
+from service.api.schemas import ExportIn, ExportOut, Format, Validate
 from service.store import exports
 from service.store.models import ExportStatus
 
 router = APIRouter(prefix="/api/v1", tags=["exports"])
-
-Format = Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"]
-Validate = Literal["auto", "true", "false"]
 ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"description": "no key"}, 404: {"description": "unknown shell or export"},
     409: {"description": "the export failed (the shell cannot be knitted on its machine profile, ...)"},
     422: {"description": "unknown format or section"}, 503: {"description": "the database is busy (Retry-After)"}}
-
-
-class ExportIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    format: Format = "zip"
-    section: str | None = Field(default=None, max_length=100, description="one section (knitout, stitchmap, dat)")
-    validate_knitout: Validate = Field(default="auto", alias="validate",
-                                       description="run the knitout on knitout-interpreter; auto: when small enough")
-    dat: bool = Field(default=False, description="add Shima DAT files to the zip (about a minute a small section)")
-    membrane_resolution: float | None = Field(
-        default=None, description="re-evaluate the form at this membrane resolution (m) before exporting it "
-                                  "(geometry, assembly; the manifest says which level and its error): a sweep runs "
-                                  "coarse, the chosen shell is exported fine. Unset: the shell's own level")
 
 
 def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.ExportOptions:
@@ -87,9 +70,8 @@ def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request
     """Queue a knit export of a stored shell (or find the same one cached or under way): 202 with
     its status and Location; poll that, then download the file."""
     options = _options(session, shell_id, body)
-    begin_write(session)
-    row = exports.request_export(session, shell_id, options, request.state.key_id)
-    session.commit()
+    with writing(session):
+        row = exports.request_export(session, shell_id, options, request.state.key_id)
     return _queued(row)
 
 
@@ -97,9 +79,8 @@ def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request
 def export_status(export_id: RowId, session: SessionDep) -> dict[str, Any]:
     """An export's state, progress and stage; asking keeps it wanted (one not asked about for
     ``export_abandon_seconds`` is cancelled)."""
-    begin_write(session)  # the poll is a write: it keeps the export wanted
-    row = exports.get_export(session, export_id, touch=True)
-    session.commit()
+    with writing(session):  # the poll is a write: it keeps the export wanted
+        row = exports.get_export(session, export_id, touch=True)
     if row is None:
         raise HTTPException(status_code=404, detail=f"no export {export_id}")
     return exports.export_view(row)
@@ -159,9 +140,8 @@ def export_shell(
         raise HTTPException(status_code=409, detail=row.error or "the export failed")
     if picture:
         return _picture(session, request, shell_id, options)
-    begin_write(session)
-    row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None))
-    session.commit()
+    with writing(session):
+        row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None))
     return _queued(row)
 
 

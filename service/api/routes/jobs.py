@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 from fastapi import APIRouter, BackgroundTasks, HTTPException, Request, Response
-from pydantic import BaseModel, ConfigDict, Field
 
 from service import store
-from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, begin_write, unprocessable
-from service.api.schemas import JobOut, SweepOut
-from service.store.jobs import QuotaExceeded
+from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, writing
+from service.api.schemas import JobIn, JobOut, SweepIn, SweepOut
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
-
-
-def too_many(exc: QuotaExceeded) -> HTTPException:
-    """429 with Retry-After: the key's waiting work is at its quota."""
-    detail = [{"loc": ["body", f], "msg": m, "type": "quota"} for f, m in exc.errors]
-    return HTTPException(status_code=429, detail=detail, headers={"Retry-After": "60"})
 
 LOCATION = {"Location": {"description": "the status resource", "schema": {"type": "string"}}}
 ERRORS: dict[int | str, dict[str, Any]] = {401: {"description": "API key missing or wrong"},
@@ -28,37 +20,15 @@ ERRORS: dict[int | str, dict[str, Any]] = {401: {"description": "API key missing
                                            503: {"description": "the database is busy or down (Retry-After)"}}
 
 
-class JobIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    design: dict[str, Any] | None = None
-    preset: str | None = None
-    overrides: dict[str, Any] | None = None
-
-
-class SweepIn(JobIn):
-    vary: dict[str, list[float]] = Field(description="parameter name -> [low, high]")
-    method: Literal["grid", "random", "lhs", "sobol"] = "sobol"
-    n: int = Field(default=100, ge=1, le=1_000_000, strict=True)
-    seed: int = Field(default=0, ge=0, le=2**32 - 1, strict=True)
-
-
 @router.post("/jobs", response_model=JobOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_job(body: JobIn, session: SessionDep, settings: SettingsDep, response: Response,
                request: Request) -> dict[str, Any]:
     key_id = request.state.key_id
-    try:
-        design = store.design_from_request(body.design, body.preset, body.overrides)
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "body") from None
-    begin_write(session)
-    try:
+    design = store.design_from_request(body.design, body.preset, body.overrides)
+    with writing(session):
         store.check_quota(session, key_id, 1, settings.max_waiting_per_key)
-    except QuotaExceeded as exc:
-        session.rollback()
-        raise too_many(exc) from None
-    job = store.submit_design(session, design, key_id)
-    session.commit()
+        job = store.submit_design(session, design, key_id)
     response.headers["Location"] = f"/api/v1/jobs/{job.id}"
     return store.job_status(session, job.id) or {}
 
@@ -78,22 +48,11 @@ def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, resp
                  request: Request, background: BackgroundTasks) -> dict[str, Any]:
     """A sweep: the request is stored and answered at once; its points are queued in chunks after
     the answer (``expanded`` counts them), by this server and by idle workers."""
-    try:
-        base = store.design_from_request(body.design, body.preset, body.overrides)
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "body") from None
-    begin_write(session)
-    try:
+    base = store.design_from_request(body.design, body.preset, body.overrides)
+    with writing(session):
         store.check_quota(session, request.state.key_id, body.n, settings.max_waiting_per_key)
         sweep = store.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
-                                     settings.max_sweep_points, request.state.key_id)
-    except QuotaExceeded as exc:
-        session.rollback()
-        raise too_many(exc) from None
-    except store.CatalogError as exc:
-        session.rollback()
-        raise unprocessable(exc, "body") from None
-    session.commit()
+                                   settings.max_sweep_points, request.state.key_id)
     background.add_task(store.expand_sweeps, request.app.state.engine, sweep_id=sweep.id)
     response.headers["Location"] = f"/api/v1/sweeps/{sweep.id}"
     return store.sweep_progress(session, sweep.id) or {}

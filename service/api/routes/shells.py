@@ -20,7 +20,6 @@ from service.api.deps import (
     RowId,
     SessionDep,
     export_slot,
-    unprocessable,
 )
 from service.api.schemas import FieldsOut, GeometryOut, HealthOut, ParetoOut, RunsOut, SampleOut, ShellOut, ShellPage
 from service.store.db import error_text
@@ -42,11 +41,8 @@ def list_shells(
     """Filters: ``min_<metric>``/``max_<metric>`` on numeric metrics, ``<flag>=true|false`` on flags."""
     reserved = {"sort", "order", "limit", "cursor", "fields"}
     filters = {k: v for k, v in request.query_params.items() if k not in reserved}
-    try:
-        return store.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
-                                   fields=[f for f in fields.split(",") if f] if fields else None)
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "query") from None
+    return store.list_shells(session, filters=filters, sort=sort, order=order, limit=limit, cursor=cursor,
+                             fields=[f for f in fields.split(",") if f] if fields else None)
 
 
 def _filters(request: Request, reserved: set[str]) -> dict[str, str]:
@@ -58,10 +54,7 @@ def _filters(request: Request, reserved: set[str]) -> dict[str, str]:
 def pareto(request: Request, session: SessionDep,
            objectives: str = Query(description="2 or 3 of metric:max|min, comma-separated")) -> dict[str, Any]:
     """The non-dominated shells for the objectives, among the shells the other filters select."""
-    try:
-        return store.pareto(session, objectives, _filters(request, {"objectives"}))
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "query") from None
+    return store.pareto(session, objectives, _filters(request, {"objectives"}))
 
 
 @router.get("/api/v1/shells/export.csv", dependencies=[ExportKey], response_class=StreamingResponse,
@@ -70,10 +63,7 @@ def pareto(request: Request, session: SessionDep,
 def export_csv(request: Request, session: SessionDep) -> StreamingResponse:
     """The (filtered) catalog in Design Explorer's CSV format (``in:`` and ``out:`` columns),
     streamed in batches: constant memory whatever the catalog's size."""
-    try:
-        header, batches = store.export_rows(request.app.state.engine, _filters(request, set()))
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "query") from None
+    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()))
     session.close()
 
     def lines() -> Iterator[str]:
@@ -101,10 +91,7 @@ def export_parquet(request: Request, session: SessionDep) -> Response:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    try:
-        header, batches = store.export_rows(request.app.state.engine, _filters(request, set()))
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "query") from None
+    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()))
     session.close()
     names = [h.split(":", 1)[-1] for h in header]
     schema = pa.schema([(n, _arrow_type(n)) for n in names])
@@ -143,11 +130,8 @@ def sample_shells(request: Request, session: SessionDep,
                   fields: str = Query(description="comma-separated numeric metrics"),
                   limit: int = Query(default=2000, ge=1, le=20000)) -> dict[str, Any]:
     """The filtered catalog thinned to at most ``limit`` shells (every ``step``-th id), as columns."""
-    try:
-        return store.sample_shells(session, _filters(request, {"fields", "limit"}),
-                              [f for f in fields.split(",") if f], limit)
-    except store.CatalogError as exc:
-        raise unprocessable(exc, "query") from None
+    return store.sample_shells(session, _filters(request, {"fields", "limit"}),
+                               [f for f in fields.split(",") if f], limit)
 
 
 @router.get("/api/v1/runs", response_model=RunsOut, response_model_exclude_unset=True, dependencies=[ReadKey])

@@ -1,4 +1,4 @@
-"""Struts that bend (issue 16, item 2): the engine's hinge terms against closed-form beam theory.
+"""Struts that bend: the engine's hinge terms against closed-form beam theory.
 
 - A simply supported strut under a mid-span point load P: deflection ``P L^3 / (48 EI)`` and
   moment ``P L / 4`` (any strength-of-materials text, e.g. Gere & Goodno, Mechanics of Materials,
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.engine.bending import hinge_forces, hinge_moments
+from core.engine.elements.hinges import hinge_forces, hinge_moments
 from core.engine.mechanics import residual
 from core.engine.network import NetworkError, build_network
 from core.engine.solver import SolverOptions, Status, solve

@@ -1,4 +1,4 @@
-"""Crossing struts that bear on each other (issue 16, item 1): the engine's one-sided contact.
+"""Crossing struts that bear on each other: the engine's one-sided contact.
 
 - Two crossing struts held apart by a stretched patch (four cables from the ends of one to the
   ends of the other, shorter than the struts hold them): the contact force balances the patch's
@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core.engine.contact import contact_forces, contact_gradient
+from core.engine.elements.contacts import contact_forces, contact_gradient
 from core.engine.mechanics import residual
 from core.engine.network import NetworkError, NetworkSpec, build_network, network_from_spec
 from core.engine.relax import RELAX_CONVERGED, RelaxState, relax
@@ -93,13 +93,14 @@ def test_swapping_the_order_warps_the_patch_the_other_way() -> None:
     assert warps[0] == pytest.approx(-warps[1], rel=1e-6)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(a=st.floats(0.2, 1.0), b=st.floats(0.2, 1.0), angle=st.floats(35.0, 145.0), prestress=st.floats(0.005, 0.05),
        ei=st.floats(20.0, 500.0), up=st.booleans())
 def test_no_layout_lets_the_struts_pass_through(a: float, b: float, angle: float, prestress: float, ei: float,
                                                up: bool) -> None:
     net = _cross((0.0, 0.0, 1.0 if up else -1.0), a=a, b=b, angle=angle, prestress=prestress, ei=ei)
-    r = solve(net, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3), max_seconds=20.0))
+    r = solve(net, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3)))
     x = r.nodes  # every returned form, converged or not (a patch too slack to press is a mechanism)
     _, lam, _ = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
     overlap = float(lam[0] / net.contact_stiffness[0])

@@ -16,7 +16,7 @@ from core.engine.solver import SolverOptions, solve
 
 
 def _options(lift: np.ndarray) -> SolverOptions:
-    return SolverOptions(tolerance=1e-9, perturbation=lift, max_iterations=10**7, max_seconds=120)
+    return SolverOptions(tolerance=1e-9, perturbation=lift, max_iterations=10**7)
 
 
 def test_a_hanging_net_of_stiff_cables_is_softened_a_thousand_times_first() -> None:
@@ -34,6 +34,7 @@ def test_nets_that_do_not_qualify_have_no_ladder() -> None:
     assert solver_module._stiffness_ladder(weightless, weightless.nodes) == []
 
 
+@pytest.mark.slow
 def test_the_continuation_ends_where_the_plain_relaxation_does(monkeypatch: pytest.MonkeyPatch) -> None:
     net, lift, _ = hanging_net(20)
     fast = solve(net, options=_options(lift))

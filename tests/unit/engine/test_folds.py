@@ -1,4 +1,4 @@
-"""A membrane that resists bending (core.engine.folds), against a plate's bending energy in closed form.
+"""A membrane that resists bending (core.engine.elements.folds), against a plate's bending energy in closed form.
 
 - A plate of bending rigidity B bent to a cylinder of curvature kappa stores ``B kappa^2 / 2`` per
   area, and to a sphere ``B (1 + nu) kappa^2`` (Timoshenko & Woinowsky-Krieger 1959, Theory of Plates
@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pytest
 
-from core.engine.folds import FOLD_MASS_FACTOR, fold_forces, fold_stiffness
+from core.engine.elements.folds import FOLD_MASS_FACTOR, fold_forces, fold_stiffness
 from core.engine.mechanics import residual
 from core.engine.network import NetworkError, build_network
 from core.engine.tangent import Assembler, energy_state

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numba
 
-from core.engine import contact, folds, jit, relax, tangent
+from core.engine import jit, laws, relax, tangent
+from core.engine.elements import common, contacts, folds, hinges, members
 
 
 def _copy(tmp: Path) -> Path:
@@ -22,7 +23,7 @@ def test_the_hash_changes_with_any_file_of_the_engine(tmp_path: Path) -> None:
     folder = _copy(tmp_path)
     base = jit.source_hash(folder)
     assert base == jit.source_hash(jit.ENGINE) == jit.SOURCE_HASH
-    helper = folder / "folds.py"  # a helper the relaxation and the tangent inline, not a kernel's own file
+    helper = folder / "elements" / "folds.py"  # a helper the relaxation and the tangent inline, not a kernel's own file
     text = helper.read_text()
     helper.write_text(text.replace("FOLD_MASS_FACTOR = 1.0", "FOLD_MASS_FACTOR = 1.5"))
     changed = jit.source_hash(folder)
@@ -34,7 +35,8 @@ def test_the_hash_changes_with_any_file_of_the_engine(tmp_path: Path) -> None:
 
 
 def test_every_kernel_caches_in_the_directory_of_this_source() -> None:
-    kernels = [value for module in (relax, tangent, contact, folds) for value in vars(module).values()
+    modules = (relax, tangent, laws, common, members, hinges, contacts, folds)
+    kernels = [value for module in modules for value in vars(module).values()
                if isinstance(value, numba.core.registry.CPUDispatcher)]
     assert len(kernels) >= 15
     for kernel in kernels:

@@ -13,7 +13,7 @@ from core.engine.network import build_network
 from core.engine.solver import SolverOptions, solve
 from core.engine.tangent import Assembler
 from core.shell.materials import j_curve
-from core.shell.shell import tributary_widths
+from core.shell.model import tributary_widths
 from core.types import GRAVITY
 
 KNIT = j_curve(200.0)
@@ -59,6 +59,7 @@ def test_patch_test_a_stretched_knit_carries_its_tension_per_width_on_any_mesh(n
     assert np.all(force >= 0)
 
 
+@pytest.mark.slow
 def test_a_chain_of_knit_law_links_hangs_as_the_catenary() -> None:
     """A nearly inextensible chain under its own weight against the catenary y = a cosh(x/a):
     length 2 a sinh(S / 2a), sag a (cosh(S / 2a) - 1), horizontal tension w a."""
@@ -152,6 +153,7 @@ def _foppl_hencky(p: float, a: float, et: float, nu: float) -> tuple[float, floa
     return float(np.trapezoid(p * r / (2 * n), r)), float(n0)
 
 
+@pytest.mark.slow
 def test_the_membrane_reference_reproduces_hencky() -> None:
     """The reference itself: at Poisson 0.3, Hencky's w0 = 0.662 a (p a / E t)^(1/3) and central
     stress 0.423 (E p^2 a^2 / t^2)^(1/3) as printed by Timoshenko (physics notes), whose
@@ -161,12 +163,13 @@ def test_the_membrane_reference_reproduces_hencky() -> None:
     assert n0 == pytest.approx(0.423 * (1e4 * 10.0**2) ** (1 / 3), rel=0.025)
 
 
+@pytest.mark.slow
 def test_a_knit_disc_under_pressure_bulges_as_the_foppl_hencky_membrane() -> None:
     """A clamped disc of knit-law bars (cotangent widths) under 10 Pa: its centre deflection and
     central tension against the continuum membrane of Poisson 1/3 and uniaxial stiffness 2/3 of the
     bars' (the bar net's equivalent membrane: equibiaxially exact, see KnitCurve), on a mesh fine
     enough to be converged (refining it changes w0 by 0.1 %)."""
-    from core.shell.shell import _corner_shares
+    from core.shell.model import _corner_shares
 
     rings, et, p = 12, 1e4, 10.0
     pts = [(0.0, 0.0)]

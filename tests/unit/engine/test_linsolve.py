@@ -39,6 +39,7 @@ def backend(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> 
     return str(request.param)
 
 
+@pytest.mark.slow
 def test_the_large_matrix_goes_to_pardiso_and_a_small_one_to_qdldl() -> None:
     assert M * M >= linsolve.PARDISO_MIN_DOF
     assert isinstance(ldlt(_upper(_laplacian(M))), linsolve._Pardiso)

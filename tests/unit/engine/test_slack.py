@@ -1,4 +1,4 @@
-"""Networks whose tension-only members all start slack (issue 15, item 8): a chain drawn straight, a
+"""Networks whose tension-only members all start slack: a chain drawn straight, a
 net drawn flat, each with rest lengths longer than drawn. Their equilibrium is unique; the engine
 must find it from there, as the closed form and an independent minimizer do."""
 
@@ -82,10 +82,12 @@ def test_a_net_drawn_flat_with_longer_cables_sags_to_the_minimum_of_its_energy()
     assert_equilibrium(net, res, 1e-10)
 
 
+@pytest.mark.slow
 def test_max_seconds_bounds_a_large_solve() -> None:
-    """Issue 15, item 7: a 180,000-member net given half a second stops at the time limit with the
-    reason, within a small multiple of it (the clock is read every ~2e7 member-steps, not every
-    2,000 steps), and skips the stability check it has no time for."""
+    """A 180,000-member net given a safety cap of half a second stops there with its own status,
+    ``timeout`` (not a result: where it stopped depends on the host's speed), within a small multiple
+    of it (the clock is read every ~2e7 member-steps, not every 2,000 steps), and skips the
+    stability check."""
     k = 300
     xs, ys = np.meshgrid(np.linspace(0, 10, k), np.linspace(0, 10, k), indexing="ij")
     x = np.c_[xs.ravel(), ys.ravel(), np.zeros(k * k)]
@@ -98,7 +100,7 @@ def test_max_seconds_bounds_a_large_solve() -> None:
     net = build_network(nodes=x, edges=edges, is_cable=True, rest_length=0.99 * 10 / (k - 1), ea=1e4,
                         fixed=np.repeat(rim[:, None], 3, axis=1), loads=loads)
     res = solve(net, options=SolverOptions(max_seconds=0.5))
-    assert res.status is Status.MAX_ITERATIONS and "time limit of 0.5 s" in res.message
+    assert res.status is Status.TIMEOUT and "safety cap of 0.5 s" in res.message
     assert res.solve_ms < 8_000 and res.stable is None
 
 

@@ -1,4 +1,4 @@
-"""The stability verdict without dense matrices (issue 17, item 4): spectrum slicing by LDL^T inertia
+"""The stability verdict without dense matrices: spectrum slicing by LDL^T inertia
 and shift-invert Lanczos, against a dense eigensolver on the same matrices, and never a dense
 eigen-solve on a network of more than DENSE_LIMIT unknowns."""
 

@@ -1,4 +1,4 @@
-"""The warm-up compiles every kernel (issue 17, item 6): run alone in a fresh interpreter, it leaves
+"""The warm-up compiles every kernel: run alone in a fresh interpreter, it leaves
 no kernel the engine calls from Python (``*_kernel``; the functions they call are compiled into
 them) without a compiled signature, so the first real solve loads them all from the cache."""
 
@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[3]
 
 SCRIPT = """
@@ -16,7 +18,7 @@ from core.engine.warm import warm_up
 warm_up()
 missing = []
 found = 0
-for name in ("relax", "tangent", "contact", "laws"):
+for name in ("relax", "tangent", "elements.members", "elements.hinges", "elements.contacts", "elements.folds"):
     module = importlib.import_module("core.engine." + name)
     for attr, value in vars(module).items():
         if isinstance(value, numba.core.registry.CPUDispatcher) and attr.endswith("_kernel"):
@@ -28,6 +30,7 @@ print("MISSING", " ".join(missing))
 """
 
 
+@pytest.mark.slow
 def test_warm_up_compiles_every_kernel() -> None:
     out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr

@@ -175,9 +175,10 @@ def _evaluations(spec_: CampaignSpec, compute: str):
     return run, seen
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(10))
 def test_a_default_campaign_finds_valid_designs_whatever_its_seed(seed: int) -> None:
-    """Issue 15, item 9: the preset, the paper's objective, budget 80 and nothing else. The default
+    """The preset, the paper's objective, budget 80 and nothing else. The default
     variables range around the base design, so most points are designs (before: 0 of 80)."""
     from core.explore.optimizer import search
 
@@ -188,6 +189,7 @@ def test_a_default_campaign_finds_valid_designs_whatever_its_seed(seed: int) -> 
     assert result.best_value < FAILED
 
 
+@pytest.mark.slow
 def test_a_default_campaign_maximizing_the_apex_finds_valid_forms() -> None:
     from core.explore.optimizer import search
 

@@ -95,6 +95,7 @@ def test_cut_list_footings_and_insertion_order(study) -> None:
     assert files["assembly.png"][:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_pavilion_struts_are_cut_in_two() -> None:
     """The pavilion's carbon tubes were all cut in two segments joined by a sleeve (Sec. 4.2)."""
     files, _ = export_files(preset("pavilion-2019-linear"), {"assembly"})

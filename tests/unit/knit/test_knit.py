@@ -58,6 +58,7 @@ def test_outline_matches_the_flat_petal_within_one_stitch(planned) -> None:
         assert checked > 20
 
 
+@pytest.mark.slow
 def test_pocket_centres_land_on_strut_ends_within_one_stitch(planned) -> None:
     design, pattern, plan = planned
     m = design.machine
@@ -109,6 +110,7 @@ def test_too_many_pockets_on_a_course_names_section_course_and_pockets() -> None
     assert "pockets_per_course" in message
 
 
+@pytest.mark.slow
 def test_pavilion_manifest_matches_the_paper() -> None:
     design = preset("pavilion-2019-linear")
     files, manifest = export_files(design, {"manifest"}, name="pavilion-2019-linear")

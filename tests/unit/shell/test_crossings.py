@@ -1,4 +1,4 @@
-"""The shell model's crossings (issue 16, items 1 and 3): split struts, hinges, contacts, and the
+"""The shell model's crossings: split struts, hinges, contacts, and the
 insertion order as one source of truth for the model and the assembly documents."""
 
 from __future__ import annotations
@@ -7,20 +7,20 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from core.engine.contact import contact_gaps
+from core.engine.elements.contacts import contact_gaps
 from core.knit.assembly import insertion_order
 from core.shell.cable_net import cable_net
 from core.shell.design import Design
+from core.shell.model import build_model
 from core.shell.pattern import COURSE, crossings, strut_pattern
 from core.shell.presets import preset
-from core.shell.shell import shell_network
 from tests.support.references import strut_distance
 
 
 def _model(**update: object):
     design = preset("pavilion-2019").model_copy(update=update)
     pattern = strut_pattern(design)
-    return design, pattern, shell_network(pattern, cable_net(pattern, design), design)
+    return design, pattern, build_model(pattern, cable_net(pattern, design), design)
 
 
 def test_every_unit_crosses_once_at_its_struts_middles() -> None:
@@ -94,15 +94,16 @@ def test_a_loose_piece_has_no_supports_and_no_ground() -> None:
     design = preset("study-1-20-course-first")
     pattern = strut_pattern(design)
     assert design.feet == "none" and len(pattern.feet) == 0
-    net = shell_network(pattern, cable_net(pattern, design), design).network
+    net = build_model(pattern, cable_net(pattern, design), design).network
     assert not net.fixed.any() and not net.ground
 
 
+@pytest.mark.slow
 def test_the_study_model_with_contact_keeps_its_struts_apart() -> None:
     """At the nodes the gap holds to F / k; the bent struts' true crossing, which slides away from
-    the crossing nodes (material points: 3-6 mm here), comes up to 6 % closer (docs/structure.md):
+    the crossing nodes (material points: 3-6 mm here), comes up to 6 % closer (docs/studies/structure.md):
     bounded here at 10 %."""
-    from core.engine.contact import contact_forces
+    from core.engine.elements.contacts import contact_forces
     from core.shell.evaluation import evaluate
 
     ev = evaluate(preset("study-1-20-course-first"), compute="form")
@@ -169,7 +170,7 @@ def test_at_a_resolution_level_the_first_strut_lies_on_the_knit(name: str, h: fl
         assert line[0] == 2 * k and line[-1] == 2 * k + 1
         assert all(tuple(sorted((int(p), int(q)))) in on for p, q in zip(line[:-1], line[1:], strict=True))
         assert np.diff(t[line]).max() <= h * (1 + 1e-9)
-    model = shell_network(pattern, net, design)
+    model = build_model(pattern, net, design)
     c = model.network.contacts
     assert np.array_equal(c[:, 1], net.crossing_nodes)  # the first strut's node: the membrane's
     assert np.all(c[:, 4] >= net.n_nodes)  # the second's: its own

@@ -11,14 +11,14 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 
 import core.shell.evaluation as evaluate_module
-from core.engine.solver import SolverOptions
+from core.shell import forms
 from core.shell.cable_net import cable_net
 from core.shell.design import Design
 from core.shell.evaluation import Compute, evaluate
 from core.shell.fabrication import count_intersections, fabrication, pockets_per_course
+from core.shell.model import triangle_areas
 from core.shell.pattern import COURSE, WALE, strut_pattern
 from core.shell.presets import PRESETS, preset
-from core.shell.shell import triangle_areas
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +132,7 @@ def test_pavilion_rebuilt_within_the_published_ranges(pavilion) -> None:
 
 
 def test_plan_and_openings_are_reported_as_a_builder_measures_them(pavilion) -> None:
-    """The feet stand on a 4.63 m circle but the shell overhangs them to 5.44 m (issue 14's own
+    """The feet stand on a 4.63 m circle but the shell overhangs them to 5.44 m (the design model's own
     measurement of this form); an opening's clear width at head height is at most the span between
     its feet, and zero where the crown is lower than the head."""
     m = pavilion.metrics
@@ -169,7 +169,7 @@ def test_compute_only_what_is_asked(monkeypatch) -> None:
         raise AssertionError("not needed for this request")
 
     monkeypatch.setattr(evaluate_module, "cable_net", boom)
-    monkeypatch.setattr(evaluate_module, "solve", boom)
+    monkeypatch.setattr(forms, "solve", boom)
     d = preset("pavilion-2019-linear")
     flat = evaluate(d, compute=Compute.PATTERN)
     assert flat.fabrication is None and flat.result is None and flat.metrics["n_struts"] == 90
@@ -217,7 +217,7 @@ def designs(draw):
 @settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(design=designs())
 def test_every_design_gets_a_full_score_card_or_reasons(design: Design) -> None:
-    ev = evaluate(design, solver=SolverOptions(max_seconds=10.0))
+    ev = evaluate(design)
     m = ev.metrics
     for key in ("apex_height", "footprint_diameter", "min_opening_height", "curvature_wale", "curvature_course",
                 "max_strut_compression", "max_cable_tension", "membrane_area", "petal_width", "residual_rel"):

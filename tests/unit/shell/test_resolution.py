@@ -13,9 +13,9 @@ from scipy.spatial import cKDTree
 from core.shell.cable_net import cable_net, resolution_ladder
 from core.shell.design import MAX_MEMBRANE_NODES
 from core.shell.metrics import richardson
+from core.shell.model import build_model, pocket_ties, tributary_widths
 from core.shell.pattern import strut_pattern
 from core.shell.presets import preset
-from core.shell.shell import pocket_ties, shell_network, tributary_widths
 
 
 def _area(xy: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -105,6 +105,7 @@ def test_tributary_widths_share_out_the_membrane_on_a_level(pavilion) -> None:
     assert ok.mean() > 0.95
 
 
+@pytest.mark.slow
 def test_nodes_inside_a_pocket_are_tied_to_its_strut_end(pavilion) -> None:
     design, pattern, _ = pavilion
     machine = design.machine
@@ -118,7 +119,7 @@ def test_nodes_inside_a_pocket_are_tied_to_its_strut_end(pavilion) -> None:
         rel = fine.nodes[node] - pattern.ends[e]
         assert abs(rel @ u) <= machine.pocket_length / 2 + 1e-12
         assert abs(rel[0] * u[1] - rel[1] * u[0]) <= machine.pocket_width / 2 + 1e-12
-    model = shell_network(pattern, fine, design.model_copy(update={"membrane_resolution": 0.01}))
+    model = build_model(pattern, fine, design.model_copy(update={"membrane_resolution": 0.01}))
     assert model.n_ties == len(ties)
     assert model.network.edges[model.cables].min() >= 0
     np.testing.assert_array_equal(model.network.edges[pattern.n_struts:pattern.n_struts + len(ties)], ties)
@@ -167,7 +168,7 @@ def test_richardson_without_an_order_falls_back_to_the_last_change() -> None:
 def test_a_coarse_form_carries_onto_a_finer_level_exactly_where_it_is_affine(pavilion) -> None:
     """Interpolation on the coarse flat triangles reproduces any affine map of the flat membrane (here a
     tilt, a stretch and a lift) at every node of the finer level, the boundary's included."""
-    from core.shell.evaluation import interpolate
+    from core.shell.forms import interpolate
 
     design, pattern, coarse = pavilion
     fine = cable_net(pattern, design.model_copy(update={"membrane_resolution": 0.1}))
@@ -179,17 +180,16 @@ def test_a_coarse_form_carries_onto_a_finer_level_exactly_where_it_is_affine(pav
     np.testing.assert_allclose(interpolate(coarse, affine(coarse.nodes), fine), affine(fine.nodes), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_finer_level_is_found_by_newton_from_the_coarser_form() -> None:
     """The weightless physical pavilion at 0.05 m (7,122 nodes) through 0.1 m: the finest level converges
     from the interpolated coarser form in Newton steps alone (relaxation from the flat start needs more
     than 2 minutes there), though slack knit leaves parts of the refined membrane with no stiffness
     (the tangent's diagonal floor, newton.SINGULAR_FLOOR); nothing finer than asked is computed."""
-    from dataclasses import replace
-
-    from core.shell.evaluation import DEFAULT_SOLVER, evaluate
+    from core.shell.evaluation import evaluate
 
     design = preset("pavilion-2019").model_copy(update={"self_weight": False, "membrane_resolution": 0.05})
-    ev = evaluate(design, compute="form", solver=replace(DEFAULT_SOLVER, max_seconds=60.0))
+    ev = evaluate(design, compute="form")
     assert [lv.net.resolution for lv in ev.levels] == [None, 0.1, 0.05]
     assert all(lv.result.converged for lv in ev.levels), [lv.result.message for lv in ev.levels]
     finest = ev.levels[-1].result
@@ -198,6 +198,7 @@ def test_a_finer_level_is_found_by_newton_from_the_coarser_form() -> None:
     assert ev.metrics["apex_height_error"] > 0 and ev.metrics["membrane_nodes"] == 7122
 
 
+@pytest.mark.slow
 def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: pytest.MonkeyPatch) -> None:
     """A level whose Newton from the coarser form does not converge relaxes from the same start; when that
     ends farther from equilibrium than Newton got, the level is Newton's state, not converged, and its
@@ -206,10 +207,10 @@ def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: p
     from dataclasses import replace
 
     from core.engine.solver import Status
-    from core.shell import evaluation
+    from core.shell import evaluation, forms
 
     polished, relaxed = [], []
-    newton, solve = evaluation.newton_polish, evaluation.solve
+    newton, solve = forms.polish, forms.solve
 
     def count_newton(*args, **kwargs):
         polished.append(newton(*args, **kwargs))
@@ -221,9 +222,9 @@ def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: p
         relaxed.append(solve(net, options=replace(options, max_iterations=1)))
         return relaxed[-1]
 
-    monkeypatch.setattr(evaluation, "LEVEL_NEWTON_STEPS", 30)
-    monkeypatch.setattr(evaluation, "newton_polish", count_newton)
-    monkeypatch.setattr(evaluation, "solve", short_relaxation)
+    monkeypatch.setattr(forms, "LEVEL_NEWTON_STEPS", 30)
+    monkeypatch.setattr(forms, "polish", count_newton)
+    monkeypatch.setattr(forms, "solve", short_relaxation)
     design = preset("pavilion-2019").model_copy(update={"self_weight": False, "membrane_resolution": 0.2})
     ev = evaluation.evaluate(design, compute="form")
     assert [lv.net.resolution for lv in ev.levels] == [None, 0.2]
@@ -232,6 +233,6 @@ def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: p
     level = ev.levels[-1].result
     assert level.status is Status.MAX_ITERATIONS
     assert level.residual_rel == pytest.approx(polished[0].residual_rel, rel=1e-12)
-    np.testing.assert_array_equal(level.nodes, polished[0].x)
+    np.testing.assert_array_equal(level.nodes, polished[0].nodes)
     assert "Newton from the coarser level's form stalled after 30 steps" in level.message
     assert level.newton_iterations == 30 + relaxed[0].newton_iterations

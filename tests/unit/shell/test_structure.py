@@ -33,7 +33,7 @@ def test_a_loaded_knit_membrane_agrees_with_opensees() -> None:
     """A knit patch stretched 50 % on its J-curve, clamped at its edge, pushed out of its plane by
     3 N at every interior node (a large, non-linear deflection): the engine's static solve and
     OpenSees' agree on displacements, member forces and reactions. (The physical pavilion's own
-    load cases do not converge in this model, see docs/structure.md, so the peer is held to a
+    load cases do not converge in this model, see docs/studies/structure.md, so the peer is held to a
     membrane that stands.)"""
     from scipy.spatial import Delaunay
 
@@ -41,7 +41,7 @@ def test_a_loaded_knit_membrane_agrees_with_opensees() -> None:
     from core.engine.mechanics import residual
     from core.engine.network import build_network
     from core.shell.materials import j_curve
-    from core.shell.shell import tributary_widths
+    from core.shell.model import tributary_widths
 
     n = 6
     xy = np.array([(i / n, j / n) for i in range(n + 1) for j in range(n + 1)])
@@ -84,6 +84,7 @@ def standing() -> object:
     return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit}), compute=Compute.FORM)
 
 
+@pytest.mark.slow
 def test_the_form_found_pavilions_self_weight_case_agrees_with_opensees(standing) -> None:  # type: ignore[no-untyped-def]
     """The structure stage's self-weight case (1.35 G) on the form-found physical pavilion (found
     under its weight), solved by the engine and by OpenSees from the same state: displacements,
@@ -116,6 +117,7 @@ def test_the_form_found_pavilions_self_weight_case_agrees_with_opensees(standing
     assert np.abs(-r[feet] - reactions[feet]).max() <= 1e-6 * np.abs(reactions[feet]).max()
 
 
+@pytest.mark.slow
 def test_more_wale_wise_than_course_wise_stretch_stands_taller() -> None:
     """Paper Fig. 5, in the physical model (weightless, as the paper's form-finding)."""
     base = {**PRESETS["pavilion-2019"], "self_weight": False}
@@ -130,6 +132,7 @@ def physical() -> object:
     return evaluate(preset("pavilion-2019"), compute=Compute.STRUCTURE)
 
 
+@pytest.mark.slow
 def test_the_physical_pavilion_does_not_pass_as_standing(physical) -> None:  # type: ignore[no-untyped-def]
     """Under its own weight the physical pavilion of this model folds to about 1.2 m (sag over
     2 m): the verdict must say not sound, not feasible, with the reasons, and finite numbers."""

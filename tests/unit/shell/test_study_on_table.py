@@ -1,4 +1,4 @@
-"""The paper's insertion-order effect on its 1:20 study model (issue 16, item 4; paper Sec. 4.1, Fig. 10).
+"""The paper's insertion-order effect on its 1:20 study model (paper Sec. 4.1, Fig. 10).
 
 The paper: "Along a given axis, the shell curvature is greater when the strut perpendicular to the axis
 is inserted first", the curvature taken from chord and height along the wale-wise and course-wise axes
@@ -8,7 +8,7 @@ table on its knit under its own weight (``feet: table``, ``table_face: membrane`
 the pavilion's spacing-to-span ratios (19 and 17 mm apart): the presets ``study-1-20-table-*``.
 
 Free, the piece's curl is a zero-energy motion: a lifted and a lowered start end in different forms of
-the same energy (docs/structure.md). On the table its weight takes that motion out:
+the same energy (docs/studies/structure.md). On the table its weight takes that motion out:
 - one order settles to the same form from a lifted and from a lowered start;
 - along each axis the arc is greater when the perpendicular strut goes in first;
 - the knit lies under the second strut at each crossing, the first strut between them.
@@ -22,6 +22,8 @@ import pytest
 from core.shell.design import Design
 from core.shell.evaluation import evaluate
 from core.shell.presets import preset
+
+pytestmark = pytest.mark.slow  # three form-findings of a 5 mm membrane: minutes
 
 
 def _arcs(ends: np.ndarray) -> tuple[float, float]:

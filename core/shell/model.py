@@ -1,4 +1,4 @@
-"""The shell network, struts and cables with feet on the ground, ready to form-find.
+"""The shell model builder: struts and cables (or knit strips) with feet on the ground, ready to form-find.
 
 Struts get their physical length as rest length (they push the flat membrane open: the drawn
 pocket distance is length / stretch); cables keep their flat lengths; the feet are pinned on the
@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from core.engine.laws import make_laws
 from core.engine.network import Network, build_network
 from core.shell.cable_net import CableNet
+from core.shell.crossings import ModelArrays, split_at_crossings
 from core.shell.design import Design
-from core.shell.pattern import COURSE, StrutPattern, crossings
+from core.shell.pattern import StrutPattern
 from core.types import GRAVITY, FloatArray, FloatM, FloatNx3, IntArray
 
-__all__ = ["ShellModel", "edge_index", "shell_network", "triangle_areas", "tributary_widths"]
+__all__ = ["ShellModel", "build_model", "edge_index", "triangle_areas", "tributary_widths"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,7 +106,23 @@ class ShellModel:
         return edges, np.r_[self.strut_forces(forces), forces[self.cables]], np.r_[rest, net.rest_length[self.cables]]
 
 
-def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> ShellModel:
+@dataclass(frozen=True)
+class _Choice:
+    """What the builder builds: crossing contact, the ground under the feet, self-weight."""
+
+    contact: bool
+    ground: bool
+    weighted: bool
+
+
+def build_model(pattern: StrutPattern, net: CableNet, design: Design, *, contact: bool | None = None,
+                ground: bool | None = None, weighted: bool | None = None) -> ShellModel:
+    """The shell model of ``design`` on the cable net ``net``. Each of ``contact`` (crossing struts split,
+    bending and bearing on each other), ``ground`` (feet pinned on the ground, which the free nodes stay
+    above; False: a free piece) and ``weighted`` (self-weight) is as the design says unless given."""
+    choice = _Choice(design.crossing_contact if contact is None else contact,
+                     design.feet != "none" if ground is None else ground,
+                     design.weighted if weighted is None else weighted)
     n_ends = net.n_nodes  # the membrane's nodes: the strut ends, then a resolution level's further nodes
     nodes = np.c_[net.nodes, np.zeros(n_ends)]
     fixed = np.zeros((n_ends, 3), dtype=bool)
@@ -120,7 +136,14 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
     lift = np.zeros((n_ends, 3))
     lift[:, 2] = design.upward_bias * np.clip(1.0 - (radius / float(radius.max())) ** 2, 0.0, None)
     if design.membrane_model == "physical":
-        return _physical(pattern, net, design, nodes, fixed, lift)
+        return _physical(pattern, net, design, choice, nodes, fixed, lift)
+    return _linear(pattern, net, design, choice, nodes, fixed, lift)
+
+
+def _linear(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,
+            fixed: np.ndarray, lift: FloatNx3) -> ShellModel:
+    """Struts of ``strut_ea`` and cables of ``cable_ea``: the abstract model of the form-finding."""
+    n_ends = net.n_nodes
     s = pattern.n_struts
     struts = np.c_[np.arange(0, 2 * s, 2), np.arange(1, 2 * s, 2)]
     edges = np.vstack([struts, net.edges])
@@ -129,7 +152,7 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
     cable = np.r_[np.zeros(s, bool), np.ones(len(net.edges), bool)]
     mass = None
     node_mass = None
-    if design.weighted:
+    if choice.weighted:
         section = design.strut_section
         per_length = design.strut_mass_per_length
         strut_mass = (section.mass_per_length * pattern.physical_length + section.sleeve_mass
@@ -138,16 +161,17 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
         areal = design.knit.areal_mass if design.membrane_mass_per_area is None else design.membrane_mass_per_area
         # membrane weight: each triangle's flat area shared by its three corners
         node_mass = _corner_shares(net.nodes, net.triangles, n_ends) * areal
-    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, mass, None, None,
-                     on_membrane=net.crossing_nodes) if design.crossing_contact else None
+    arrays = ModelArrays(nodes, lift, edges, rest, ea, mass)
+    cross = split_at_crossings(pattern, design, arrays, on_membrane=net.crossing_nodes) if choice.contact else None
     if cross is not None:
-        nodes, lift, edges, rest, ea, mass = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea, cross.mass
+        arrays = cross.arrays
+        nodes, lift, edges, mass = arrays.nodes, arrays.lift, arrays.edges, arrays.mass
         cable = np.r_[cable, np.zeros(len(cross.segment_strut), bool)]
         fixed = np.r_[fixed, np.zeros((len(nodes) - n_ends, 3), bool)]
         if node_mass is not None:
             node_mass = np.r_[node_mass, np.zeros(len(nodes) - n_ends)]
-    network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
-                            member_mass=mass, ground=design.feet != "none", **(cross.engine if cross else {}))
+    network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=arrays.rest, ea=arrays.ea,
+                            fixed=fixed, member_mass=mass, ground=choice.ground, **(cross.engine if cross else {}))
     if node_mass is not None:
         loads = network.loads.copy()
         loads[:, 2] -= GRAVITY * node_mass
@@ -157,8 +181,8 @@ def shell_network(pattern: StrutPattern, net: CableNet, design: Design) -> Shell
                       n_cables=len(net.edges), **(cross.model if cross else {}))
 
 
-def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: FloatNx3, fixed: np.ndarray,
-              lift: FloatNx3) -> ShellModel:
+def _physical(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,
+              fixed: np.ndarray, lift: FloatNx3) -> ShellModel:
     """Struts of the real section; every membrane edge a knit strip of its tributary width carrying
     the knit's tension per width (wale- and course-wise curves blended by the edge's direction);
     one strip along each strut, stretched by it; self-weight from the materials."""
@@ -190,29 +214,30 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, nodes: Float
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
     ea = np.r_[np.full(s + t, section.ea), np.maximum(nominal, 1e-9)]
     strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(t + c)]
-    cross = _crossed(pattern, design, nodes, lift, edges, rest, ea, strut_mass, index, scale,
-                     strips=s + t + len(net.edges), on_membrane=net.crossing_nodes) if design.crossing_contact else None
+    arrays = ModelArrays(nodes, lift, edges, rest, ea, strut_mass, index, scale)
+    cross = split_at_crossings(pattern, design, arrays, strips=s + t + len(net.edges),
+                               on_membrane=net.crossing_nodes) if choice.contact else None
     n = n_ends
     if cross is not None:
-        nodes, lift, edges, rest, ea = cross.nodes, cross.lift, cross.edges, cross.rest, cross.ea
-        strut_mass = cross.mass
-        index, scale = cross.index, cross.scale
+        arrays = cross.arrays
         wraps = cross.strip_of
         width, phi = np.r_[width, width[len(net.edges) + wraps]], np.r_[phi, phi[len(net.edges) + wraps]]
         cable = np.r_[cable, np.ones(len(wraps), bool), np.zeros(len(cross.segment_strut), bool)]
         c += len(wraps)
-        n = len(nodes)
+        n = len(arrays.nodes)
         fixed = np.r_[fixed, np.zeros((n - n_ends, 3), bool)]
+    assert arrays.mass is not None and arrays.index is not None and arrays.scale is not None
     laws = make_laws([(knit.wale.strain, knit.wale.net_tension), (knit.course.strain, knit.course.net_tension)],
-                     index, scale)
+                     arrays.index, arrays.scale)
     node_mass = np.r_[_corner_shares(net.nodes, net.triangles, n_ends) * knit.areal_mass, np.zeros(n - n_ends)]
-    node_mass += _end_shares(strut_mass, edges, n)
+    node_mass += _end_shares(arrays.mass, arrays.edges, n)
     loads = np.zeros((n, 3))
-    if design.weighted:
+    if choice.weighted:
         loads[:, 2] = -GRAVITY * node_mass
-    network = build_network(nodes=nodes, edges=edges, is_cable=cable, rest_length=rest, ea=ea, fixed=fixed,
-                            loads=loads, ground=design.feet != "none", laws=laws, **(cross.engine if cross else {}))
-    return ShellModel(network=network, perturbation=lift, n_struts=s, width=width, wale_angle=phi,
+    network = build_network(nodes=arrays.nodes, edges=arrays.edges, is_cable=cable, rest_length=arrays.rest,
+                            ea=arrays.ea, fixed=fixed, loads=loads, ground=choice.ground, laws=laws,
+                            **(cross.engine if cross else {}))
+    return ShellModel(network=network, perturbation=arrays.lift, n_struts=s, width=width, wale_angle=phi,
                       node_mass=node_mass, n_cables=c, n_ties=t, **(cross.model if cross else {}))
 
 
@@ -242,160 +267,6 @@ def pocket_ties(pattern: StrutPattern, net: CableNet, design: Design) -> IntArra
         inside = (np.abs(rel @ u) <= half_l) & (np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0]) <= half_w)
         out += [(e, n_ends + int(k)) for k in np.sort(near[inside])]
     return np.array(out, np.int64).reshape(-1, 2)
-
-
-@dataclass(frozen=True, eq=False)
-class _Crossed:
-    """The network's arrays with every crossing strut split at its crossings."""
-
-    nodes: FloatNx3
-    lift: FloatNx3
-    edges: np.ndarray
-    rest: FloatM
-    ea: FloatM
-    mass: FloatM | None
-    index: np.ndarray | None
-    scale: np.ndarray | None
-    segment_strut: IntArray
-    strip_of: IntArray
-    """Physical model: the second strut of each crossing whose knit strip was split over the first
-    (the second half of each is a cable after the old ones)."""
-    engine: dict[str, Any]
-    model: dict[str, Any]
-
-
-def _first_and_second(pattern: StrutPattern, design: Design, pairs: IntArray) -> list[tuple[int, int]]:
-    """For each crossing, (the strut inserted first, the other): within a unit as the design's order
-    says; between units the inner row's (units go in from the innermost row out, paper Sec. 4.3)."""
-    out = []
-    for i, j in pairs:
-        first, second = int(i), int(j)
-        if pattern.row[i] == pattern.row[j] and pattern.column[i] == pattern.column[j]:
-            kind = design.first_kind(int(pattern.row[i]), int(pattern.column[i]))
-            if pattern.kind[first] != (COURSE if kind == "course" else 1 - COURSE):
-                first, second = second, first
-        elif pattern.row[j] < pattern.row[i]:
-            first, second = second, first
-        out.append((first, second))
-    return out
-
-
-_Wraps = tuple[list[Any], list[float], list[float], list[Any], list[Any], list[int]]
-
-
-def _wrap_strips(firsts: list[tuple[int, int]], pairs: IntArray, where: FloatArray,
-                 node_of: dict[tuple[int, int], int], strips: int | None, edges: np.ndarray, rest: FloatM,
-                 ea: FloatM, index: np.ndarray | None, scale: np.ndarray | None) -> _Wraps:
-    """The knit strip of each second strut split over the first strut's crossing node: its first
-    half in place (``edges``, ``rest`` updated), the second half's arrays returned."""
-    out: _Wraps = ([], [], [], [], [], [])
-    if strips is None:
-        return out
-    assert index is not None and scale is not None
-    for q, (first, second) in enumerate(firsts):
-        k = strips + second
-        over = node_of[(first, q)]
-        at = float(where[q, 0] if pairs[q, 0] == second else where[q, 1])
-        whole = float(rest[k])
-        edges[k] = (2 * second, over)
-        rest[k] = whole * at
-        out[0].append((over, 2 * second + 1))
-        out[1].append(whole * (1.0 - at))
-        out[2].append(float(ea[k]))
-        out[3].append(index[k])
-        out[4].append(scale[k])
-        out[5].append(second)
-    return out
-
-
-def _crossed(pattern: StrutPattern, design: Design, nodes: FloatNx3, lift: FloatNx3, edges: np.ndarray,
-             rest: FloatM, ea: FloatM, mass: FloatM | None, index: np.ndarray | None, scale: np.ndarray | None,
-             strips: int | None = None, on_membrane: IntArray | None = None) -> _Crossed:
-    """Split each strut at its crossings: a node on each strut at each crossing (at the flat crossing
-    point, lifted like the ends), member k from end 2k to the first, further segments after the cables,
-    a hinge of EI (with the sleeve's knock-down) at each crossing node, and a contact per crossing with
-    the first-inserted strut on the membrane side: up at the start (the membrane is knitted flat, the
-    struts go in on top of it, and the shell is then turned over: the membrane is outside, paper
-    Sec. 4.3), at least ``design.contact_gap`` from the second.
-
-    ``strips`` (physical model: the member index of strut 0's knit strip): the strip along each
-    second strut passes over the first strut's crossing node. The first strut lies on the membrane,
-    the second touches it only at its ends (paper Sec. 4.3: it "stretches the membrane into an arc
-    dependent on the cross section of the first strut"), so the membrane along the second strut
-    runs from its end over the first strut to its other end.
-
-    ``on_membrane`` (a resolution level: the membrane node at each crossing, the struts' lines being mesh
-    edges): the first strut's crossing node is that membrane node, so the knit under the second strut
-    passes over the first strut there; only the second strut gets a node of its own."""
-    pairs, where = crossings(pattern)
-    n0 = len(nodes)
-    start = pattern.ends[2 * pairs[:, 0]]
-    points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
-    radius = np.linalg.norm(pattern.ends, axis=1)
-    firsts = _first_and_second(pattern, design, pairs)
-    node_of = {}  # (strut, crossing) -> node
-    chain: dict[int, list[tuple[float, int]]] = {}
-    new_points: list[FloatArray] = []
-    entries: list[tuple[int, int, float]] = []  # entries: (node, strut, place along it)
-    for q, (i, j) in enumerate(pairs):
-        for side, strut in enumerate((i, j)):
-            if on_membrane is not None and len(on_membrane) and int(strut) == firsts[q][0]:
-                node = int(on_membrane[q])  # the first strut lies on the knit: its crossing is a membrane node
-            else:
-                node = n0 + len(new_points)
-                new_points.append(points[q])
-            node_of[(int(strut), q)] = node
-            entries.append((node, int(strut), float(where[q, side])))
-            chain.setdefault(int(strut), []).append((float(where[q, side]), node))
-    placed = np.array(new_points, dtype=float).reshape(-1, 2)
-    extra = np.c_[placed, np.zeros(len(placed))]
-    lift_extra = np.zeros_like(extra)
-    dome = np.clip(1.0 - (np.linalg.norm(placed, axis=1) / float(radius.max())) ** 2, 0.0, None)
-    lift_extra[:, 2] = design.upward_bias * dome
-    table = np.array(entries, dtype=float).reshape(-1, 3)
-    edges, rest, ea = edges.copy(), rest.copy(), ea.copy()
-    mass = None if mass is None else mass.copy()
-    new_edges, new_rest, new_ea, new_mass, owner, hinges = [], [], [], [], [], []
-    length = pattern.physical_length
-    for strut, stops in sorted(chain.items()):
-        stops.sort()
-        ts = [0.0] + [t for t, _ in stops] + [1.0]
-        ids = [2 * strut] + [node for _, node in stops] + [2 * strut + 1]
-        whole = None if mass is None else float(mass[strut])
-        edges[strut] = (ids[0], ids[1])
-        rest[strut] = length[strut] * ts[1]
-        if mass is not None and whole is not None:
-            mass[strut] = whole * ts[1]
-        for k in range(1, len(ids) - 1):
-            new_edges.append((ids[k], ids[k + 1]))
-            new_rest.append(length[strut] * (ts[k + 1] - ts[k]))
-            new_ea.append(ea[strut])
-            new_mass.append(0.0 if whole is None else whole * (ts[k + 1] - ts[k]))
-            owner.append(strut)
-            hinges.append((ids[k - 1], ids[k], ids[k + 1]))
-    contacts = [(2 * a, node_of[(a, q)], 2 * a + 1, 2 * b, node_of[(b, q)], 2 * b + 1)
-                for q, (a, b) in enumerate(firsts)]
-    wrap_edges, wrap_rest, wrap_ea, wrap_index, wrap_scale, wrapped = _wrap_strips(
-        firsts, pairs, where, node_of, strips, edges, rest, ea, index, scale)
-    w = len(wrap_edges)
-    e = len(new_edges)
-    section = design.strut_section
-    engine: dict[str, Any] = dict(
-        hinges=hinges, hinge_ei=section.ei * section.sleeve_knockdown,
-        contacts=contacts, contact_gap=design.contact_gap, contact_side=(0.0, 0.0, 1.0))
-    return _Crossed(
-        nodes=np.r_[nodes, extra], lift=np.r_[lift, lift_extra],
-        edges=np.vstack([edges, np.array(wrap_edges, dtype=np.int64).reshape(-1, 2),
-                         np.array(new_edges, dtype=np.int64).reshape(-1, 2)]),
-        rest=np.r_[rest, wrap_rest, new_rest], ea=np.r_[ea, wrap_ea, new_ea],
-        mass=None if mass is None else np.r_[mass, np.zeros(w), new_mass],
-        index=None if index is None else np.r_[index, np.array(wrap_index).reshape(-1, 2), np.full((e, 2), -1)],
-        scale=None if scale is None else np.r_[scale, np.array(wrap_scale).reshape(-1, 2), np.zeros((e, 2))],
-        segment_strut=np.array(owner, dtype=np.int64), strip_of=np.array(wrapped, dtype=np.int64), engine=engine,
-        model=dict(segment_strut=np.array(owner, dtype=np.int64),
-                   contact_struts=np.array(firsts, dtype=np.int64).reshape(-1, 2),
-                   crossing_node=table[:, 0].astype(np.int64), crossing_strut=table[:, 1].astype(np.int64),
-                   crossing_at=table[:, 2]))
 
 
 def tributary_widths(xy: FloatArray, edges: np.ndarray, triangles: np.ndarray) -> FloatM:

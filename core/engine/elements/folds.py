@@ -28,18 +28,44 @@ exact gradient (a 12 x 12 block a fold), as the contacts do.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
+from core.engine.elements.common import FD_STEP, fd_hessian, scatter
 from core.engine.jit import njit
+from core.engine.network import Network
 from core.types import FloatArray, FloatNx3, IntArray
 
-__all__ = ["fold_angles", "fold_forces", "fold_stiffness"]
+__all__ = ["FOLD_MASS_FACTOR", "PAIRS", "Folds", "bundle", "fold_angles", "fold_forces", "fold_kernel",
+           "fold_stiffness", "forces", "relax_forces"]
+
+PAIRS = tuple((p, q) for p in range(4) for q in range(p + 1, 4))
+"""The node pairs of a row (a, b, c, d) that the fold couples in the tangent: all of them."""
 
 FOLD_MASS_FACTOR = 1.0
 """Relaxation's stiffness bound of a fold on each axis of its four nodes, ``FOLD_MASS_FACTOR k w^2``
 with ``w = (1/h_c + 1/h_d) s``: h the wing nodes' distances from the edge, s the edge's length plus
 each wing's farthest distance from its ends, over the edge's length. At least the Gershgorin row sum
 of its tangent (twice it at worst over 3,000 random folds; checked in the tests)."""
+
+
+class Folds(NamedTuple):
+    """The compiled kernels' view of a network's folds."""
+
+    nodes: IntArray
+    """(F, 4) node rows a, b, c, d."""
+    stiffness: FloatArray
+    """(F,) k, N m."""
+
+
+def bundle(net: Network) -> Folds:
+    return Folds(net.folds, net.fold_stiffness)
+
+
+def forces(x: FloatNx3, data: Folds) -> tuple[FloatNx3, float]:
+    """The reference twin's (nodal forces N, energy J)."""
+    return fold_forces(x, data.nodes, data.stiffness)
 
 
 def fold_stiffness(xy: FloatArray, folds: IntArray, bending: float) -> FloatArray:
@@ -160,3 +186,57 @@ def fold_gradient(x, fi, q, grad):  # noqa: PLR0915  # pragma: no cover - compil
     hb = np.sqrt((h0 - e0) ** 2 + (h1 - e1) ** 2 + (h2 - e2) ** 2)
     span = (le + max(fa, fb) + max(ha, hb)) / le
     return c, (le / l1 + le / l2) * span
+
+
+@njit(nogil=True, inline="always", error_model="numpy")
+def _gradient(x, data, q, grad):  # pragma: no cover - compiled
+    fold_gradient(x, data.nodes, q, grad)
+
+
+@njit(nogil=True, inline="always", error_model="numpy")
+def relax_forces(x, data, r, s):  # pragma: no cover - compiled
+    """The folds' forces into ``r`` and their stiffness bounds into ``s``, for the relaxation."""
+    fi = data.nodes
+    grad = np.empty((4, 3))
+    for q in range(fi.shape[0]):
+        _, w = fold_gradient(x, fi, q, grad)
+        k = data.stiffness[q]
+        bound = FOLD_MASS_FACTOR * k * w * w
+        for a in range(4):
+            node = fi[q, a]
+            for p in range(3):
+                r[node, p] += k * grad[a, p]
+                s[node, p] += bound
+
+
+@njit(nogil=True, error_model="numpy")
+def fold_kernel(x, data, pos, r, tangent, with_tangent):  # pragma: no cover - compiled
+    """The folds' forces ``k grad c`` into ``r`` and (``with_tangent``) their tangent ``-k d2c`` into
+    ``tangent``; returns their energy ``k (1 - c)``. ``d2c`` is the central difference of the exact
+    gradient, a 12 x 12 block a fold. ``x`` is perturbed and restored."""
+    fi = data.nodes
+    energy = 0.0
+    grad = np.empty((4, 3))
+    gp = np.empty((4, 3))
+    gm = np.empty((4, 3))
+    hess = np.empty((12, 12))
+    for q in range(fi.shape[0]):
+        c, _ = fold_gradient(x, fi, q, grad)
+        k = data.stiffness[q]
+        energy += k * (1.0 - c)
+        for a in range(4):
+            node = fi[q, a]
+            for p in range(3):
+                r[node, p] += k * grad[a, p]
+        if not with_tangent or k == 0.0:
+            continue
+        span = 0.0
+        for a in range(3):
+            d = x[fi[q, 1], a] - x[fi[q, 0], a]
+            span += d * d
+        fd_hessian(_gradient, x, data, q, fi, FD_STEP * np.sqrt(span), gp, gm, hess)
+        for i in range(12):
+            for j in range(12):
+                hess[i, j] = -(k * hess[i, j])
+        scatter(tangent, pos, q, hess)
+    return energy

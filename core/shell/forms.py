@@ -1,0 +1,240 @@
+"""How a shell is form-found: the strategies, each calling the engine's front door only.
+
+- :func:`form_find` picks one for the design;
+- a resolution level is found through the coarser levels (:func:`through_levels`): level 0 from the
+  flat start, then each finer level from the one before it interpolated onto its nodes, Newton first
+  (:func:`from_coarse`);
+- with crossing contact in two steps, as the shell is built (:func:`with_crossings`): the struts first
+  as straight axial members, then from that form with the crossings bending and bearing;
+- a piece on a table (:func:`on_table`): form-found free and weightless, then laid on its face under
+  its own weight.
+
+Every solve that reaches the wall-clock safety cap raises :class:`TimedOut`: where it stopped depends on
+the host's speed, so no strategy goes on from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from core.engine import SolveResult, SolverOptions, Status, contact_gradient, polish, solve, stopped_at
+from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
+from core.shell.design import Design
+from core.shell.metrics import shape_metrics
+from core.shell.model import ShellModel, build_model
+from core.shell.pattern import StrutPattern
+from core.types import FloatArray
+
+__all__ = ["Level", "TimedOut", "checked", "form_find", "interpolate", "laid_on_table"]
+
+LEVEL_NEWTON_STEPS = 100
+"""Newton steps the first refined level tries from level 0's form before it relaxes from there instead:
+level 0 is far from the membrane's answer (docs/studies/resolution.md)."""
+REFINED_NEWTON_STEPS = 400
+"""...and a level from a refined coarser level, which is near its answer: Newton needs more than 100 steps
+there, most of them spent while some thousand cables go slack or taut, and then converges."""
+CROSSING_NEWTON_STEPS = 40
+"""Newton steps at least for the crossing model from the axial struts' form (near an equilibrium,
+where relaxation crawls along the struts' bending)."""
+TABLE_RELAX_STEPS = 2_000_000
+"""Relaxation steps at most for a piece laid on the table: its slack knit settles onto the floor."""
+TABLE_NEWTON_STEPS = 60
+TABLE_NEWTON_START = 1e-6
+"""Relative residual the relaxation reaches before Newton on the table: from looser starts Newton
+(penalty contacts, where the relaxation holds reactions) ran out of damped steps again and again."""
+
+
+class TimedOut(Exception):
+    """A solve reached the wall-clock safety cap (``result.status`` is ``timeout``)."""
+
+    def __init__(self, result: SolveResult, stage: str) -> None:
+        super().__init__(f"{stage}: {result.message}")
+        self.result = result
+        self.stage = stage
+
+
+def checked(result: SolveResult, stage: str) -> SolveResult:
+    """``result``, unless it timed out: then :class:`TimedOut`."""
+    if result.status is Status.TIMEOUT:
+        raise TimedOut(result, stage)
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """One resolution level of a multilevel form-finding: its net, model, solve and form metrics."""
+
+    net: CableNet
+    model: ShellModel
+    result: SolveResult
+    metrics: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Builder:
+    """The models a strategy builds at each level: the design's, with the ground and weight it is
+    found with (a piece form-found free has neither)."""
+
+    pattern: StrutPattern
+    design: Design
+    ground: bool
+    weighted: bool
+
+    def model(self, net: CableNet, *, contact: bool) -> ShellModel:
+        return build_model(self.pattern, net, self.design, contact=contact, ground=self.ground,
+                           weighted=self.weighted)
+
+
+def form_find(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions,
+              levels: list[Level]) -> SolveResult:
+    """The design's form on ``model`` (built on ``net``) by the strategy it needs; the resolution levels it
+    went through into ``levels``."""
+    build = _Builder(pattern, design, design.feet != "none", design.weighted)
+    if design.crossing_contact and design.feet == "table":
+        return on_table(build, net, model, opts)
+    if design.crossing_contact:
+        return with_crossings(build, net, model, opts, levels)
+    if net.resolution is None:
+        return checked(solve(model.network, options=opts), "form-finding")
+    return through_levels(build, net, model, opts, levels)
+
+
+def interpolate(coarse: CableNet, x: FloatArray, fine: CableNet) -> FloatArray:
+    """The fine net's membrane nodes placed on the coarse form ``x`` (its membrane nodes first): each at
+    its flat barycentric coordinates in the coarse flat triangle that holds it (the strut ends are
+    shared, so they stay where they are)."""
+    at = locate(fine.nodes, coarse.nodes, coarse.triangles)
+    out = np.zeros((fine.n_nodes, 3))
+    ok = at >= 0
+    lam = barycentric(fine.nodes[ok], coarse.nodes, coarse.triangles, at[ok])
+    corners = coarse.triangles[at[ok]]
+    out[ok] = np.einsum("pk,pkj->pj", lam, x[corners])
+    if not ok.all():  # cannot happen for nested levels of one membrane; kept finite all the same
+        out[~ok, :2] = fine.nodes[~ok]
+    return out
+
+
+def through_levels(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions,
+                   levels: list[Level]) -> SolveResult:
+    """Form-find a resolution level through the coarser ones (see :func:`resolution_ladder`), the
+    struts axial: every level's solve and metrics go into ``levels``, the last is ``net``'s (on
+    ``model``). The coarser levels are what the error estimate needs anyway."""
+    coarse = cable_net(build.pattern, build.design, resolution=None)
+    ladder = resolution_ladder(float(net.resolution or 0.0), coarse)
+    prev_net, prev = coarse, None
+    for h in [None, *ladder]:
+        last = h == ladder[-1]
+        cur_net = coarse if h is None else net if last else cable_net(build.pattern, build.design, resolution=h)
+        cur = model if last else build.model(cur_net, contact=False)
+        # the verdict is the finest level's; relaxation's step budget grows with the nodes
+        level_opts = replace(opts, compute_stability=opts.compute_stability and last,
+                             max_iterations=opts.max_iterations * max(1, cur_net.n_nodes // coarse.n_nodes))
+        if prev is None:
+            result = checked(solve(cur.network, options=replace(level_opts, perturbation=cur.perturbation)),
+                             "form-finding level 0")
+        else:
+            result = from_coarse(cur, cur_net, prev_net, prev, level_opts)
+        levels.append(Level(cur_net, cur, result, shape_metrics(build.design, build.pattern, cur_net, cur, result)))
+        prev_net, prev = cur_net, result
+    return levels[-1].result
+
+
+def _coarse_start(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: SolveResult) -> FloatArray:
+    """The coarser level's form on this level's nodes: supports in place, a pocket's tied nodes at
+    their rest distance from the strut end."""
+    x = np.array(cur.network.nodes)
+    x[:cur_net.n_nodes] = interpolate(prev_net, prev.nodes[:prev_net.n_nodes], cur_net)
+    fixed = cur.network.fixed
+    x[fixed] = cur.network.nodes[fixed]
+    if cur.n_ties:  # a pocket's nodes at their rest distance from the strut end, along the coarse form
+        s = cur.n_struts
+        ties = cur.network.edges[s:s + cur.n_ties]
+        d = x[ties[:, 1]] - x[ties[:, 0]]
+        length = np.linalg.norm(d, axis=1)
+        rest = cur.network.rest_length[s:s + cur.n_ties]
+        x[ties[:, 1]] = x[ties[:, 0]] + d * (rest / np.where(length > 0, length, 1.0))[:, None]
+    return x
+
+
+def from_coarse(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: SolveResult,
+                opts: SolverOptions) -> SolveResult:
+    """A level's solve from the coarser level's form, Newton first; where that does not converge,
+    relaxation and Newton from the same start (not the flat one: it is nearer). Where the relaxation
+    ends farther from equilibrium than Newton got, the level keeps Newton's state, and says so."""
+    start = cur.network.at(_coarse_start(cur, cur_net, prev_net, prev))
+    steps = LEVEL_NEWTON_STEPS if prev_net.resolution is None else REFINED_NEWTON_STEPS
+    newton = checked(polish(start, options=replace(opts, max_newton_iterations=steps, compute_stability=False)),
+                     "Newton from the coarser level")
+    begin = start.at(newton.nodes) if newton.converged else start
+    result = checked(solve(begin, options=replace(opts, perturbation=None, newton_start=1.0 if newton.converged
+                                                  else opts.newton_start)), "form-finding a level")
+    spent = newton.solve_ms
+    if not result.converged and newton.residual_rel < result.residual_rel:
+        why = (f"Newton from the coarser level's form stalled after {newton.newton_iterations} steps "
+               f"({newton.extra['newton_exit']}) at relative residual {newton.residual_rel:.2e}, and relaxation "
+               f"from that start ended at {result.residual_rel:.2e}")
+        kept = stopped_at(start, newton.nodes, opts, why, result.iterations, result.newton_iterations)
+        spent += result.solve_ms
+        result = kept
+    return replace(result, solve_ms=result.solve_ms + spent,
+                   newton_iterations=result.newton_iterations + newton.newton_iterations)
+
+
+def with_crossings(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions,
+                   levels: list[Level]) -> SolveResult:
+    """Crossing contact in two steps, as the shell is built: the struts first as straight axial members
+    from the flat start (a strut hinged at its crossing would fold at half its length, where the flat
+    start holds it), then from that form with the crossings bending and bearing (``model``)."""
+    plain = build.model(net, contact=False)
+    first = checked(solve(plain.network, options=replace(opts, perturbation=plain.perturbation)), "axial struts") \
+        if net.resolution is None else through_levels(build, net, plain, opts, levels)
+    if not first.converged:
+        members = model.network.n_members  # the failure, on the crossing model's nodes and members
+        return replace(first, nodes=model.crossing_start(first.nodes), forces=np.zeros(members),
+                       lengths=np.zeros(members))
+    start = model.network.at(model.crossing_start(first.nodes))
+    # from near an equilibrium Newton goes first: relaxation crawls along the struts' bending
+    second = checked(solve(start, options=replace(opts, perturbation=None, newton_start=1.0, max_newton_iterations=max(
+        opts.max_newton_iterations, CROSSING_NEWTON_STEPS))), "crossing contact")
+    return replace(second, solve_ms=second.solve_ms + first.solve_ms, iterations=second.iterations + first.iterations,
+                   newton_iterations=second.newton_iterations + first.newton_iterations)
+
+
+def on_table(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions) -> SolveResult:
+    """``feet: table`` with crossing contact: the piece form-found free and weightless first, then laid
+    on ``design.table_face`` and solved under its own weight with the floor under it (``model``).
+
+    From the flat start on the floor the crossings must lift the whole piece off it at once, and
+    neither Newton nor relaxation got there. The free piece's curl is a zero-energy motion; on the
+    table its weight takes that motion out, and each order settles to one form from either start
+    (``benchmarks.contact``). A resolution level's coarser levels are the free piece's, so this form has
+    no error estimate."""
+    free = replace(build, ground=False, weighted=False)
+    found_free = with_crossings(free, net, free.model(net, contact=True), opts, [])
+    if not found_free.converged:
+        return replace(found_free, message=f"the free piece, before it is laid on the table: {found_free.message}")
+    start = laid_on_table(model, found_free.nodes, build.design.table_face)
+    found = checked(solve(model.network.at(start), options=replace(
+        opts, perturbation=None, max_iterations=max(opts.max_iterations, TABLE_RELAX_STEPS),
+        newton_start=min(opts.newton_start, TABLE_NEWTON_START),
+        max_newton_iterations=max(opts.max_newton_iterations, TABLE_NEWTON_STEPS))), "on the table")
+    return replace(found, solve_ms=found.solve_ms + found_free.solve_ms,
+                   iterations=found.iterations + found_free.iterations,
+                   newton_iterations=found.newton_iterations + found_free.newton_iterations)
+
+
+def laid_on_table(model: ShellModel, x: FloatArray, face: str) -> FloatArray:
+    """The free form ``x`` turned (half a turn about the x axis, if need be) so that ``face`` is down,
+    and lowered onto z = 0. The membrane lies on the first strut's side of each crossing (the contact's
+    ``sign n``): 'membrane' puts that side's mean down, 'struts' up."""
+    net = model.network
+    _, grad = contact_gradient(x, net.contacts, net.contact_gap, net.contact_sign)
+    up = float(np.mean(grad[:, 1, 2]))  # z of sign n, d gap / d x_a: towards the membrane
+    out = np.array(x, dtype=float)
+    if (up > 0.0) == (face == "membrane"):
+        out[:, 1:] *= -1.0  # a half turn about x: the wale axis stays the wale axis
+    out[:, 2] -= out[:, 2].min()
+    return out
