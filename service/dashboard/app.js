@@ -214,11 +214,16 @@ async function refreshParcoords() {
   }
   pcRestoring = false;
 }
+// a brush fires several queries while the mouse moves: each view draws only the answer to its newest
+// query (an older answer arriving late would show a filter the user has already left)
+const latest = {table: 0, scatter: 0};
 async function refreshScatter() {
+  const seq = ++latest.scatter;
   const p = filterParams(); p.set("fields", [state.x, state.y, "feasible"].join(",")); p.set("limit", SAMPLE);
   const q = filterParams(); q.set("objectives", `${state.x}:${document.getElementById("px-sense").value},` +
     `${state.y}:${document.getElementById("py-sense").value}`);
   const [s, front] = await Promise.all([api("/api/v1/shells/sample?" + p), api("/api/v1/shells/pareto?" + q)]);
+  if (seq !== latest.scatter) return;
   const ok = s.columns.feasible.map(Boolean);
   const pick = (col, want) => s.columns[col].filter((_, i) => ok[i] === want);
   const pf = front.items.slice().sort((a, b) => a[state.x] - b[state.x]);
@@ -241,7 +246,9 @@ async function refreshTable(append = false) {
   p.set("sort", state.sort); p.set("order", state.order); p.set("limit", PAGE); p.set("fields", TABLE_FIELDS.join(","));
   if (append && cursor) p.set("cursor", cursor);
   const query = p.toString();
+  const seq = ++latest.table;
   const page = await api("/api/v1/shells?" + query);
+  if (seq !== latest.table) return;
   cursor = page.next_cursor;
   document.getElementById("more").hidden = !cursor;
   const head = document.querySelector("#shells thead");

@@ -69,6 +69,15 @@ def browser():
         b.close()
 
 
+SHOWS_THE_URLS_FILTER = """() => {
+  const range = new URLSearchParams(location.hash.slice(1)).get("f.apex_height");
+  if (!range) return false;
+  const [lo, hi] = range.split(":");
+  const shown = new URLSearchParams(window.knitshell.lastQuery || "");
+  return shown.get("min_apex_height") === lo && shown.get("max_apex_height") === hi;
+}"""
+
+
 def _filters_from_hash(url: str) -> dict[str, str]:
     fragment = url.split("#", 1)[1] if "#" in url else ""
     out = {}
@@ -100,6 +109,8 @@ def test_brushing_filters_the_table_exactly_as_the_api(site, browser) -> None:
     page.mouse.move(axis["x"], axis["top"] + 0.7 * height, steps=8)
     page.mouse.up()
     page.wait_for_function(f"window.knitshell.renders > {before}", timeout=30_000)
+    # the brush fired a query at each step of the move: wait for the table's answer to the last one
+    page.wait_for_function(SHOWS_THE_URLS_FILTER, timeout=30_000)
     filters = _filters_from_hash(page.url)
     assert set(filters) == {"min_apex_height", "max_apex_height"}
     lo, hi = float(filters["min_apex_height"]), float(filters["max_apex_height"])
