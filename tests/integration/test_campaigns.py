@@ -88,7 +88,7 @@ def test_campaign_through_api_driver_and_workers(migrated: str, tmp_path: Path) 
         shell = httpx.get(base + st["links"]["best_shell"]).json()
         assert shell["metrics"]["apex_height"] == best["metrics"]["apex_height"]
         assert httpx.get(base + "/health").json()["drivers_seen"] == 1
-        png = httpx.get(base + st["links"]["history_png"])
+        png = httpx.get(base + st["links"]["history_png"], timeout=60)  # the first plot imports matplotlib
         assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
         cid = int(location.rsplit("/", 1)[1])
         points, per_design = _rows(url, cid)
