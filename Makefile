@@ -79,6 +79,7 @@ test: lint $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP) chromium
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
 	$(PY) -m benchmarks.generic
+	$(PY) -m benchmarks.physics --n 0
 
 # the membrane convergence study (about 40 minutes here): levels up to 28,000 nodes on three shells
 bench-resolution: $(VENV)/.bench

@@ -1,7 +1,7 @@
 """The engine: a network of struts and cables, form-found to equilibrium.
 
 Pipeline: ``network`` (validated arrays, assembled once) -> ``elements`` (one module per element:
-members, hinges, contacts, folds) -> ``mechanics`` (the vectorized residual) -> ``relax``
+members, hinges, contacts, folds, membranes) -> ``mechanics`` (the vectorized residual) -> ``relax``
 (kinetic-damping dynamic relaxation, compiled) -> ``tangent`` (the active set and the tangent
 stiffness) -> ``linsolve`` (LDL^T and LU solves) -> ``newton`` (the damped polish) -> ``stability``
 (smallest stiffness eigenvalue) -> ``solver`` (the front door: one result type with a status on every

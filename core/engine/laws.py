@@ -22,7 +22,8 @@ import numpy as np
 from core.engine.jit import njit
 from core.types import FloatArray, FloatM
 
-__all__ = ["MemberLaws", "law_arrays", "law_forces", "law_segment", "law_tangents", "make_laws"]
+__all__ = ["FibreLaws", "MemberLaws", "fibre_law", "fibre_values", "law_arrays", "law_forces", "law_segment",
+           "law_tangents", "make_fibre_laws", "make_laws"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,12 +47,10 @@ class MemberLaws:
         return MemberLaws(self.strain, self.force, self.energy, self.npts, self.index, self.scale * force)
 
 
-def make_laws(tables: Sequence[tuple[Sequence[float], Sequence[float]]], index: object, scale: object
-              ) -> MemberLaws:
-    """Validated :class:`MemberLaws` from ``(strains, forces)`` tables and per-member terms.
-
-    Raises ValueError naming the table and point that break a rule.
-    """
+def _tables_checked(tables: Sequence[tuple[Sequence[float], Sequence[float]]]
+                    ) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """(strain, force, energy, npts) of validated monotone tables starting at (0, 0), padded with the last
+    point; ValueError naming the table and point that break a rule."""
     if not tables:
         raise ValueError("laws: at least one table is needed")
     p = max(len(s) for s, _ in tables)
@@ -79,6 +78,17 @@ def make_laws(tables: Sequence[tuple[Sequence[float], Sequence[float]]], index: 
         strain[t, :n], force[t, :n], energy[t, :n] = s, f, e
         strain[t, n:], force[t, n:], energy[t, n:] = s[-1], f[-1], e[-1]
         npts[t] = n
+    return strain, force, energy, npts
+
+
+def make_laws(tables: Sequence[tuple[Sequence[float], Sequence[float]]], index: object, scale: object
+              ) -> MemberLaws:
+    """Validated :class:`MemberLaws` from ``(strains, forces)`` tables and per-member terms.
+
+    Raises ValueError naming the table and point that break a rule.
+    """
+    strain, force, energy, npts = _tables_checked(tables)
+    k = len(tables)
     idx = np.array(index, dtype=np.int64).reshape(-1, 2)
     scl = np.array(scale, dtype=np.float64).reshape(-1, 2)
     if idx.shape != scl.shape:
@@ -141,3 +151,85 @@ def law_segment(q, eps, strain, npts):  # pragma: no cover - compiled
     while seg < n - 2 and eps >= strain[q, seg + 1]:
         seg += 1
     return seg
+
+
+FIBRE_ONSET = 0.005
+"""Half-width h of the smoothed onset of a fibre family's tension (strain): below -h it carries nothing,
+above h it follows its table, between the two a quadratic ramp joins them with a continuous tangent
+(the tension at zero strain is ``s0 h / 4``, s0 the table's first slope: 0.1 N/m for the default knit),
+so that Newton sees no kink where slack fabric becomes taut. Never more than half the first table strain."""
+
+
+@dataclass(frozen=True, eq=False)
+class FibreLaws:
+    """Tension per width of the fibre families of a membrane (:mod:`core.engine.elements.membranes`):
+    tables (K laws, P points) with a smoothed onset, and each triangle's families."""
+
+    strain: FloatArray
+    """(K, P) strains of the table points, from 0."""
+    force: FloatArray
+    """(K, P) tension per unit width (N/m) at those strains."""
+    energy: FloatArray
+    """(K, P) integral of the tension from strain 0 to each point (J/m^2)."""
+    npts: np.ndarray
+    """(K,) points in each table."""
+    onset: FloatArray
+    """(K,) half-width of each table's smoothed onset, strain (0: a sharp kink)."""
+
+
+def make_fibre_laws(tables: Sequence[tuple[Sequence[float], Sequence[float]]], onset: float = FIBRE_ONSET
+                    ) -> FibreLaws:
+    """Validated :class:`FibreLaws` (monotone tables from (0, 0), tension per width N/m against strain)."""
+    strain, force, energy, npts = _tables_checked(tables)
+    if not (np.isfinite(onset) and onset >= 0.0):
+        raise ValueError(f"laws.onset: must be a finite number >= 0 (got {onset})")
+    h = np.minimum(float(onset), 0.5 * strain[:, 1])
+    return FibreLaws(strain, force, energy, npts, h)
+
+
+@njit(nogil=True, inline="always", error_model="numpy")
+def fibre_law(q, eps, strain, force, energy, npts, onset):  # pragma: no cover - compiled
+    """(tension per width N/m, its slope dT/deps, energy per area J/m^2) of fibre table ``q`` at strain
+    ``eps``: zero below ``-h``, the quadratic ramp ``s0 (eps + h)^2 / (4 h)`` on ``(-h, h)``, the table (and
+    past its end its last slope) above, with the energy's constant ``s0 h^2 / 6`` that keeps it continuous."""
+    h = onset[q]
+    s0 = (force[q, 1] - force[q, 0]) / (strain[q, 1] - strain[q, 0])
+    if eps <= -h or (h == 0.0 and eps <= 0.0):
+        return 0.0, 0.0, 0.0
+    if eps < h:
+        u = eps + h
+        return s0 * u * u / (4.0 * h), s0 * u / (2.0 * h), s0 * u * u * u / (12.0 * h)
+    seg = law_segment(q, eps, strain, npts)
+    slope = (force[q, seg + 1] - force[q, seg]) / (strain[q, seg + 1] - strain[q, seg])
+    d = eps - strain[q, seg]
+    return (force[q, seg] + slope * d, slope,
+            energy[q, seg] + force[q, seg] * d + 0.5 * slope * d * d + s0 * h * h / 6.0)
+
+
+def fibre_values(laws: FibreLaws, table: np.ndarray, eps: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(tension N/m, slope, energy J/m^2) of tables ``table`` at strains ``eps``, vectorized (reports, the
+    reference twin): the same function as :func:`fibre_law`."""
+    t_out, k_out, e_out = np.zeros_like(eps), np.zeros_like(eps), np.zeros_like(eps)
+    for q in np.unique(table[table >= 0]):
+        sel = table == q
+        n = int(laws.npts[q])
+        s, f, en = laws.strain[q, :n], laws.force[q, :n], laws.energy[q, :n]
+        h = float(laws.onset[q])
+        s0 = (f[1] - f[0]) / (s[1] - s[0])
+        e = eps[sel]
+        seg = np.clip(np.searchsorted(s, e, side="right") - 1, 0, n - 2)
+        slope = (f[seg + 1] - f[seg]) / (s[seg + 1] - s[seg])
+        d = e - s[seg]
+        t = f[seg] + slope * d
+        en_v = en[seg] + f[seg] * d + 0.5 * slope * d * d + s0 * h * h / 6.0
+        u = e + h
+        ramp = (e > -h) & (e < h) if h > 0.0 else np.zeros(e.shape, bool)
+        off = (e <= -h) if h > 0.0 else (e <= 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(ramp, s0 * u * u / (4 * h), t)
+            slope = np.where(ramp, s0 * u / (2 * h), slope)
+            en_v = np.where(ramp, s0 * u ** 3 / (12 * h), en_v)
+        t_out[sel] = np.where(off, 0.0, t)
+        k_out[sel] = np.where(off, 0.0, slope)
+        e_out[sel] = np.where(off, 0.0, en_v)
+    return t_out, k_out, e_out

@@ -14,12 +14,15 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from core.engine.laws import MemberLaws
+from core.engine.laws import FibreLaws, MemberLaws
 from core.types import GRAVITY, BoolM, BoolNx3, FloatArray, FloatM, FloatNx3, IntArray, IntMx2
 
 __all__ = [
     "BendSpec",
     "ContactSpec",
+    "FibreLawSpec",
+    "FibreSpec",
+    "MembraneSpec",
     "MemberSpec",
     "Network",
     "NetworkError",
@@ -28,6 +31,7 @@ __all__ = [
     "LoadSpec",
     "build_network",
     "network_from_spec",
+    "rest_geometry",
 ]
 
 
@@ -76,6 +80,13 @@ class Network:
     folds : (F, 4) node rows (a, b, c, d) of a membrane's bending: the triangles (a, b, c) and
         (a, b, d) on either side of the edge a-b resist their dihedral angle (:mod:`core.engine.elements.folds`).
     fold_stiffness : (F,) k, N m: the energy ``k (1 - n1 . n2)``, ``k theta^2 / 2`` when small.
+    membranes : (T, 3) node rows of membrane triangles whose fabric is families of tension-only fibres
+        (:mod:`core.engine.elements.membranes`).
+    membrane_coef : (T, K, 3) each family's coefficients: its deformed direction ``F a_k = sum c_n x_n``.
+    membrane_area : (T,) rest areas, m^2.
+    membrane_table : (T, K) each family's law in ``membrane_laws`` (-1: none).
+    membrane_weight : (T, K) each family's weight on its law's tension per width.
+    membrane_laws : the families' laws (tension per width N/m against strain).
     """
 
     nodes: FloatNx3
@@ -95,6 +106,12 @@ class Network:
     contact_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
     folds: IntArray = field(default_factory=lambda: np.zeros((0, 4), np.int64))
     fold_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
+    membranes: IntArray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    membrane_coef: FloatArray = field(default_factory=lambda: np.zeros((0, 1, 3)))
+    membrane_area: FloatArray = field(default_factory=lambda: np.zeros(0))
+    membrane_table: IntArray = field(default_factory=lambda: np.zeros((0, 1), np.int64))
+    membrane_weight: FloatArray = field(default_factory=lambda: np.zeros((0, 1)))
+    membrane_laws: FibreLaws | None = None
 
     @property
     def n_nodes(self) -> int:
@@ -114,7 +131,17 @@ class Network:
         Keeps the relative residual meaningful when every member force is at round-off level
         (a stress-free state), where dividing by the largest force would divide noise by noise.
         """
-        return FORCE_FLOOR_STRAIN * float(self.ea.min())
+        floors = [float(self.ea.min())] if self.n_members else []
+        if len(self.membranes) and self.membrane_laws is not None:
+            laws = self.membrane_laws
+            s0 = (laws.force[:, 1] - laws.force[:, 0]) / (laws.strain[:, 1] - laws.strain[:, 0])
+            used = self.membrane_table >= 0
+            k = (self.membrane_area[:, None] * self.membrane_weight * s0[np.maximum(self.membrane_table, 0)]
+                 * np.abs(self.membrane_coef).max(axis=2))[used]
+            k = k[k > 0]
+            if k.size:
+                floors.append(float(k.min()))
+        return FORCE_FLOOR_STRAIN * min(floors, default=1.0)
 
     def size(self) -> float:
         """Characteristic length (m): the diagonal of the bounding box, or the longest rest length."""
@@ -128,7 +155,7 @@ class Network:
         inverse[perm] = np.arange(perm.size)
         return replace(self, nodes=self.nodes[inverse], edges=perm[self.edges], fixed=self.fixed[inverse],
                        loads=self.loads[inverse], hinges=perm[self.hinges], contacts=perm[self.contacts],
-                       folds=perm[self.folds])
+                       folds=perm[self.folds], membranes=perm[self.membranes])
 
     def scaled(self, length: float = 1.0, force: float = 1.0) -> Network:
         """The same network in other units: lengths times ``length``, forces times ``force``."""
@@ -137,7 +164,9 @@ class Network:
                        hinge_stiffness=self.hinge_stiffness * force * length,
                        fold_stiffness=self.fold_stiffness * force * length,
                        contact_gap=self.contact_gap * length,
-                       contact_stiffness=self.contact_stiffness * force / length)
+                       contact_stiffness=self.contact_stiffness * force / length,
+                       membrane_coef=self.membrane_coef / length, membrane_area=self.membrane_area * length**2,
+                       membrane_weight=self.membrane_weight * force / length)
 
     def with_loads(self, loads: FloatNx3) -> Network:
         """The same network under other nodal loads (N)."""
@@ -176,6 +205,12 @@ def build_network(
     contact_stiffness: object | None = None,
     folds: object | None = None,
     fold_stiffness: object | None = None,
+    membranes: object | None = None,
+    membrane_rest: object | None = None,
+    membrane_directions: object | None = None,
+    membrane_laws: FibreLaws | None = None,
+    membrane_table: object | None = None,
+    membrane_weight: object | None = None,
 ) -> Network:
     """Validate the inputs and assemble a :class:`Network`.
 
@@ -188,6 +223,11 @@ def build_network(
     ``contact_stiffness`` (N/m; default CONTACT_PENALTY times the stiffest member at a or b).
     ``folds`` (rows a, b, c, d: the triangles a-b-c and a-b-d on either side of the edge a-b) with
     ``fold_stiffness`` (k, N m, one or one per fold) make a membrane resist bending there.
+    ``membranes`` (node rows of triangles) with ``membrane_rest`` (T, 3, 2: each corner's rest position in
+    the flat pattern, m), ``membrane_directions`` (T, K, 2: each fibre family's direction there),
+    ``membrane_laws`` and per family ``membrane_table`` (its law) and ``membrane_weight`` (its weight) make
+    a membrane of fibre families (:mod:`core.engine.elements.membranes`). A network of membrane triangles
+    needs no members.
 
     Raises
     ------
@@ -199,7 +239,8 @@ def build_network(
         raise NetworkError("nodes", "must be a non-empty list of [x, y, z] triples")
     _finite("nodes", x)
     n = x.shape[0]
-    e = _members(edges, n)
+    tri = _membranes(membranes, membrane_rest, membrane_directions, membrane_laws, membrane_table, membrane_weight, n)
+    e = _members(edges, n, allow_none=len(tri[0]) > 0)
     m = e.shape[0]
     rest, stiff = _per_member("rest_length", rest_length, m), _per_member("ea", ea, m)
     _positive("rest_length", rest, strict=True)
@@ -230,7 +271,9 @@ def build_network(
     return Network(nodes=x, edges=e, is_cable=cable, rest_length=rest, ea=stiff, fixed=fix, loads=f,
                    ground=bool(ground), laws=laws, hinges=h, hinge_stiffness=k,
                    contacts=ci, contact_gap=cd, contact_sign=cs, contact_stiffness=ck,
-                   folds=fi, fold_stiffness=fk)
+                   folds=fi, fold_stiffness=fk, membranes=tri[0], membrane_coef=tri[1], membrane_area=tri[2],
+                   membrane_table=tri[3], membrane_weight=tri[4],
+                   membrane_laws=membrane_laws if len(tri[0]) else None)
 
 
 def _node_rows(rows: object, width: int) -> IntArray:
@@ -349,11 +392,74 @@ def _hinges(hinges: object | None, hinge_ei: object | None, e: IntMx2, rest: Flo
     return h, stiffness
 
 
-def _members(edges: object, n: int) -> IntMx2:
-    """Member end nodes, checked: at least one member, indices in range, no member from a node to itself."""
+def _membranes(rows: object | None, rest: object | None, directions: object | None, laws: FibreLaws | None,
+               table: object | None, weight: object | None, n: int
+               ) -> tuple[IntArray, FloatArray, FloatArray, IntArray, FloatArray]:
+    """Triangle rows, family coefficients, rest areas, tables and weights, checked: nodes in range and
+    distinct, rest triangles not degenerate, unit directions, tables in range, weights finite >= 0."""
+    if rows is None:
+        return (np.zeros((0, 3), np.int64), np.zeros((0, 1, 3)), np.zeros(0), np.zeros((0, 1), np.int64),
+                np.zeros((0, 1)))
+    t = _node_rows(rows, 3)
+    count = len(t)
+    if laws is None:
+        raise NetworkError("membranes.laws", "a membrane needs its fibre laws")
+    flat = np.array(rest, dtype=np.float64)
+    if flat.shape != (count, 3, 2):
+        raise NetworkError("membranes.rest", f"needs (x, y) rest positions of three corners per triangle "
+                                             f"({count}, 3, 2), got {flat.shape}")
+    _finite("membranes.rest", flat.reshape(count, -1))
+    d = np.array(directions, dtype=np.float64)
+    if d.ndim != 3 or d.shape[0] != count or d.shape[2] != 2:
+        raise NetworkError("membranes.directions", f"needs (T={count}, K, 2) fibre directions, got {d.shape}")
+    k = d.shape[1]
+    tab = np.array(table, dtype=np.int64).reshape(count, k) if table is not None else np.zeros((count, k), np.int64)
+    w = np.array(weight, dtype=np.float64).reshape(count, k) if weight is not None else np.ones((count, k))
+    for q in range(count):
+        where = f"membranes[{q}]"
+        row = t[q]
+        if row.min() < 0 or row.max() >= n:
+            raise NetworkError(f"{where}.nodes", f"node indices must be in 0..{n - 1}")
+        if len(set(row.tolist())) != 3:
+            raise NetworkError(f"{where}.nodes", "needs three distinct nodes")
+    norm = np.linalg.norm(d, axis=2)
+    bad = np.argwhere(~(np.abs(norm - 1.0) <= 1e-9))
+    if bad.size:
+        raise NetworkError(f"membranes[{bad[0][0]}].directions[{bad[0][1]}]", "must be a unit vector")
+    bad = np.argwhere((tab < -1) | (tab >= len(laws.npts)))
+    if bad.size:
+        raise NetworkError(f"membranes[{bad[0][0]}].table[{bad[0][1]}]", f"must be -1 or in 0..{len(laws.npts) - 1}")
+    bad = np.argwhere(~np.isfinite(w) | (w < 0.0))
+    if bad.size:
+        raise NetworkError(f"membranes[{bad[0][0]}].weight[{bad[0][1]}]", "must be a finite number >= 0")
+    u, v = flat[:, 1] - flat[:, 0], flat[:, 2] - flat[:, 0]
+    area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    span = float(np.ptp(flat.reshape(-1, 2), axis=0).max(initial=0.0)) if count else 0.0
+    flat_bad = np.flatnonzero(~(area > 1e-12 * max(span, 1e-300) ** 2))
+    if flat_bad.size:
+        raise NetworkError(f"membranes[{flat_bad[0]}].rest", "the rest triangle is degenerate (its corners on a line)")
+    coef, area = rest_geometry(flat, d)
+    return t, coef, area, tab, w
+
+
+def rest_geometry(flat: FloatArray, directions: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(coef (T, K, 3), area (T,)) of triangles with rest corners ``flat`` (T, 3, 2) and fibre
+    directions ``directions`` (T, K, 2, unit vectors in the rest plane)."""
+    dm = np.stack([flat[:, 1] - flat[:, 0], flat[:, 2] - flat[:, 0]], axis=2)  # (T, 2, 2) columns
+    det = dm[:, 0, 0] * dm[:, 1, 1] - dm[:, 0, 1] * dm[:, 1, 0]
+    inv = np.stack([np.stack([dm[:, 1, 1], -dm[:, 0, 1]], axis=1),
+                    np.stack([-dm[:, 1, 0], dm[:, 0, 0]], axis=1)], axis=1) / det[:, None, None]
+    b = np.einsum("tij,tkj->tki", inv, directions)  # (T, K, 2)
+    coef = np.stack([-(b[..., 0] + b[..., 1]), b[..., 0], b[..., 1]], axis=2)
+    return coef, 0.5 * np.abs(det)
+
+
+def _members(edges: object, n: int, *, allow_none: bool = False) -> IntMx2:
+    """Member end nodes, checked: at least one member (unless ``allow_none``), indices in range, no member
+    from a node to itself."""
     e = np.array(edges, dtype=np.int64)
     e = e.reshape(-1, 2) if e.size else np.zeros((0, 2), np.int64)
-    if e.shape[0] == 0:
+    if e.shape[0] == 0 and not allow_none:
         raise NetworkError("members", "a network needs at least one member")
     wrong = np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1) | (e[:, 0] == e[:, 1]))
     if wrong.size:  # report the first offending member, as a loop over them would
@@ -430,6 +536,25 @@ class ContactSpec(_Strict):
                                     description="penalty, N/m (default: 100 times the stiffest member there)")
 
 
+class FibreSpec(_Strict):
+    direction: tuple[Coordinate, Coordinate] = Field(description="the family's direction in the rest plane "
+                                                                 "(normalized)")
+    law: Index = Field(description="index into fibre_laws")
+    weight: float = Field(default=1.0, ge=0, le=1e6, allow_inf_nan=False, description="factor on the law's tension")
+
+
+class FibreLawSpec(_Strict):
+    strain: list[float] = Field(min_length=2, max_length=64, description="engineering strains, from 0")
+    tension: list[float] = Field(min_length=2, max_length=64, description="tension per width at each strain, N/m")
+
+
+class MembraneSpec(_Strict):
+    nodes: tuple[Index, Index, Index] = Field(description="the triangle's nodes")
+    rest: tuple[tuple[Coordinate, Coordinate], tuple[Coordinate, Coordinate], tuple[Coordinate, Coordinate]] | None = (
+        Field(default=None, description="each corner's rest position (x, y), m; unset: the nodes' own (x, y)"))
+    fibres: list[FibreSpec] = Field(min_length=1, max_length=8, description="the fabric's fibre families")
+
+
 class SupportSpec(_Strict):
     node: Index
     fix: tuple[bool, bool, bool] = (True, True, True)
@@ -444,11 +569,14 @@ class NetworkSpec(_Strict):
     """The JSON form of a network (``knitshell formfind FILE.json``)."""
 
     nodes: list[tuple[Coordinate, Coordinate, Coordinate]] = Field(min_length=1, description="coordinates, m")
-    members: list[MemberSpec] = Field(min_length=1)
+    members: list[MemberSpec] = Field(default_factory=list, description="at least one, unless there are membranes")
     supports: list[SupportSpec] = Field(default_factory=list)
     loads: list[LoadSpec] = Field(default_factory=list)
     bending: list[BendSpec] = Field(default_factory=list, description="struts that bend at interior nodes")
     contacts: list[ContactSpec] = Field(default_factory=list, description="crossing struts that bear on each other")
+    membranes: list[MembraneSpec] = Field(default_factory=list,
+                                          description="membrane triangles of tension-only fibre families")
+    fibre_laws: list[FibreLawSpec] = Field(default_factory=list, description="the fibre families' laws")
     ground: bool = False
     self_weight: bool = False
     gravity: float = Field(default=GRAVITY, ge=0, le=1e4, allow_inf_nan=False, description="m/s^2")
@@ -483,7 +611,44 @@ def network_from_spec(spec: NetworkSpec) -> Network:
         hinges=[b.nodes for b in spec.bending] if spec.bending else None,
         hinge_ei=[b.ei for b in spec.bending] if spec.bending else None,
         **_contact_arguments(spec),
+        **_membrane_arguments(spec),
     )
+
+
+def _membrane_arguments(spec: NetworkSpec) -> dict[str, Any]:
+    """build_network's membrane arguments from the spec: families padded to the widest triangle's count
+    (a padded family has no law); a law index out of range is a NetworkError naming it."""
+    if not spec.membranes:
+        return {}
+    if not spec.fibre_laws:
+        raise NetworkError("fibre_laws", "membranes need at least one fibre law")
+    from core.engine.laws import make_fibre_laws
+
+    try:
+        laws = make_fibre_laws([(law.strain, law.tension) for law in spec.fibre_laws])
+    except ValueError as exc:
+        raise NetworkError("fibre_laws", str(exc)) from None
+    width = max(len(m.fibres) for m in spec.membranes)
+    count = len(spec.membranes)
+    directions, table, weight = np.zeros((count, width, 2)), np.full((count, width), -1), np.zeros((count, width))
+    directions[:, :, 0] = 1.0
+    rest = np.zeros((count, 3, 2))
+    for q, m in enumerate(spec.membranes):
+        for node in m.nodes:
+            if node >= len(spec.nodes):
+                raise NetworkError(f"membranes[{q}].nodes",
+                                   f"node index {node} is out of range 0..{len(spec.nodes) - 1}")
+        rest[q] = np.array(m.rest) if m.rest is not None else np.array([spec.nodes[i][:2] for i in m.nodes])
+        for k, f in enumerate(m.fibres):
+            d = np.array(f.direction, float)
+            norm = float(np.linalg.norm(d))
+            if not norm > 0:
+                raise NetworkError(f"membranes[{q}].fibres[{k}].direction", "must not be zero")
+            if f.law >= len(spec.fibre_laws):
+                raise NetworkError(f"membranes[{q}].fibres[{k}].law", f"must be in 0..{len(spec.fibre_laws) - 1}")
+            directions[q, k], table[q, k], weight[q, k] = d / norm, f.law, f.weight
+    return dict(membranes=[m.nodes for m in spec.membranes], membrane_rest=rest, membrane_directions=directions,
+                membrane_laws=laws, membrane_table=table, membrane_weight=weight)
 
 
 def _contact_arguments(spec: NetworkSpec) -> dict[str, Any]:

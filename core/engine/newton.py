@@ -33,7 +33,8 @@ __all__ = ["NewtonExit", "NewtonOutcome", "newton_polish"]
 
 # step control ---------------------------------------------------------------------------------
 STEP_CAP = 0.5
-"""Largest nodal move of one step, in units of the median rest length."""
+"""Largest nodal move of one step, in units of the median rest length (of a membrane's edge, for a network of
+membranes alone)."""
 LINE_SEARCH_STEPS = 6
 """Backtracking trials along one Newton direction before the step is damped instead."""
 ARMIJO = 1e-4
@@ -192,7 +193,7 @@ def newton_polish(
     """
     linear = SymmetricSolver()
     asm: Assembler | None = None
-    cap = STEP_CAP * float(np.median(net.rest_length))
+    cap = STEP_CAP * float(np.median(net.rest_length) if net.n_members else np.sqrt(np.median(2 * net.membrane_area)))
     cur = _Iterate(x.copy(), *energy_state(net, x.copy()))
     energy0 = cur.energy
     damped = 0

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from core.engine.elements import contacts, folds, hinges, members
+from core.engine.elements import contacts, folds, hinges, members, membranes
 from core.engine.elements.common import MASS_SAFETY
 from core.engine.jit import njit
 from core.engine.network import Network
@@ -47,7 +47,7 @@ class Budget(NamedTuple):
 
 @njit(nogil=True, error_model="numpy")  # no zero-division checks: 14x faster laws
 def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
-    x, v, ke_prev, x0, mem, hin, con, fol, free, loads, ground, budget, slack_start
+    x, v, ke_prev, x0, mem, hin, con, fol, mbr, free, loads, ground, budget, slack_start
 ):  # pragma: no cover - compiled
     n = x.shape[0]
     r = np.empty((n, 3))
@@ -73,6 +73,10 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
             hinges.relax_forces(x, hin, r, s)
         if fol.nodes.shape[0]:
             folds.relax_forces(x, fol, r, s)
+        if mbr.nodes.shape[0]:
+            fm = membranes.relax_forces(x, mbr, r, s, slack_start)
+            if fm > tmax:
+                tmax = fm
         if con.nodes.shape[0]:  # reactions last: they hold what the forces push
             contacts.relax_react(x, v, r, s, free, ground, con, False)
         # residual over free, unsupported directions (ground reactions excluded)
@@ -180,6 +184,6 @@ def relax(
         state.members = members.bundle(net, by_nodes=True)
     it, code, res, tmax = _relax_kernel(  # type: ignore[call-arg]
         state.x, state.v, state.ke, state.x0, state.members, hinges.bundle(net), contacts.bundle(net),
-        folds.bundle(net), net.free, net.loads, net.ground,
+        folds.bundle(net), membranes.bundle(net), net.free, net.loads, net.ground,
         Budget(float(tol_rel), int(max_iter), float(limit), net.force_floor()), bool(slack_start))
     return int(it), int(code), float(res), float(tmax)

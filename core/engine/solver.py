@@ -294,9 +294,10 @@ def _input_problems(net: Network, options: SolverOptions) -> str:
     problems = options.problems(net.n_nodes)
     connected = np.zeros(net.n_nodes, dtype=bool)
     connected[net.edges.reshape(-1)] = True
+    connected[net.membranes.reshape(-1)] = True
     loose = np.flatnonzero(~connected & net.free.any(axis=1))
     if loose.size:
-        problems.append(f"node {int(loose[0])} is free but joined to no member")
+        problems.append(f"node {int(loose[0])} is free but joined to no member or membrane")
     return "; ".join(problems)
 
 

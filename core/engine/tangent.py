@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from core.engine.elements import TANGENT, members
+from core.engine.elements import TANGENT, members, membranes
 from core.engine.elements.common import block_positions
 from core.engine.jit import njit
 from core.engine.mechanics import residual
@@ -45,6 +45,7 @@ def residual_norms(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, F
         float(np.max(np.abs(force), initial=0.0)),
         float(np.max(np.abs(net.loads), initial=0.0)),
         net.force_floor(),
+        membranes.force_scale(x, membranes.bundle(net)) if len(net.membranes) else 0.0,
     )
     rel = res / scale
     return res, rel, r, force
@@ -196,5 +197,6 @@ def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, flo
             energy += kernel(x, bundle, pos, r, _NO_DATA, False)
     act = active_mask(net, x, r)
     res = float(np.max(np.abs(r[act]), initial=0.0))
-    scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor())
+    scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor(),
+                membranes.force_scale(x, membranes.bundle(net)) if len(net.membranes) else 0.0)
     return res, res / scale, r, float(energy)

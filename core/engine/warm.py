@@ -2,11 +2,11 @@
 
 Numba compiles each kernel on its first call and caches the machine code in a directory keyed by
 the engine's source (:mod:`core.engine.jit`); a fresh install has no cache and its first form-finding
-spends about 25 s compiling. :func:`warm_up` solves two tiny networks that between them call every
+spends about 40 s compiling. :func:`warm_up` solves three tiny networks that between them call every
 kernel with the argument types real networks use: a pinned net on the ground (relaxation, Newton's
-tangent and energy, the stability check) and two crossing struts with bending, a contact,
-non-linear cables and a fold of the knit between them. ``make`` runs it after installing; a worker
-runs it before its first claim.
+tangent and energy, the stability check), two crossing struts with bending, a contact, non-linear cables
+and a fold of the knit between them, and a square of knit triangles. ``make`` runs it after installing;
+a worker runs it before its first claim.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from core.engine.laws import make_laws
+from core.engine.laws import make_fibre_laws, make_laws
 from core.engine.network import build_network
 from core.engine.solver import SolverOptions, solve
 
@@ -23,7 +23,7 @@ __all__ = ["warm_up"]
 
 
 def warm_up() -> float:
-    """Solve the two networks; returns the seconds it took (about 25 on a cold cache, under 0.1 warm)."""
+    """Solve the three networks; returns the seconds it took (about 25 on a cold cache, under 0.1 warm)."""
     t0 = time.perf_counter()
     # a square of four pinned feet and a lifted centre under a load, on the ground
     nodes = [(-1, -1, 0), (1, -1, 0), (1, 1, 0), (-1, 1, 0), (0, 0, 0.5)]
@@ -48,6 +48,22 @@ def warm_up() -> float:
                           hinges=[(0, 1, 2), (3, 4, 5)], hinge_ei=100.0, contacts=[(0, 1, 2, 3, 4, 5)],
                           contact_gap=0.014, folds=[(0, 2, 3, 5)], fold_stiffness=1e-3)
     solve(cross, options=SolverOptions(perturbation=(0.0, 0.0, 1e-3), max_seconds=120.0))
+    # a square of knit triangles (wale, course and diagonal fibre families) pinned at three corners
+    corners = np.array([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)])
+    tri = np.array([(0, 1, 2), (0, 2, 3)])
+    r2 = float(np.sqrt(0.5))
+    fibres = np.array([(1.0, 0.0), (0.0, 1.0), (r2, r2), (r2, -r2)])
+    pinned = np.zeros((4, 3), bool)
+    pinned[:3] = True
+    load = np.zeros((4, 3))
+    load[3] = (-1.0, 1.0, -0.5)
+    sheet = build_network(nodes=np.c_[corners * 1.1, np.zeros(4)], edges=np.zeros((0, 2)), is_cable=[], rest_length=[],
+                          ea=[], fixed=pinned, loads=load, membranes=tri, membrane_rest=corners[tri],
+                          membrane_directions=np.broadcast_to(fibres, (2, 4, 2)),
+                          membrane_laws=make_fibre_laws([((0.0, 1.0, 2.0), (0.0, 100.0, 400.0)),
+                                                         ((0.0, 1.0), (0.0, 20.0))]),
+                          membrane_table=[(0, 0, 1, 1)] * 2, membrane_weight=np.ones((2, 4)))
+    solve(sheet, options=SolverOptions(max_seconds=120.0))
     return time.perf_counter() - t0
 
 

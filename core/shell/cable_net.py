@@ -46,6 +46,8 @@ class CableNet:
     at a resolution level the mesh's further nodes."""
     resolution: float | None = None
     """The target edge length of the quality mesh, m; None: level 0, the net on the strut ends alone."""
+    node_axis: FloatArray | None = None
+    """(M, 2) each node's wale-wise unit axis: its petal's, the mean of two petals' on a hub wedge."""
     crossing_nodes: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
     """A resolution level with crossing contact: the membrane node at each crossing of
     :func:`core.shell.pattern.crossings` (in its order), where the strut inserted first lies on the knit;
@@ -168,7 +170,8 @@ def _level0(pattern: StrutPattern, design: Design) -> CableNet:
     ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
     kept = np.concatenate([e[:, 0] * n + e[:, 1], np.arange(0, n, 2) * n + np.arange(1, n, 2)])
     whole = np.isin(keys, kept).all(axis=1)
-    return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=tri[whole], nodes=pts)
+    return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=tri[whole], nodes=pts,
+                    node_axis=pattern.axes[pattern.end_petal])
 
 
 MIN_ANGLE = 30.0
@@ -187,6 +190,10 @@ def refined(pattern: StrutPattern, design: Design, coarse: CableNet, h: float) -
     Each cable's wale-wise axis is the mean of its two nodes' axes: a petal's own axis inside it, the
     mean of the two petals' on the hub wedge between them (level 0's rule for the strut ends)."""
     sector, region = _sector(pattern, coarse)
+    # the struts' lines are mesh edges with crossing contact (the crossings are nodes). Not for the triangle
+    # membrane, whose triangles carry the knit along a strut wherever its line runs: as edges they put a
+    # strut end within millimetres of a neighbour's line (the reciprocal pattern's point) and the quality
+    # mesh then has about 2,500 nodes at every level from 0.4 m to 0.2 m (354 to 561 without)
     lines = _strut_lines(pattern) if design.crossing_contact else []
     verts, xy, faces, face_region = _mesh_sector(pattern.ends, sector, region, h, lines)
     nodes, axis_all, faces_all = _rotate_merge(pattern, verts, xy, faces, face_region)
@@ -211,7 +218,9 @@ def refined(pattern: StrutPattern, design: Design, coarse: CableNet, h: float) -
     phi = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", vec, axis)) / length, 0.0, 1.0))
     ea = design.cable_ea * (np.cos(phi) ** 2 + np.sin(phi) ** 2 / design.anisotropy)
     return CableNet(edges=e, rest_length=length, ea=ea, wale_angle=phi, triangles=faces_all, nodes=nodes,
-                    resolution=h, crossing_nodes=np.asarray(at, np.int64))
+                    resolution=h, crossing_nodes=np.asarray(at, np.int64),
+                    node_axis=axis_all / np.linalg.norm(axis_all, axis=1)[:, None])
+
 
 
 def _strut_lines(pattern: StrutPattern) -> list[FloatArray]:

@@ -225,6 +225,12 @@ class Design(_Strict):
                     "cable net on the strut ends alone (the paper's). Set: the same membrane meshed with a "
                     "quality triangulation of about this edge length (strut ends kept as nodes), form-found "
                     "through the coarser levels (each twice as coarse) that also give its discretization error")
+    membrane_element: Literal["triangles", "bars"] | None = Field(
+        default=None,
+        description="'physical' model only: 'triangles', the knit as constant-strain triangles of tension-only "
+                    "wale, course and diagonal fibre families (wrinkling as tension-field theory, the hub's darts "
+                    "sewn); 'bars', the earlier net of knit strips by tributary width (for comparison). Unset: "
+                    "triangles, but bars with crossing_contact (not yet wired to the triangles)")
     strut_section: StrutSection = Field(default_factory=lambda: StrutSection())
     knit: KnitMaterial = Field(default_factory=lambda: KnitMaterial(), description="the membrane's body knit")
     pocket_yarn: KnitMaterial = Field(default_factory=lambda: POCKET_YARN, description="the pockets' knit")
@@ -275,6 +281,13 @@ class Design(_Strict):
         return True if self.self_weight is None else self.self_weight
 
     @property
+    def membrane_elements(self) -> str:
+        """'triangles' or 'bars': the physical model's membrane (see ``membrane_element``)."""
+        if self.membrane_element is not None:
+            return self.membrane_element
+        return "bars" if self.crossing_contact else "triangles"
+
+    @property
     def checks_structure(self) -> bool:
         """The structure stage is wanted: as set, or by default in the physical model."""
         return self.membrane_model == "physical" if self.check_structure is None else self.check_structure
@@ -300,6 +313,12 @@ class Design(_Strict):
     def contact_gap(self) -> float:
         """m: the least distance of crossing struts' axes."""
         return self.strut_section.outer_diameter if self.crossing_gap is None else self.crossing_gap
+
+    @model_validator(mode="after")
+    def _membrane_elements(self) -> Design:
+        if self.membrane_element == "triangles" and self.crossing_contact:
+            raise ValueError("membrane_element: 'triangles' with crossing_contact is not wired yet; use 'bars'")
+        return self
 
     @model_validator(mode="after")
     def _consistent(self) -> Design:

@@ -156,15 +156,26 @@ def _form_reasons(design: Design, result: SolveResult, metrics: Metrics) -> list
         reasons.append(f"did not rise: apex_height {metrics['apex_height']:.3f} m < min_apex_height "
                        f"{design.min_apex_height:.3f} m")
     if not metrics["above_ground"]:
-        reasons.append("below ground: a free node is under z = 0")
+        floor = metrics.get("on_floor", 0)
+        reasons.append(f"on the floor: {floor} free nodes rest on the ground" if floor and design.feet == "outer_row"
+                       else "below ground: a free node is under z = 0")
+    snap = metrics.get("snap_through_load")
+    if snap is not None:
+        reasons.append(f"snap-through: along the gravity path from the weightless form the shell stood up to "
+                       f"{metrics.get('standing_load', 0.0):.3g} x its weight and failed at {snap:.3g} x; the form "
+                       f"reported is where the whole weight took it from there")
     if metrics["min_opening_height"] < design.required_opening_height:
         reasons.append(f"openings too low: min_opening_height {metrics['min_opening_height']:.2f} m < "
                        f"required_opening_height {design.required_opening_height:.2f} m")
     if result.converged and result.stable is None:
         reasons.append("stability not checked: the solver options turned it off")
     elif result.converged and not result.stable:
-        reasons.append(f"unstable: smallest tangent stiffness eigenvalue "
-                       f"{result.min_stiffness_eigenvalue:.3g} N/m is not positive")
+        lam = result.min_stiffness_eigenvalue
+        if lam is not None and lam >= 0.0:
+            reasons.append(f"unstable: a mechanism, the tangent is singular (smallest eigenvalue {lam:.3g} N/m, "
+                           f"zero to round-off against its stiffest entries)")
+        else:
+            reasons.append(f"unstable: smallest tangent stiffness eigenvalue {lam:.3g} N/m is negative")
     return reasons
 
 
@@ -174,6 +185,11 @@ def _structure_stage(design: Design, pattern: StrutPattern, net: CableNet, model
     if not result.converged:
         metrics["structurally_sound"] = False
         reasons.append("structure: not checked, the form was not found")
+        return None
+    if metrics.get("snap_through_load") is not None or (design.feet == "outer_row" and metrics.get("on_floor")):
+        # load cases from a collapsed form would report demands of a state no builder designs for
+        metrics.update(Metrics(structurally_sound=False, load_factor=0.0))
+        reasons.append("structure: not checked, the form does not stand under its own weight (load_factor 0)")
         return None
     found = structure(design, pattern, net, model, result)
     metrics.update(found.metrics)  # type: ignore[typeddict-item]

@@ -7,7 +7,10 @@
 - with crossing contact in two steps, as the shell is built (:func:`with_crossings`): the struts first
   as straight axial members, then from that form with the crossings bending and bearing;
 - a piece on a table (:func:`on_table`): form-found free and weightless, then laid on its face under
-  its own weight.
+  its own weight;
+- a physical shell on its feet under its weight (:func:`along_gravity`): the weightless form first, then
+  gravity ramped up in steps, each from the last, with a limit point (snap-through) located by bisection
+  and reported; past it the solve goes on to full weight from the last standing form.
 
 Every solve that reaches the wall-clock safety cap raises :class:`TimedOut`: where it stopped depends on
 the host's speed, so no strategy goes on from it.
@@ -28,7 +31,8 @@ from core.shell.model import ShellModel, build_model
 from core.shell.pattern import StrutPattern
 from core.types import FloatArray
 
-__all__ = ["Level", "TimedOut", "checked", "form_find", "interpolate", "laid_on_table"]
+__all__ = ["GRAVITY_STEPS", "Level", "TimedOut", "along_gravity", "checked", "form_find", "interpolate",
+           "laid_on_table"]
 
 LEVEL_NEWTON_STEPS = 100
 """Newton steps the first refined level tries from level 0's form before it relaxes from there instead:
@@ -45,6 +49,18 @@ TABLE_NEWTON_STEPS = 60
 TABLE_NEWTON_START = 1e-6
 """Relative residual the relaxation reaches before Newton on the table: from looser starts Newton
 (penalty contacts, where the relaxation holds reactions) ran out of damped steps again and again."""
+
+
+GRAVITY_STEPS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+"""The gravity multiples the path steps through from the weightless form."""
+LIMIT_BISECTIONS = 4
+"""Bisections of a failed gravity step: the snap-through load to a sixteenth of the step."""
+SNAP_JUMP = 0.05
+"""A step whose form moves a node farther than this share of the footprint has snapped through."""
+OTHER_EQUILIBRIUM = 0.01
+"""Share of the footprint by which another start's equilibrium must differ to be reported as another one."""
+GRAVITY_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40, max_iterations=100_000)
+"""Each step from the last standing form: Newton first, relaxation only if it fails."""
 
 
 class TimedOut(Exception):
@@ -97,9 +113,12 @@ def form_find(design: Design, pattern: StrutPattern, net: CableNet, model: Shell
         return on_table(build, net, model, opts)
     if design.crossing_contact:
         return with_crossings(build, net, model, opts, levels)
+    gravity = design.membrane_model == "physical" and design.weighted and build.ground
+    if net.resolution is None and gravity:
+        return along_gravity(model, opts)
     if net.resolution is None:
         return checked(solve(model.network, options=opts), "form-finding")
-    return through_levels(build, net, model, opts, levels)
+    return through_levels(build, net, model, opts, levels, gravity=gravity)
 
 
 def interpolate(coarse: CableNet, x: FloatArray, fine: CableNet) -> FloatArray:
@@ -118,17 +137,21 @@ def interpolate(coarse: CableNet, x: FloatArray, fine: CableNet) -> FloatArray:
 
 
 def through_levels(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions,
-                   levels: list[Level]) -> SolveResult:
+                   levels: list[Level], *, gravity: bool = False) -> SolveResult:
     """Form-find a resolution level through the coarser ones (see :func:`resolution_ladder`), the
     struts axial: every level's solve and metrics go into ``levels``, the last is ``net``'s (on
-    ``model``). The coarser levels are what the error estimate needs anyway."""
+    ``model``). The coarser levels are what the error estimate needs anyway. ``gravity``: the levels are
+    found weightless, each from the coarser one's weightless form, and each then takes the gravity path
+    (:func:`along_gravity`) from its own; the levels record the weighted forms."""
     coarse = cable_net(build.pattern, build.design, resolution=None)
     ladder = resolution_ladder(float(net.resolution or 0.0), coarse)
+    light = replace(build, weighted=False) if gravity else build
     prev_net, prev = coarse, None
     for h in [None, *ladder]:
         last = h == ladder[-1]
         cur_net = coarse if h is None else net if last else cable_net(build.pattern, build.design, resolution=h)
-        cur = model if last else build.model(cur_net, contact=False)
+        heavy = model if last else build.model(cur_net, contact=False)
+        cur = light.model(cur_net, contact=False) if gravity else heavy
         # the verdict is the finest level's; relaxation's step budget grows with the nodes
         level_opts = replace(opts, compute_stability=opts.compute_stability and last,
                              max_iterations=opts.max_iterations * max(1, cur_net.n_nodes // coarse.n_nodes))
@@ -137,8 +160,11 @@ def through_levels(build: _Builder, net: CableNet, model: ShellModel, opts: Solv
                              "form-finding level 0")
         else:
             result = from_coarse(cur, cur_net, prev_net, prev, level_opts)
-        levels.append(Level(cur_net, cur, result, shape_metrics(build.design, build.pattern, cur_net, cur, result)))
         prev_net, prev = cur_net, result
+        if gravity:
+            result = along_gravity(heavy, level_opts, start=result)
+        levels.append(Level(cur_net, heavy, result, shape_metrics(build.design, build.pattern, cur_net, heavy,
+                                                                  result)))
     return levels[-1].result
 
 
@@ -238,3 +264,70 @@ def laid_on_table(model: ShellModel, x: FloatArray, face: str) -> FloatArray:
         out[:, 1:] *= -1.0  # a half turn about x: the wale axis stays the wale axis
     out[:, 2] -= out[:, 2].min()
     return out
+
+
+def _stands(res: SolveResult, prev: FloatArray, span: float, ends: np.ndarray) -> bool:
+    """A gravity step stands: an equilibrium with no negative stiffness (a tangent singular to round-off is
+    slack knit free to hang, not a limit point, which the step's failure to find a near equilibrium shows),
+    its struts' ends near the last form (no snap: slack knit may fall far as it takes up its slack), and
+    no strut end newly on the floor."""
+    if not res.converged:
+        return False
+    if res.stable is False and (res.min_stiffness_eigenvalue is None or res.min_stiffness_eigenvalue < 0.0):
+        return False
+    x = res.nodes
+    if float(np.linalg.norm(x[ends] - prev[ends], axis=1).max(initial=0.0)) > SNAP_JUMP * span:
+        return False
+    return not bool(np.any((x[ends, 2] <= 1e-6) & (prev[ends, 2] > 1e-6)))
+
+
+def along_gravity(model: ShellModel, opts: SolverOptions, start: SolveResult | None = None) -> SolveResult:
+    """The weightless form, then gravity ramped through :data:`GRAVITY_STEPS` (see the module). The result's
+    ``extra`` names the path: ``path``, ``standing_load`` (the largest multiple of the weight reached
+    standing along it, 1 when the whole weight stands) and ``snap_through_load`` (where a step first failed,
+    after bisection; None when none did). ``start``: the weightless form, when already found (a resolution
+    level's, from the coarser level's)."""
+    net = model.network
+    weight = net.loads
+    weightless = start if start is not None else checked(solve(net.with_loads(np.zeros_like(weight)), options=opts),
+                                                            "weightless form")
+    path = "weightless form, then gravity ramped by steps"
+    if not weightless.converged:
+        return replace(weightless, extra={**weightless.extra, "path": path, "standing_load": 0.0,
+                                          "snap_through_load": None})
+    feet = np.asarray(net.fixed.all(axis=1), dtype=bool)
+    span = max(float(2 * np.linalg.norm(net.nodes[feet, :2], axis=1).max(initial=0.0)), net.size() * 1e-3)
+    ends = np.flatnonzero(~feet[:2 * model.n_struts])  # the struts' free ends: what a snap moves
+    step_opts = replace(GRAVITY_SOLVER, perturbation=None, compute_stability=opts.compute_stability)
+    last, good = weightless, 0.0
+    snap = None
+    for factor in GRAVITY_STEPS:
+        res = checked(solve(net.at(last.nodes).with_loads(factor * weight), options=step_opts), f"gravity x {factor:g}")
+        if _stands(res, last.nodes, span, ends):
+            last, good = res, factor
+            continue
+        lo, hi = good, factor
+        for _ in range(LIMIT_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            res = checked(solve(net.at(last.nodes).with_loads(mid * weight), options=step_opts), f"gravity x {mid:.3g}")
+            if _stands(res, last.nodes, span, ends):
+                last, lo = res, mid
+            else:
+                hi = mid
+        good, snap = lo, hi
+        break
+    extra: dict[str, Any] = {"path": path, "standing_load": good, "snap_through_load": snap}
+    if snap is None:
+        final = last
+    else:  # past the limit point: where the whole weight takes it from the last standing form
+        final = checked(solve(net.at(last.nodes), options=replace(opts, perturbation=None)),
+                        "gravity x 1 past the limit point")
+    if start is None:  # level 0: does the flat start under the whole weight find the same equilibrium?
+        other = checked(solve(net, options=opts), "form-finding from the flat start")
+        moved = float(np.linalg.norm(other.nodes - final.nodes, axis=1).max())
+        if other.converged and moved > OTHER_EQUILIBRIUM * span:
+            apex = float(other.nodes[:, 2].max())
+            extra["path"] = (f"{path}; the flat start under the whole weight finds another equilibrium (apex "
+                             f"{apex:.2f} m, nodes up to {moved:.2f} m away)")
+            extra["other_apex_height"] = apex
+    return replace(final, extra={**final.extra, **extra})

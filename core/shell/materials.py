@@ -47,6 +47,9 @@ class StrutSection(_Strict):
         default=0.8, gt=0.0, le=1.0,
         description="factor on EI for the mid-length sleeve joint of a two-piece strut (assumed until tested)")
     sleeve_mass: float = Field(default=0.01, ge=0.0, le=10.0, description="kg per strut (assumed: an aluminium sleeve)")
+    end_cap_mass: float = Field(default=0.002, ge=0.0, le=10.0,
+                                description="kg per strut end (assumed: a 2 g plastic cap that keeps the tube's "
+                                            "end from cutting its pocket)")
 
     @model_validator(mode="after")
     def _hollow(self) -> StrutSection:
@@ -183,18 +186,76 @@ class KnitMaterial(_Strict):
     wale: KnitCurve = Field(default=_BODY_WALE, description="wale-wise tension per width against strain")
     course: KnitCurve = Field(default=_BODY_COURSE, description="course-wise tension per width against strain")
     strength_wale: float = Field(
-        default=8000.0, gt=0.0, le=1e6,
-        description="wale-wise breaking tension per width, N/m (assumed: 5-15 kN/m is realistic, "
-                    "33 kN/m an upper bound from 18 N a yarn, physics notes)")
-    strength_course: float = Field(default=6000.0, gt=0.0, le=1e6, description="course-wise, N/m (assumed)")
+        default=3960.0, gt=0.0, le=1e6,
+        description="wale-wise breaking tension per width, N/m: the wale curve's tension at the yarn's "
+                    "elongation at break (the default curve's at 300 %; 33 kN/m is an upper bound from 18 N a "
+                    "yarn, physics notes). At most that tension: the knit cannot carry more than it holds "
+                    "when its yarn breaks")
+    strength_course: float = Field(default=1980.0, gt=0.0, le=1e6,
+                                   description="course-wise, N/m: the course curve's tension at break (as above)")
+    elongation_at_break: float = Field(
+        default=3.0, gt=0.0, le=20.0,
+        description="strain at which the yarn breaks (550D spandex-polyester: about 300 %, assumed from the "
+                    "spandex share); the strengths may not exceed the curves' tensions there")
+    shear_rigidity: float = Field(
+        default=10.0, ge=0.0, le=1e5,
+        description="in-plane shear rigidity G of the knit at small strain under a light pretension, N/m "
+                    "(shear force per width per radian; assumed: Kawabata KES-FB1 gives knits about "
+                    "0.2-0.6 gf/cm/degree, 11-34 N/m). The triangle membrane carries it by two tension-only "
+                    "diagonal fibre families of 2 G each (core.engine.elements.membranes)")
     areal_mass: float = Field(
         default=0.19, ge=0.0, le=100.0,
-        description="kg/m^2 (the pavilion's 3.92 kg of body and 0.17 kg of pocket yarn over about 22 m^2)")
+        description="kg/m^2 on the net's triangles, for the 'linear' model and the physical bar net (as in "
+                    "0.12.0); the triangle membrane weighs the knit plan's yarn instead (its stitches, loop length "
+                    "and deniers: 0.33 kg/m^2 of relaxed body for the pavilion, core.shell.model.dead_load)")
     thickness: float = Field(default=0.0015, gt=0.0, le=0.05, description="m (assumed: 1.5 mm)")
+
+    @model_validator(mode="after")
+    def _breaks_within_its_yarn(self) -> KnitMaterial:
+        for name, curve, strength in (("wale", self.wale, self.strength_wale),
+                                      ("course", self.course, self.strength_course)):
+            at_break = float(curve.at(self.elongation_at_break))
+            if strength > at_break * (1 + 1e-9):
+                raise ValueError(
+                    f"strength_{name}: {strength:g} N/m is more than the {name} curve carries at the yarn's "
+                    f"elongation_at_break {self.elongation_at_break:g} ({at_break:.4g} N/m): the knit would "
+                    f"stretch past breaking before reaching its strength")
+        return self
+
+    def fibre_tables(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
+        """The triangle membrane's fibre laws (strain, N/m): wale, course and the diagonals' shear law.
+
+        An equibiaxial stretch stretches every fibre family alike, so the diagonals (2 G each) add 2 G eps
+        to both directions' tension: their share is taken off the equibiaxial curves, which the membrane
+        then reproduces exactly at every strain (tests/unit/shell/test_membrane_model.py). A uniaxial
+        curve is used as given: in a uniaxial test the diagonals shorten with the lateral contraction
+        and carry nearly nothing."""
+        g2 = 2.0 * self.shear_rigidity
+        out = []
+        for curve in (self.wale, self.course):
+            s = np.asarray(curve.strain)
+            t = np.asarray(curve.tension) - (g2 * s if curve.test == "equibiaxial" else 0.0)
+            out.append((tuple(float(v) for v in s), tuple(float(v) for v in t)))
+        out.append(((0.0, 1.0), (0.0, g2 if g2 > 0 else 1e-12)))
+        return out
+
+    @model_validator(mode="after")
+    def _diagonals_within_the_curves(self) -> KnitMaterial:
+        g2 = 2.0 * self.shear_rigidity
+        for name, curve in (("wale", self.wale), ("course", self.course)):
+            if curve.test != "equibiaxial":
+                continue
+            slopes = np.diff(curve.tension) / np.diff(curve.strain)
+            if slopes.min() < g2 * (1 - 1e-9):
+                raise ValueError(
+                    f"shear_rigidity: {self.shear_rigidity:g} N/m needs every slope of the equibiaxial {name} "
+                    f"curve to be at least 2 G = {g2:g} N/m (its smallest is {slopes.min():.4g}): the diagonals "
+                    f"would carry more than the curve")
+        return self
 
 
 POCKET_YARN = KnitMaterial(name="pocket: 540D UHMWPE-spandex single jersey (paper Sec. 3.1)", wale=_POCKET,
-                           course=_POCKET, strength_wale=20000.0, strength_course=20000.0, areal_mass=0.3)
+                           course=_POCKET, strength_wale=19800.0, strength_course=19800.0, areal_mass=0.3)
 
 
 class SafetyFactors(_Strict):

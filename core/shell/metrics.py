@@ -18,8 +18,9 @@ chord-and-height arc curvatures as the paper measured them, ``8 h / (c^2 + 4 h^2
 largest distance of the membrane from the chord: wale-wise over the full arch in the vertical
 plane of a petal's axis, foot to foot (the petal's feet and their mirror image across the shell's
 axis: chord twice the feet's radius, since a petal has no opposite petal on an odd shell; h the
-highest point where the members cross that plane), course-wise across the petal's
-middle row; and the principal curvatures of a quadratic fitted to the membrane around the apex.
+highest point where the members cross that plane: the arch from the ground, never negative), course-wise
+across the petal's middle row (signed: positive where the row bulges to the petal's upper side, a dome's,
+negative where it sags, a bowl's); and the principal curvatures of a quadratic fitted to the membrane around the apex.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from core.shell.cable_net import CableNet
 from core.shell.design import Design
 from core.shell.model import ShellModel, edge_index, tributary_widths
 from core.shell.pattern import StrutPattern, to_local
-from core.types import FloatArray
+from core.types import GRAVITY, FloatArray
 
 __all__ = ["Extrapolation", "form_metrics", "knit_tension", "richardson", "shape_metrics"]
 
@@ -153,7 +154,9 @@ def _petal_curvatures(x: FloatArray, pattern: StrutPattern, p: int, foot: FloatA
                       centre: FloatArray, drawn: FloatArray, edges: np.ndarray) -> tuple[list[float], list[float]]:
     """Petal p's arc curvatures as the paper measured them (chord and height, see the module):
     wale-wise over the full arch through the shell's axis, course-wise across its middle; an
-    empty list where the chord is degenerate."""
+    empty list where the chord is degenerate. The course-wise one is signed: positive where the row bulges to
+    the upper side of the petal (the normal of the plane fitted to its strut ends, turned up), negative where
+    it sags."""
     ends = np.flatnonzero(pattern.end_petal == p)
     local = to_local(pattern.ends[ends], pattern.axes[p], hub_radius)
     xp = x[ends]
@@ -174,7 +177,13 @@ def _petal_curvatures(x: FloatArray, pattern: StrutPattern, p: int, foot: FloatA
         if c2 > 0:
             rel = row - left
             perp = rel - np.outer(rel @ chord2 / c2**2, chord2)
-            course.append(_arc_curvature(c2, float(np.linalg.norm(perp, axis=1).max())))
+            far = int(np.argmax(np.linalg.norm(perp, axis=1)))
+            # signed: positive where the row bulges to the upper side of the petal (its fitted plane's
+            # normal turned up: convex to the outside, a dome's), negative where it sags (a bowl's)
+            _, _, vt = np.linalg.svd(xp - xp.mean(axis=0), full_matrices=False)
+            normal = vt[-1] if vt[-1, 2] >= 0.0 else -vt[-1]
+            sign = -1.0 if float(perp[far] @ normal) < 0.0 else 1.0
+            course.append(sign * _arc_curvature(c2, float(np.linalg.norm(perp[far]))))
     return wale, course
 
 
@@ -290,14 +299,34 @@ def form_metrics(pattern: StrutPattern, net: CableNet, result: SolveResult, n_st
     }
 
 
+ON_FLOOR = 1e-3
+"""m: a free node this low rests on the floor."""
+
+
 def shape_metrics(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel,
                   result: SolveResult) -> dict[str, Any]:
     """The form metrics of ``result`` on ``model`` (built on ``net``), with the membrane's size and, in the
     physical model, the largest knit tension per width."""
     out = form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
-                       model.strut_forces(result.forces), result.forces[model.cables])
+                       model.strut_forces(result.forces), model.edge_forces(net, result.nodes, result.forces))
     out["membrane_nodes"] = net.n_nodes
     out["membrane_resolution"] = net.resolution
-    if model.width is not None:
+    free = ~model.network.fixed.all(axis=1)
+    floor = int(np.sum(free & (result.nodes[:, 2] <= ON_FLOOR)))
+    out["on_floor"] = floor
+    if floor and design.feet == "outer_row":
+        out["above_ground"] = False  # a shell on its feet whose knit lies on the floor has come down
+    extra = result.extra
+    out["form_path"] = str(extra.get("path", "from the flat start lifted by upward_bias"))
+    if "standing_load" in extra:
+        out["standing_load"] = float(extra["standing_load"])
+        out["snap_through_load"] = extra["snap_through_load"]
+    if model.node_mass is not None and design.membrane_model == "physical":
+        out["dead_load"] = GRAVITY * float(model.node_mass.sum())
+    if model.dead is not None:
+        out["dead_load_parts"] = model.dead.summary()
+    if model.triangles:
+        out["max_knit_tension"] = float(model.membrane_tension(result.nodes)[0][:, 0].max(initial=0.0))
+    elif model.width is not None:
         out["max_knit_tension"] = knit_tension(result.forces[model.cables], model.width)
     return out

@@ -22,7 +22,8 @@ from core.shell.design import Design
 from core.shell.pattern import StrutPattern
 from core.types import GRAVITY, FloatArray, FloatM, FloatNx3, IntArray
 
-__all__ = ["ShellModel", "build_model", "edge_index", "triangle_areas", "tributary_widths"]
+__all__ = ["DeadLoad", "ShellModel", "build_model", "dart_angles", "dead_load", "edge_index", "sewn_rest",
+           "triangle_areas", "tributary_widths"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,12 +80,50 @@ class ShellModel:
     node_mass: FloatM | None = None
     """kg at each node (struts, membrane, sleeves): always in the physical model, in the linear one
     when self-weight is on."""
+    dead: DeadLoad | None = None
+    """Physical model: the dead load and its parts."""
+    triangles: bool = False
+    """The membrane is the network's triangles (:mod:`core.engine.elements.membranes`), not knit strips."""
 
     @property
     def cables(self) -> slice:
         """The cable members."""
         s = self.n_struts + self.n_ties
         return slice(s, self.network.n_members if self.n_cables < 0 else s + self.n_cables)
+
+    def membrane_tension(self, x: FloatNx3) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Triangle membrane: (principal tensions per unit rest width (T, 2) N/m, the larger's direction (T, 3),
+        its angle to the deformed wale direction (T,) rad in [0, pi/2]) at ``x``."""
+        from core.engine.elements import membranes
+
+        data = membranes.bundle(self.network)
+        sigma, direction, _ = membranes.stresses(x, data)
+        g = np.einsum("tn,tnc->tc", data.coef[:, 0], x[data.nodes])  # F a_wale
+        g /= np.maximum(np.linalg.norm(g, axis=1), 1e-300)[:, None]
+        cos = np.abs(np.einsum("tc,tc->t", g, direction))
+        return sigma, direction, np.arccos(np.clip(cos, 0.0, 1.0))
+
+    def edge_forces(self, net: CableNet, x: FloatNx3, forces: FloatM) -> FloatM:
+        """(E,) a force (N) for each edge of the cable net ``net`` this model was built on: the bar net's cable
+        forces; for triangles, the adjacent triangles' mean tension along the edge times its cotangent
+        width (the bar that would carry the same, for drawing and the free edges' sag)."""
+        if not self.triangles:
+            return forces[self.cables][:len(net.edges)]
+        from core.engine.elements import membranes
+
+        sigma, _ = membranes.nominal_tension(x, membranes.bundle(self.network))
+        tri = net.triangles
+        pairs = np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        owner = np.tile(np.arange(len(tri)), 3)
+        k = edge_index(net.edges, pairs)
+        d = x[pairs[:, 1]] - x[pairs[:, 0]]
+        d /= np.maximum(np.linalg.norm(d, axis=1), 1e-300)[:, None]
+        along = np.einsum("pc,pcd,pd->p", d, sigma[owner], d)
+        found = k >= 0
+        total = np.bincount(k[found], weights=along[found], minlength=len(net.edges))
+        count = np.bincount(k[found], minlength=len(net.edges))
+        mean = np.where(count > 0, total / np.maximum(count, 1), 0.0)
+        return mean * tributary_widths(net.nodes, net.edges, tri)
 
     def strut_forces(self, forces: FloatM) -> FloatM:
         """(S,) each strut's axial force, N: its most compressed segment's."""
@@ -104,6 +143,103 @@ class ShellModel:
             np.add.at(rest, self.segment_strut, net.rest_length[self.cables.stop:])
         edges = np.vstack([struts, net.edges[self.cables]])
         return edges, np.r_[self.strut_forces(forces), forces[self.cables]], np.r_[rest, net.rest_length[self.cables]]
+
+
+@dataclass(frozen=True)
+class DeadLoad:
+    """The dead load of a physical shell, kg (times g for newtons)."""
+
+    tubes: float
+    sleeves: float
+    end_caps: float
+    body_yarn: float
+    pocket_yarn: float
+    knitted_area: float
+    """m^2: the knitted pieces' relaxed area (the petal outlines and their own hub triangles; the darts are
+    not knitted)."""
+
+    @property
+    def total(self) -> float:
+        return self.tubes + self.sleeves + self.end_caps + self.body_yarn + self.pocket_yarn
+
+    @property
+    def knit(self) -> float:
+        return self.body_yarn + self.pocket_yarn
+
+    def summary(self) -> dict[str, float]:
+        """The parts in kg and the total in kg and N."""
+        return {"tubes_kg": self.tubes, "sleeves_kg": self.sleeves, "end_caps_kg": self.end_caps,
+                "body_yarn_kg": self.body_yarn, "pocket_yarn_kg": self.pocket_yarn,
+                "knitted_area_m2": self.knitted_area, "total_kg": self.total, "total_n": GRAVITY * self.total}
+
+
+def knitted_area(pattern: StrutPattern) -> float:
+    """m^2 of the knitted pieces: each petal's outline and the hub triangle its own hub edge closes."""
+    total = 0.0
+    for o in pattern.outlines:
+        poly = np.vstack([o, [0.0, 0.0]])  # hub-right, tip-right, tip-left, hub-left, centre
+        x, y = poly[:, 0], poly[:, 1]
+        total += 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+    return total
+
+
+def dead_load(pattern: StrutPattern, design: Design) -> DeadLoad:
+    """The dead load as the knit plan and the struts make it: body yarn over the knitted area (one pixel a
+    body stitch of ``course_height`` by ``wale_width``, each a ``loop_length`` of yarn of ``body_denier``),
+    the pocket yarn of every strut end's pocket (tubular: two layers) and its reinforcement, the tubes,
+    sleeves and end caps (core.knit.plan counts the same stitches one by one; the tests compare)."""
+    m, section = design.machine, design.strut_section
+    stitch = m.course_height * m.wale_width
+    body_per_stitch = m.loop_length * m.body_denier / 9000.0 / 1000.0  # kg
+    pocket_per_stitch = m.loop_length * m.pocket_denier / 9000.0 / 1000.0
+    # a pocket is sized in the pocket yarn's stitches and drawn on the body grid (one pixel a body stitch)
+    along = m.pocket_length * m.course_height / m.pocket_course_height
+    across = m.pocket_width * m.wale_width / m.pocket_wale_width
+    pocket = along * across
+    reinforced = (along + 2 * m.reinforcement_margin) * (across + 2 * m.reinforcement_margin)
+    n_ends = 2 * pattern.n_struts
+    area = knitted_area(pattern)
+    body = (area - n_ends * reinforced) / stitch * body_per_stitch
+    pockets = n_ends * (reinforced - pocket + 2 * pocket) / stitch * pocket_per_stitch
+    return DeadLoad(tubes=float(section.mass_per_length * pattern.physical_length.sum()),
+                    sleeves=section.sleeve_mass * pattern.n_struts, end_caps=section.end_cap_mass * n_ends,
+                    body_yarn=float(body), pocket_yarn=float(pockets), knitted_area=area)
+
+
+def dart_angles(pattern: StrutPattern) -> FloatArray:
+    """(P,) the angle (rad) of the dart after each petal: between its hub-left corner and the next petal's
+    hub-right corner, seen from the centre. The knit plan sews each dart shut."""
+    o = pattern.outlines
+    left = np.arctan2(o[:, 3, 1], o[:, 3, 0])
+    right = np.arctan2(np.roll(o[:, 0, 1], -1), np.roll(o[:, 0, 0], -1))
+    return np.mod(right - left, 2 * np.pi) if len(o) > 1 else np.zeros(len(o))
+
+
+def node_petals(pattern: StrutPattern, xy: FloatArray) -> IntArray:
+    """Each flat node's petal: the one whose axis is nearest in angle (the darts' bisectors divide them)."""
+    return np.asarray(np.argmax(xy @ pattern.axes.T, axis=1), np.int64)
+
+
+def sewn_rest(pattern: StrutPattern, xy: FloatArray, triangles: IntArray) -> FloatArray:
+    """(T, 3, 2) each triangle's rest corners with the hub's darts sewn: a corner on the next petal (across a
+    dart from the triangle's first node's petal) is turned about the centre by the dart's angle, the previous
+    petal's by minus the previous dart's, so the fabric across a seam has the length the sewn knit gives it.
+    Triangles inside one petal keep their flat shape."""
+    n = len(pattern.axes)
+    rest = xy[triangles].copy()
+    if n < 2:
+        return rest
+    petal = node_petals(pattern, xy)[triangles]
+    dart = dart_angles(pattern)
+    ref = petal[:, 0]
+    for k in (1, 2):
+        nxt = petal[:, k] == (ref + 1) % n
+        prv = petal[:, k] == (ref - 1) % n
+        turn = np.where(nxt, -dart[ref], np.where(prv, dart[(ref - 1) % n], 0.0))
+        c, s_ = np.cos(turn), np.sin(turn)
+        p = rest[:, k]
+        rest[:, k] = np.c_[c * p[:, 0] - s_ * p[:, 1], s_ * p[:, 0] + c * p[:, 1]]
+    return rest
 
 
 @dataclass(frozen=True)
@@ -136,6 +272,8 @@ def build_model(pattern: StrutPattern, net: CableNet, design: Design, *, contact
     lift = np.zeros((n_ends, 3))
     lift[:, 2] = design.upward_bias * np.clip(1.0 - (radius / float(radius.max())) ** 2, 0.0, None)
     if design.membrane_model == "physical":
+        if design.membrane_elements == "triangles":
+            return _triangles(pattern, net, design, choice, nodes, fixed, lift)
         return _physical(pattern, net, design, choice, nodes, fixed, lift)
     return _linear(pattern, net, design, choice, nodes, fixed, lift)
 
@@ -185,7 +323,9 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, choice: _Cho
               fixed: np.ndarray, lift: FloatNx3) -> ShellModel:
     """Struts of the real section; every membrane edge a knit strip of its tributary width carrying
     the knit's tension per width (wale- and course-wise curves blended by the edge's direction);
-    one strip along each strut, stretched by it; self-weight from the materials."""
+    one strip along each strut, stretched by it; self-weight as in 0.12.0, for comparison and for the
+    studies calibrated on it: the knit's ``areal_mass`` on the net's triangles, the tubes and sleeves (the
+    triangles weigh the knit plan's yarn and the end caps too, :func:`dead_load`)."""
     n_ends = net.n_nodes  # the membrane's nodes
     s = pattern.n_struts
     section = design.strut_section
@@ -212,7 +352,7 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, choice: _Cho
     index = np.r_[np.full((s + t, 2), -1), np.tile([0, 1], (c, 1))]
     scale = np.r_[np.zeros((s + t, 2)), np.c_[width * np.cos(phi) ** 2, width * np.sin(phi) ** 2]]
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
-    ea = np.r_[np.full(s + t, section.ea), np.maximum(nominal, 1e-9)]
+    ea = np.r_[np.full(s, section.ea), tie_ea(section.ea, tie_rest, pattern), np.maximum(nominal, 1e-9)]
     strut_mass = np.r_[section.mass_per_length * pattern.physical_length + section.sleeve_mass, np.zeros(t + c)]
     arrays = ModelArrays(nodes, lift, edges, rest, ea, strut_mass, index, scale)
     cross = split_at_crossings(pattern, design, arrays, strips=s + t + len(net.edges),
@@ -241,6 +381,64 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, choice: _Cho
                       node_mass=node_mass, n_cables=c, n_ties=t, **(cross.model if cross else {}))
 
 
+WRINKLED = 1e-3
+"""A triangle whose smaller principal tension is below this share of its larger one is wrinkled (or, with
+both zero, slack)."""
+
+
+def _triangles(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,
+               fixed: np.ndarray, lift: FloatNx3) -> ShellModel:
+    """Struts of the real section in a membrane of constant-strain triangles of the knit: the flat pattern as
+    its rest shape with the hub's darts sewn, wale, course and two diagonal fibre families (the knit's
+    curves less the diagonals' share, the diagonals its shear rigidity); the pocket ties of a resolution
+    level; the dead load of the knit plan, the tubes, sleeves and end caps."""
+    from core.engine.laws import make_fibre_laws
+
+    n_ends = net.n_nodes
+    s = pattern.n_struts
+    section = design.strut_section
+    struts = np.c_[np.arange(0, 2 * s, 2), np.arange(1, 2 * s, 2)]
+    ties = pocket_ties(pattern, net, design)
+    t = len(ties)
+    tie_rest = np.linalg.norm(net.nodes[ties[:, 1]] - net.nodes[ties[:, 0]], axis=1)
+    edges = np.vstack([struts, ties]) if t else struts
+    rest = np.r_[pattern.physical_length, tie_rest]
+    tri = net.triangles
+    assert net.node_axis is not None
+    wale = net.node_axis[tri[:, 0]]
+    wale = wale / np.linalg.norm(wale, axis=1)[:, None]
+    course = np.c_[-wale[:, 1], wale[:, 0]]
+    r2 = np.sqrt(0.5)
+    directions = np.stack([wale, course, r2 * (wale + course), r2 * (wale - course)], axis=1)
+    knit = design.knit
+    laws = make_fibre_laws(knit.fibre_tables())
+    table = np.tile(np.array([0, 1, 2, 2], np.int64), (len(tri), 1))
+    dead = dead_load(pattern, design)
+    area_share = _corner_shares(net.nodes, tri, n_ends)
+    knit_mass = area_share * (dead.knit / float(area_share.sum()))
+    strut_mass = (section.mass_per_length * pattern.physical_length + section.sleeve_mass
+                  + 2 * section.end_cap_mass)
+    node_mass = knit_mass + _end_shares(np.r_[strut_mass, np.zeros(t)], edges, n_ends)
+    loads = np.zeros((n_ends, 3))
+    if choice.weighted:
+        loads[:, 2] = -GRAVITY * node_mass
+    network = build_network(nodes=nodes, edges=edges, is_cable=np.zeros(s + t, bool), rest_length=rest,
+                            ea=np.r_[np.full(s, section.ea), tie_ea(section.ea, tie_rest, pattern)], fixed=fixed,
+                            loads=loads, ground=choice.ground,
+                            membranes=tri, membrane_rest=sewn_rest(pattern, net.nodes, tri),
+                            membrane_directions=directions, membrane_laws=laws, membrane_table=table,
+                            membrane_weight=np.ones((len(tri), 4)))
+    return ShellModel(network=network, perturbation=lift, n_struts=s, node_mass=node_mass, n_cables=0,
+                      n_ties=t, dead=dead, triangles=True)
+
+
+def tie_ea(strut_ea: float, tie_rest: FloatM, pattern: StrutPattern) -> FloatM:
+    """EA (N) of the pocket ties: each as stiff (EA / L) as the shortest strut, so the pocket moves with
+    its strut end as a rigid patch would, without ties of centimetres as stiff as a whole tube (EA/L a
+    hundred times the struts': a tangent conditioned by them alone)."""
+    return strut_ea * tie_rest / float(pattern.physical_length.min())
+
+
 def pocket_ties(pattern: StrutPattern, net: CableNet, design: Design) -> IntArray:
     """(T, 2) (strut end, membrane node) for every membrane node inside a pocket: the rectangle of
     ``machine.pocket_length`` along the strut by ``pocket_width`` across it, centred on the strut end.
@@ -249,7 +447,8 @@ def pocket_ties(pattern: StrutPattern, net: CableNet, design: Design) -> IntArra
     inside the pocket, a strut end joined to one node would load the membrane at a point, where a
     continuous membrane's stress is singular (refining would raise the largest tension without bound).
     Tied to the end by members as stiff as the strut, the pocket moves as the rigid patch the strut and
-    its stiff pocket yarn make of it. A net coarser than the pockets has no node inside one: no ties."""
+    its stiff pocket yarn make of it (:func:`tie_ea`). A net coarser than the pockets has no node inside one:
+    no ties."""
     xy = net.nodes
     n_ends = len(pattern.ends)
     if net.n_nodes == n_ends:

@@ -76,7 +76,9 @@ METRICS: tuple[Metric, ...] = (
     _m("max_free_edge_sag", "float", "m", "form", "deepest sag of a free knit edge"),
     _m("curvature_wale", "float", "1/m", "form", "chord-and-height arc curvature of the arch along a petal",
        column=True, error=True),
-    _m("curvature_course", "float", "1/m", "form", "chord-and-height arc curvature across a petal's middle row",
+    _m("curvature_course", "float", "1/m", "form",
+       "chord-and-height arc curvature across a petal's middle row, signed: positive convex to the outside "
+       "(a dome's), negative concave (a bowl's)",
        column=True, error=True),
     _m("apex_curvature_max", "float", "1/m", "form", "larger principal curvature of a quadratic at the apex"),
     _m("apex_curvature_min", "float", "1/m", "form", "smaller principal curvature of a quadratic at the apex"),
@@ -85,7 +87,19 @@ METRICS: tuple[Metric, ...] = (
     _m("max_cable_tension", "float", "N", "form", "largest cable (knit strip) tension in the found form", "lower",
        column=True),
     _m("membrane_area", "float", "m^2", "form", "flat area of the membrane", column=True),
-    _m("above_ground", "bool", "", "form", "no free node under z = 0", column=True),
+    _m("above_ground", "bool", "", "form",
+       "no free node under z = 0 and, on feet, none resting on the floor (a piece on a table may rest there)",
+       column=True),
+    _m("on_floor", "int", "", "form", "free nodes resting on the floor (z <= 1 mm)", "lower"),
+    _m("form_path", "str", "", "form", "how the form was found (which equilibrium: the path taken to it)"),
+    _m("standing_load", "float", "", "form",
+       "physical shell on its feet: the largest multiple of its weight it stood under along the gravity path "
+       "(1: the whole weight)", "higher"),
+    _m("snap_through_load", "float", "", "form",
+       "the multiple of its weight at which the gravity path first failed (a limit point, to a sixteenth of "
+       "a step); none when it did not", "higher"),
+    _m("dead_load", "float", "N", "form", "the shell's weight: tubes, sleeves, end caps, body and pocket yarn"),
+    _m("dead_load_parts", "dict", "kg", "form", "the dead load's parts (kg) and the knitted area (m^2)"),
     _m("membrane_nodes", "int", "", "form", "nodes of the membrane's mesh", column=True),
     _m("membrane_resolution", "float", "m", "form", "target edge length of the membrane's mesh (none: level 0)",
        column=True),
@@ -194,6 +208,12 @@ class Metrics(TypedDict, total=False):
     max_cable_tension: float
     membrane_area: float
     above_ground: bool
+    on_floor: int
+    form_path: str
+    standing_load: float
+    snap_through_load: float | None
+    dead_load: float
+    dead_load_parts: dict[str, float]
     membrane_nodes: int
     membrane_resolution: float | None
     max_knit_tension: float

@@ -32,7 +32,7 @@ eigenvalue is positive.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,13 +45,16 @@ from core.engine.solver import SolveResult, SolverOptions, solve
 from core.shell.cable_net import CableNet
 from core.shell.design import Design
 from core.shell.forms import checked
-from core.shell.model import ShellModel, edge_index, triangle_areas
+from core.shell.model import WRINKLED, ShellModel, edge_index, triangle_areas
 from core.shell.pattern import StrutPattern
 from core.types import GRAVITY, FloatArray, FloatNx3
 
 __all__ = ["CASES", "LoadCase", "Structure", "structure"]
 
 CASES = ("self_weight", "wind", "visitor_push", "apex_load")
+DEMANDS = ("max_displacement", "slack_fraction", "max_strut_utilization", "max_membrane_utilization",
+           "max_strut_moment", "max_contact_force", "max_pocket_utilization", "max_uplift", "max_foot_horizontal")
+"""The demands a case reports when it stands."""
 LOAD_FACTORS = (1.5, 2.0, 3.0, 5.0)
 """Gravity multiples tried for the load factor, in order."""
 APEX_DROP_LIMIT = 0.1
@@ -87,10 +90,26 @@ class LoadCase:
     """(S,) each strut's largest bending moment, N m (0 without crossing contact)."""
     contact_force: FloatArray = field(default_factory=lambda: np.zeros(0))
     """(C,) the crossing struts' contact forces, N."""
+    applied: FloatArray | None = None
+    """The nodal loads of the case's last solve (the wind's follower pressure), N."""
+    standing_level: float = 1.0
+    """A case that does not stand: the largest share of its load beyond G at which the shell still stood
+    (bisected; 0 when none, 1 for a case that stands)."""
+    at_last_standing: dict[str, float] | None = None
+    """...and the demands there (None when no share stood)."""
 
     def summary(self) -> dict[str, Any]:
+        """The case's outcome; its demands only when it stands (a state that collapsed, overturned or is
+        unstable is no state a builder designs for: its demands are None, and the last level at which it
+        stood is reported with the demands there)."""
+        if not self.stands:
+            return {"status": self.status, "stands": False, "why": self.why, **{key: None for key in DEMANDS},
+                    "last_standing_level": self.standing_level, "demands_at_last_standing": self.at_last_standing}
+        return {"status": self.status, "stands": True, "why": self.why, **self.demands()}
+
+    def demands(self) -> dict[str, float]:
+        """The state's demands (utilizations, moments, forces N, displacement m, slack share)."""
         return {
-            "status": self.status, "stands": self.stands, "why": self.why,
             "max_displacement": self.max_displacement, "slack_fraction": self.slack_fraction,
             "max_strut_utilization": _max(self.strut_utilization),
             "max_membrane_utilization": _max(self.membrane_utilization),
@@ -129,8 +148,10 @@ class _Checks:
         pocket = design.pocket_yarn
         self.pocket_capacity = design.machine.pocket_width * min(pocket.strength_wale, pocket.strength_course) \
             / safety.pocket
-        self.physical = model.width is not None
-        if self.physical:
+        self.physical = model.width is not None or model.triangles
+        if model.triangles:
+            self.membrane_capacity = np.zeros(0)  # per triangle, by its principal direction (see case)
+        elif self.physical:
             assert model.width is not None and model.wale_angle is not None
             phi = model.wale_angle
             knit = design.knit
@@ -141,7 +162,9 @@ class _Checks:
         # triangles -> cable members, for the slack share
         tri = net.triangles
         cables = model.network.edges[model.cables]
-        self.tri_members = np.stack([edge_index(cables, tri[:, [a, b]]) for a, b in ((0, 1), (1, 2), (2, 0))], axis=1)
+        self.tri_members = (np.zeros((len(tri), 3), np.int64) if model.triangles else
+                            np.stack([edge_index(cables, tri[:, [a, b]]) for a, b in ((0, 1), (1, 2), (2, 0))],
+                                     axis=1))
         self.tri_area = triangle_areas(net.nodes, tri)
 
     def case(self, name: str, net: Network, form: FloatNx3, result: SolveResult, why: str = "") -> LoadCase:
@@ -155,9 +178,16 @@ class _Checks:
             np.maximum.at(moment, model.segment_strut, hinge_moments(x, net.hinges, net.hinge_stiffness))
         if len(net.contacts):
             contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
-        slack = cables <= 0.0
-        on = self.tri_members >= 0
-        tri_slack = np.any(on & slack[np.where(on, self.tri_members, 0)], axis=1)
+        if model.triangles:
+            sigma, _, phi = model.membrane_tension(x)
+            knit, safety = self.design.knit, self.design.safety
+            strength = knit.strength_wale * np.cos(phi) ** 2 + knit.strength_course * np.sin(phi) ** 2
+            tri_slack = sigma[:, 1] <= WRINKLED * np.maximum(sigma[:, 0], 0.0)
+            membrane_t = sigma[:, 0] / (strength / safety.membrane)
+        else:
+            slack = cables <= 0.0
+            on = self.tri_members >= 0
+            tri_slack = np.any(on & slack[np.where(on, self.tri_members, 0)], axis=1)
         area = float(self.tri_area.sum())
         slack_fraction = float(self.tri_area[tri_slack].sum() / area) if area > 0 else 0.0
         r, _, _ = residual(net, x)
@@ -182,7 +212,10 @@ class _Checks:
             stands = False  # an equilibrium, but one the shell reaches only by being blown or pushed over
             why = why or f"overturned: a node moved {moved:.2f} m, more than the footprint ({span:.2f} m)"
         cap = self.membrane_capacity
-        membrane = np.where(cap > 0, cables / np.where(cap > 0, cap, 1.0), 0.0) if self.physical else np.zeros(0)
+        if model.triangles:
+            membrane = membrane_t
+        else:
+            membrane = np.where(cap > 0, cables / np.where(cap > 0, cap, 1.0), 0.0) if self.physical else np.zeros(0)
         return LoadCase(
             name=name, status=result.status.value, message=result.message, stands=stands, nodes=x, forces=f,
             reactions=reactions, strut_utilization=comp / self.strut_capacity + moment / self.moment_capacity,
@@ -243,10 +276,13 @@ def structure(design: Design, pattern: StrutPattern, net: CableNet, model: Shell
 
     def run(name: str, loads: FloatNx3) -> LoadCase:
         net_case = base.with_loads(np.where(fixed_free, loads, 0.0))
-        return checks.case(name, net_case, x0, checked(solve(net_case, options=solver), f"load case {name}"))
+        case = checks.case(name, net_case, x0, checked(solve(net_case, options=solver), f"load case {name}"))
+        return case if case.stands else _last_standing(checks, case, base, x0, weight, loads, solver)
 
     cases.append(run("self_weight", g * weight))
-    cases.append(_wind_case(checks, base, x0, weight, q, net.triangles, design, solver))
+    wind = _wind_case(checks, base, x0, weight, q, net.triangles, design, solver)
+    assert wind.applied is not None
+    cases.append(wind if wind.stands else _last_standing(checks, wind, base, x0, weight, wind.applied, solver))
     node, inward = _push_node(x0, pattern, net)
     push = g * weight
     push[node] += q * design.loads.visitor_push * inward
@@ -275,14 +311,37 @@ def _wind_case(checks: _Checks, base: Network, x0: FloatNx3, weight: FloatNx3, q
             break
         x = result.nodes
     assert result is not None
-    return checks.case("wind", net_case, x0, result)
+    return replace(checks.case("wind", net_case, x0, result), applied=net_case.loads)
+
+
+CASE_BISECTIONS = 4
+"""Bisections of a load case that does not stand: its last standing level to a sixteenth of the case."""
+
+
+def _last_standing(checks: _Checks, failed: LoadCase, base: Network, x0: FloatNx3, weight: FloatNx3,
+                   loads: FloatNx3, solver: SolverOptions) -> LoadCase:
+    """``failed`` with the last level of its load at which the shell still stood, by bisection on
+    ``G + level (case - G)`` from the form (level 0, which stands under G), and the demands there."""
+    lo, hi, best = 0.0, 1.0, None
+    for _ in range(CASE_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        trial = weight + mid * (loads - weight)
+        net_case = base.with_loads(np.where(base.free, trial, 0.0))
+        case = checks.case(failed.name, net_case, x0, checked(solve(net_case, options=solver),
+                                                                f"load case {failed.name} x {mid:.3g}"))
+        if case.stands:
+            lo, best = mid, case
+        else:
+            hi = mid
+    return replace(failed, standing_level=lo, at_last_standing=None if best is None else best.demands())
 
 
 def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Network, weight: FloatNx3,
              form: SolveResult, solver: SolverOptions) -> Structure:
     apex0 = float(form.nodes[:, 2].max())
-    load_factor = 1.0
-    # a shell that does not stand under gamma_G G does not under more: skip the steps
+    # the largest gravity multiple the shell stands under: 0 when gamma_G G already fails (a shell that does
+    # not stand under it does not under more: the steps are skipped)
+    load_factor = design.safety.permanent if cases[0].stands else 0.0
     for factor in LOAD_FACTORS if cases[0].stands else ():
         res = checked(solve(base.with_loads(np.where(base.free, factor * weight, 0.0)), options=solver),
                       f"gravity x {factor:g}")
@@ -298,8 +357,11 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
     summaries = {c.name: c.summary() for c in cases}
     span = max(float(2 * np.linalg.norm(form.nodes[checks.pattern.feet, :2], axis=1).max(initial=0.0)), 1e-9)
 
-    def worst(key: str) -> float:
-        return max(float(s[key]) for s in summaries.values())
+    standing = [sm for sm in summaries.values() if sm["stands"]]
+
+    def worst(key: str) -> float | None:
+        """The largest demand over the cases that stand; None when none does."""
+        return max((float(sm[key]) for sm in standing), default=None)
 
     metrics: dict[str, Any] = {
         "max_strut_utilization": worst("max_strut_utilization"),
@@ -316,25 +378,36 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         "sag_self_weight": sag,
         "load_cases": summaries,
     }
+    reasons = _reasons(design, cases, summaries, metrics, span, load_factor, bool(standing))
+    metrics["structurally_sound"] = not reasons
+    return Structure(cases=cases, metrics=metrics, reasons=reasons)
+
+
+def _reasons(design: Design, cases: list[LoadCase], summaries: dict[str, Any], metrics: dict[str, Any],
+             span: float, load_factor: float, any_standing: bool) -> list[str]:
+    """Why the shell is not structurally sound (empty when it is)."""
     reasons = [f"load case {c.name}: {c.why or 'does not stand'}" for c in cases if not c.stands]
     if design.membrane_model != "physical":
         reasons.append("membrane_model 'linear': abstract stiffnesses give no physical forces, no structural verdict")
     if not design.weighted:
         reasons.append("self_weight off: the form was found without the weight it must carry")
+    if not any_standing:
+        reasons.append("no load case stands: no demand is reported (they would come from collapsed states)")
     for key, label in (("max_strut_utilization", "strut buckling, crushing or bending"),
                        ("max_pocket_utilization", "pocket bearing"),
                        ("max_membrane_utilization", "knit tension")):
-        if metrics[key] > 1.0:
-            worst_case = max(summaries, key=lambda name, k=key: float(summaries[name][k]))  # type: ignore[misc]
+        if metrics[key] is not None and metrics[key] > 1.0:
+            worst_case = max((n for n in summaries if summaries[n]["stands"]),
+                             key=lambda name, k=key: float(summaries[name][k]))  # type: ignore[misc]
             reasons.append(f"{label}: utilization {metrics[key]:.2f} > 1 (load case {worst_case})")
-    if metrics["slack_fraction"] > design.max_slack_fraction:
+    if metrics["slack_fraction"] is not None and metrics["slack_fraction"] > design.max_slack_fraction:
         reasons.append(f"slack membrane: {metrics['slack_fraction']:.0%} of the area > max_slack_fraction "
                        f"{design.max_slack_fraction:.0%}")
-    if metrics["max_displacement"] > design.max_displacement_ratio * span:
+    if metrics["max_displacement"] is not None and metrics["max_displacement"] > design.max_displacement_ratio * span:
         reasons.append(f"too soft: largest displacement {metrics['max_displacement']:.3f} m > "
                        f"max_displacement_ratio {design.max_displacement_ratio:g} x footprint {span:.2f} m")
     if load_factor < design.min_load_factor:
-        reasons.append(f"near-mechanism: stands under {load_factor:g} x self-weight, less than min_load_factor "
+        under = f" (not even under {design.safety.permanent:g} x)" if load_factor == 0.0 else ""
+        reasons.append(f"near-mechanism: stands under {load_factor:g} x self-weight{under}, less than min_load_factor "
                        f"{design.min_load_factor:g}")
-    metrics["structurally_sound"] = not reasons
-    return Structure(cases=cases, metrics=metrics, reasons=reasons)
+    return reasons

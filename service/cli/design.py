@@ -66,7 +66,7 @@ def _print_metrics(metrics: Mapping[str, Any]) -> None:
     """The form's metrics, then the structural ones grouped, then one row per load case."""
     table = Table(title="shell metrics (SI units)", show_header=False)
     for key, value in metrics.items():
-        if key in STRUCTURAL or key in ("load_cases", "resolution_levels"):
+        if key in STRUCTURAL or key in ("load_cases", "resolution_levels", "dead_load_parts"):
             continue
         if isinstance(value, float):
             value = f"{value:.4g}"
@@ -74,6 +74,13 @@ def _print_metrics(metrics: Mapping[str, Any]) -> None:
             value = ", ".join(f"{v:.3f}" if isinstance(v, float) else str(v) for v in value)
         table.add_row(key, str(value))
     out.print(table)
+    parts = metrics.get("dead_load_parts")
+    if parts:
+        dead = Table("tubes", "sleeves", "end caps", "body yarn", "pocket yarn", "total", "weight",
+                     title="dead load (kg; weight N)")
+        dead.add_row(*(f"{parts[k]:.3f}" for k in ("tubes_kg", "sleeves_kg", "end_caps_kg", "body_yarn_kg",
+                                                    "pocket_yarn_kg", "total_kg")), f"{parts['total_n']:.1f}")
+        out.print(dead)
     levels = metrics.get("resolution_levels") or []
     if levels:
         cols = ["membrane_nodes", "status", "solve_ms", "apex_height", "min_opening_height", "max_knit_tension"]
@@ -92,7 +99,7 @@ def _print_metrics(metrics: Mapping[str, Any]) -> None:
     cases = metrics.get("load_cases") or {}
     if cases:
         cols = ["stands", "max_displacement", "max_strut_utilization", "max_membrane_utilization", "max_uplift"]
-        per_case = Table("load case", *cols, "why", title="load cases")
+        per_case = Table("load case", *cols, "why", title="load cases (demands only from cases that stand)")
         for name, c in cases.items():
             per_case.add_row(name, *(f"{c[k]:.3g}" if isinstance(c[k], float) else str(c[k]) for k in cols),
                              c.get("why", "")[:60])

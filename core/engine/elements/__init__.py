@@ -29,7 +29,7 @@ bound against the Gershgorin rows; then the warm-up network (:mod:`core.engine.w
 
 from __future__ import annotations
 
-from core.engine.elements import contacts, folds, hinges
+from core.engine.elements import contacts, folds, hinges, membranes
 
 __all__ = ["FORCES", "TANGENT"]
 
@@ -37,8 +37,9 @@ TANGENT = (
     (hinges, hinges.hinge_kernel, False),
     (contacts, contacts.contact_kernel, True),
     (folds, folds.fold_kernel, True),
+    (membranes, membranes.membrane_kernel, False),
 )
 """The elements beside the members in Newton's tangent, in assembly order: (module, kernel, whether the
 kernel perturbs ``x`` for its finite differences and so gets a copy)."""
-FORCES = (hinges, contacts, folds)
+FORCES = (hinges, contacts, folds, membranes)
 """The elements beside the members in the vectorized residual, in order."""

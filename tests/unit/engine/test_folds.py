@@ -23,6 +23,7 @@ from core.engine.elements.folds import FOLD_MASS_FACTOR, fold_forces, fold_stiff
 from core.engine.mechanics import residual
 from core.engine.network import NetworkError, build_network
 from core.engine.tangent import Assembler, energy_state
+from tests.support.meshes import fd_tangent
 
 B = 4e-6  # N m: a knit's order (Kawabata KES-FB2)
 
@@ -134,15 +135,7 @@ def test_forces_tangent_and_compiled_twin_against_central_differences() -> None:
         asm = Assembler(net, np.arange(12))
         _, _, data = asm.upper(x)
         k = asm.full(data).toarray()
-        jac = np.zeros((12, 12))
-        h = 1e-6
-        for j in range(12):
-            xp, xm = x.reshape(-1).copy(), x.reshape(-1).copy()
-            xp[j] += h
-            xm[j] -= h
-            diff = residual(net, xp.reshape(-1, 3))[0] - residual(net, xm.reshape(-1, 3))[0]
-            jac[:, j] = -diff.reshape(-1) / (2 * h)
-        np.testing.assert_allclose(k, jac, atol=1e-6 * np.abs(k).max())
+        np.testing.assert_allclose(k, fd_tangent(net, x, 1e-6), atol=1e-6 * np.abs(k).max())
 
 
 def test_the_relaxation_mass_bound_covers_the_fold_tangent() -> None:

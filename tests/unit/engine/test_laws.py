@@ -15,6 +15,7 @@ from core.engine.tangent import Assembler
 from core.shell.materials import j_curve
 from core.shell.model import tributary_widths
 from core.types import GRAVITY
+from tests.support.meshes import area_shares, hencky_disc
 
 KNIT = j_curve(200.0)
 
@@ -169,15 +170,8 @@ def test_a_knit_disc_under_pressure_bulges_as_the_foppl_hencky_membrane() -> Non
     central tension against the continuum membrane of Poisson 1/3 and uniaxial stiffness 2/3 of the
     bars' (the bar net's equivalent membrane: equibiaxially exact, see KnitCurve), on a mesh fine
     enough to be converged (refining it changes w0 by 0.1 %)."""
-    from core.shell.model import _corner_shares
-
-    rings, et, p = 12, 1e4, 10.0
-    pts = [(0.0, 0.0)]
-    for k in range(1, rings + 1):
-        th = 2 * np.pi * np.arange(6 * k) / (6 * k) + (0.5 * np.pi / (6 * k) if k % 2 else 0.0)
-        pts += [(k / rings * np.cos(t), k / rings * np.sin(t)) for t in th]
-    xy = np.array(pts)
-    tri = Delaunay(xy).simplices
+    et, p = 1e4, 10.0
+    xy, tri, _ = hencky_disc(12)
     edges = np.unique(np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
     width = tributary_widths(xy, edges, tri)
     m = len(edges)
@@ -185,7 +179,7 @@ def test_a_knit_disc_under_pressure_bulges_as_the_foppl_hencky_membrane() -> Non
     fixed = np.zeros((len(xy), 3), bool)
     fixed[np.linalg.norm(xy, axis=1) > 1 - 1e-9] = True
     loads = np.zeros((len(xy), 3))
-    loads[:, 2] = p * _corner_shares(xy, tri, len(xy))
+    loads[:, 2] = p * area_shares(xy, tri)
     rest = np.linalg.norm(xy[edges[:, 1]] - xy[edges[:, 0]], axis=1)
     net = build_network(nodes=np.c_[xy, np.zeros(len(xy))], edges=edges, is_cable=True, rest_length=rest,
                         ea=et * width + 1e-9, fixed=fixed, loads=loads, laws=laws)

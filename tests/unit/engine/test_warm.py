@@ -18,7 +18,8 @@ from core.engine.warm import warm_up
 warm_up()
 missing = []
 found = 0
-for name in ("relax", "tangent", "elements.members", "elements.hinges", "elements.contacts", "elements.folds"):
+for name in ("relax", "tangent", "elements.members", "elements.hinges", "elements.contacts", "elements.folds",
+             "elements.membranes"):
     module = importlib.import_module("core.engine." + name)
     for attr, value in vars(module).items():
         if isinstance(value, numba.core.registry.CPUDispatcher) and attr.endswith("_kernel"):
@@ -35,5 +36,5 @@ def test_warm_up_compiles_every_kernel() -> None:
     out = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     lines = {t.split()[0]: t.split()[1:] for t in out.stdout.splitlines() if t.startswith(("FOUND", "MISSING"))}
-    assert int(lines["FOUND"][0]) >= 6  # relax, pattern, fill, state, hinge, contact
+    assert int(lines["FOUND"][0]) >= 7  # relax, pattern, fill, state, hinge, contact, membrane
     assert lines["MISSING"] == [], f"kernels the warm-up does not compile: {lines['MISSING']}"

@@ -4,7 +4,6 @@ capped solve stopped depends on the host's speed, so it is no result)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from core.engine.solver import SolverOptions, Status, solve
@@ -16,8 +15,8 @@ from core.shell.scorecard import form_metric_names
 @pytest.mark.slow
 def test_a_solve_out_of_steps_never_returns_a_state_farther_than_its_start() -> None:
     """The physical pavilion's form under 5 % more load, to a tolerance it cannot reach in 3,000 steps:
-    the relaxation wanders off (its Newton polishes do not converge from there), and the solve says so
-    and returns the start, the nearest to equilibrium it had."""
+    the relaxation wanders off, and the solve says so and returns the nearest to equilibrium it had (the
+    start, or a Newton polish's state nearer than it), never where the relaxation ended farther."""
     ev = evaluate(preset("pavilion-2019"), compute="form")
     assert ev.result is not None and ev.result.converged
     net = ev.model.network
@@ -28,7 +27,7 @@ def test_a_solve_out_of_steps_never_returns_a_state_farther_than_its_start() -> 
     assert res.status is Status.MAX_ITERATIONS
     assert res.residual_rel <= start_rel
     assert "the nearest to equilibrium it had" in res.message
-    np.testing.assert_array_equal(res.nodes, x)
+    assert residual_norms(heavier, res.nodes)[1] == pytest.approx(res.residual_rel, rel=1e-9)
 
 
 def test_the_safety_cap_ends_an_evaluation_as_timeout_with_no_form_metric() -> None:

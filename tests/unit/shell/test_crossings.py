@@ -18,7 +18,8 @@ from tests.support.references import strut_distance
 
 
 def _model(**update: object):
-    design = preset("pavilion-2019").model_copy(update=update)
+    """The pavilion on the bar net (crossing contact is wired to it), with and without crossings."""
+    design = preset("pavilion-2019").model_copy(update={"membrane_element": "bars", **update})
     pattern = strut_pattern(design)
     return design, pattern, build_model(pattern, cable_net(pattern, design), design)
 

@@ -34,3 +34,33 @@ def test_a_free_edge_sags_into_its_membrane_with_radius_force_over_tension(edge_
     straight = {tuple(sorted(m)) for m in members.tolist() if max(m) < 4}
     assert straight == {(0, 1), (2, 3), (1, 2)}
     assert len(members) == 3 + 2 * 8
+
+
+def test_course_curvature_is_signed_convex_positive_concave_negative() -> None:
+    """The pavilion's strut ends laid on a sphere of radius 4 m, outside (a dome) and inside (a bowl, its
+    mirror image): the course-wise curvature across each petal is positive on the dome, negative in the
+    bowl, and the same size."""
+    from core.shell.metrics import _petal_curvatures
+    from core.shell.pattern import strut_pattern
+    from core.shell.presets import preset
+
+    design = preset("pavilion-2019")
+    pattern = strut_pattern(design)
+    radius = 4.0
+    r = np.linalg.norm(pattern.ends, axis=1)
+    theta = r / radius
+    edges = np.c_[np.arange(0, len(r), 2), np.arange(1, len(r), 2)]
+    found = {}
+    for side in (1.0, -1.0):
+        x = np.c_[(radius * np.sin(theta) / r)[:, None] * pattern.ends,
+                  side * radius * (np.cos(theta) - np.cos(theta.max()))]
+        if side < 0:
+            x[:, 2] += 2 * radius * (1 - np.cos(theta.max()))
+        for p in range(3):
+            feet = pattern.feet[pattern.end_petal[pattern.feet] == p]
+            _, course = _petal_curvatures(x, pattern, p, x[feet].mean(axis=0), design.hub_radius, np.zeros(2), x,
+                                          edges)
+            assert course and np.sign(course[0]) == side
+            found[(side, p)] = course[0]
+    for p in range(3):
+        assert found[(1.0, p)] == pytest.approx(-found[(-1.0, p)], rel=1e-9)

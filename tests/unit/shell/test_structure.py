@@ -12,6 +12,7 @@ from core.shell.design import Design
 from core.shell.evaluation import Compute, evaluate
 from core.shell.materials import StrutSection
 from core.shell.presets import PRESETS, preset
+from core.shell.structure import DEMANDS
 from core.types import GRAVITY
 from tests.support.opensees import solve_opensees
 
@@ -81,7 +82,9 @@ def standing() -> object:
     from core.shell.materials import KnitMaterial, j_curve
 
     knit = KnitMaterial(wale=j_curve(3000.0), course=j_curve(1500.0))
-    return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit}), compute=Compute.FORM)
+    # the bar net: the OpenSees peer below is corotational trusses (the triangles have their own, tri31)
+    return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit, "membrane_element": "bars"}),
+                    compute=Compute.FORM)
 
 
 @pytest.mark.slow
@@ -134,21 +137,27 @@ def physical() -> object:
 
 @pytest.mark.slow
 def test_the_physical_pavilion_does_not_pass_as_standing(physical) -> None:  # type: ignore[no-untyped-def]
-    """Under its own weight the physical pavilion of this model folds to about 1.2 m (sag over
-    2 m): the verdict must say not sound, not feasible, with the reasons, and finite numbers."""
+    """The pavilion as knitted (triangles, the hub sewn, its true weight) snaps through along its gravity
+    path at a small share of its weight and comes down onto the floor: the verdict must say so, report no
+    demand from the collapsed cases and a load factor of 0 (1.35 G fails), with finite numbers."""
     m = physical.metrics
     assert m["stage"] == "structure"
+    assert m["form_path"].startswith("weightless form, then gravity")
+    assert m["snap_through_load"] is not None and 0.0 < m["standing_load"] < m["snap_through_load"] < 1.0
     assert m["apex_height"] < 2.0
-    assert m["sag_self_weight"] > 1.0
+    assert m["on_floor"] > 0 and m["above_ground"] is False
+    assert any("on the floor" in r for r in physical.reasons) and any("snap-through" in r for r in physical.reasons)
     assert m["structurally_sound"] is False and m["feasible"] is False
     assert any("openings too low" in r for r in physical.reasons)
-    assert any("near-mechanism" in r or "load case" in r for r in physical.reasons)
-    for key in ("max_strut_utilization", "max_membrane_utilization", "max_pocket_utilization", "max_uplift",
-                "max_foot_horizontal", "slack_fraction", "load_factor", "max_displacement"):
-        assert m[key] is not None and np.isfinite(m[key]) and m[key] >= 0.0, key
-    assert set(m["load_cases"]) == {"self_weight", "wind", "visitor_push", "apex_load"}
-    # physical forces: the struts carry hundreds of newtons, not the linear model's 173 kN
-    assert 10.0 < m["max_strut_compression"] < 2000.0
+    assert m["load_factor"] == 0.0  # not even its own weight, less 1.35 G
+    # load cases from the collapsed form would report demands of a state no builder designs for: none run
+    assert "load_cases" not in m and any("does not stand under its own weight" in r for r in physical.reasons)
+    for key in DEMANDS:
+        assert m.get(key) is None, key
+    assert m["dead_load"] == pytest.approx(GRAVITY * sum(v for k, v in m["dead_load_parts"].items()
+                                                         if k.endswith("_kg") and k != "total_kg"))
+    # physical forces: the struts carry newtons to hundreds of newtons, not the linear model's 173 kN
+    assert 1.0 < m["max_strut_compression"] < 2000.0
 
 
 def test_abstract_stiffnesses_never_make_a_structural_verdict() -> None:
@@ -157,3 +166,38 @@ def test_abstract_stiffnesses_never_make_a_structural_verdict() -> None:
     assert any("abstract stiffnesses" in r for r in ev.reasons)
     # and the form stage alone keeps its geometric verdict
     assert evaluate(preset("pavilion-2019-linear"), compute=Compute.FORM).metrics["feasible"] is True
+
+
+@pytest.fixture(scope="module")
+def stiff_triangles() -> object:
+    """The pavilion as knitted with a knit stiff enough (3,000 N/m at 100 %) to stand under its whole weight."""
+    from core.shell.materials import KnitMaterial, j_curve
+
+    knit = KnitMaterial(wale=j_curve(3000.0), course=j_curve(1500.0))
+    return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit}), compute=Compute.STRUCTURE)
+
+
+@pytest.mark.slow
+def test_demands_come_only_from_standing_states(stiff_triangles) -> None:  # type: ignore[no-untyped-def]
+    """A case that stands reports its demands; one that does not reports none, but the last share of its load
+    at which the shell stood and the demands there; the worst demands are over the standing cases; the load
+    factor is the largest gravity multiple it stood under, at least 1.35 when the 1.35 G case stands."""
+    m = stiff_triangles.metrics
+    assert m["snap_through_load"] is None and m["standing_load"] == 1.0 and m["on_floor"] == 0
+    cases = m["load_cases"]
+    standing = {n: c for n, c in cases.items() if c["stands"]}
+    failed = {n: c for n, c in cases.items() if not c["stands"]}
+    assert standing, "a stiff knit stands under some case"
+    for c in standing.values():
+        assert all(c[key] is not None and np.isfinite(c[key]) for key in DEMANDS)
+    for c in failed.values():
+        assert all(c[key] is None for key in DEMANDS) and c["why"]
+        assert 0.0 <= c["last_standing_level"] < 1.0
+        if c["last_standing_level"] > 0.0:
+            assert set(c["demands_at_last_standing"]) == set(DEMANDS)
+    for key in DEMANDS:
+        assert m[key] == pytest.approx(max(c[key] for c in standing.values())), key
+    if cases["self_weight"]["stands"]:
+        assert m["load_factor"] >= 1.35
+    else:
+        assert m["load_factor"] == 0.0
