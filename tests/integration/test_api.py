@@ -137,11 +137,18 @@ def test_a_physical_design_is_stored_with_its_structural_verdict(client: TestCli
     structural columns are filterable, and the geometry carries each strut's utilization and each
     load case's deflected form for the dashboard."""
     from core.shell.design import Design
+    from core.shell.materials import KnitMaterial, j_curve
     from service.store.queue import claim, complete, enqueue
     from workers.task import run_design
 
-    params = Design(membrane_model="physical", rows=2, columns=2, petal_length=2.0, row_spacing=0.6,
-                    column_spacing=0.4).model_dump(mode="json")
+    small = dict(membrane_model="physical", rows=2, columns=2, petal_length=2.0, row_spacing=0.6, column_spacing=0.4)
+    # the default knit lets this small shell come down under its weight: no load case, no demand stored
+    fallen = run_design(Design(**small).model_dump(mode="json"))
+    assert fallen["stage"] == "structure" and fallen["structurally_sound"] is False
+    assert fallen["load_factor"] == 0.0 and fallen["max_strut_utilization"] is None
+    # a knit stiff enough to stand under its weight: its load cases run, demands from those that stand
+    knit = KnitMaterial(wale=j_curve(3000.0), course=j_curve(1500.0))
+    params = Design(**small, knit=knit).model_dump(mode="json")
     engine = client.app.state.engine
     with Session(engine) as s:
         enqueue(s, params)

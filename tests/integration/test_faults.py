@@ -147,7 +147,9 @@ def test_a_killed_worker_is_respawned_and_its_jobs_redone_within_seconds(databas
         while len(_live(database_url, 2.0)) < 2:
             assert time.monotonic() < deadline, log.read_text()[-3000:]
             time.sleep(0.2)
-        _sweep(database_url, "pavilion-2019", n, check_structure=False)  # about a second a design
+        # about a second a design: the physical bar net's weightless form (the triangles' gravity path takes
+        # some 20 s, longer than the 15 s this measures)
+        _sweep(database_url, "pavilion-2019", n, check_structure=False, membrane_element="bars", self_weight=False)
         engine = create_engine(database_url)
         victim = None
         while victim is None:
@@ -187,7 +189,7 @@ def test_a_killed_worker_is_respawned_and_its_jobs_redone_within_seconds(databas
 
 def test_a_job_past_its_time_limit_fails_with_the_reason_and_the_worker_goes_on(sqlite_url: str,
                                                                                  tmp_path: Path) -> None:
-    """A 3 s job limit: the physical pavilion (7 s of load cases) fails, each attempt cut at the
+    """A 3 s job limit: the physical pavilion (some 20 s along its gravity path) fails, each attempt cut at the
     limit, with the reason stored; the quick designs queued behind it are done (0.05 s each, 0.5 s
     the first in a fresh process: a 1 s limit failed one of them on a loaded machine)."""
     upgrade(sqlite_url)
