@@ -333,7 +333,8 @@ def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
     """Softening factors, softest first, for a stiffness continuation of the relaxation; none for most
     networks.
 
-    Only a network of linear tension-only cables (no struts, laws, hinges, contacts or folds) qualifies:
+    Only a network of linear tension-only cables (no struts, laws, hinges, contacts, folds or membranes)
+    qualifies:
     its energy, a sum of ``EA/(2 L0) max(0, |d| - L0)^2`` less the loads' work, is convex in the
     positions, so it has one equilibrium and the path taken to it cannot change which (a strut's
     compression breaks the convexity: a shell's form depends on the path, so it keeps its plain
@@ -343,7 +344,7 @@ def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
     cables' largest strain at the start (a prestressed net) and each loaded node's load over its cables'
     stiffness, ``|f| / (n EA)`` (a lower bound); the softest factor brings that to CONTINUATION_STRAIN."""
     if (net.laws is not None or not net.is_cable.all() or len(net.hinges) or len(net.contacts)
-            or len(net.folds) or not np.any(net.loads[net.free.any(axis=1)])):
+            or len(net.folds) or len(net.membranes) or not np.any(net.loads[net.free.any(axis=1)])):
         return []
     lengths = np.linalg.norm(x[net.edges[:, 1]] - x[net.edges[:, 0]], axis=1)
     prestrain = float(np.max((lengths - net.rest_length) / net.rest_length, initial=0.0))
