@@ -37,10 +37,11 @@ def run_design(params: dict[str, Any]) -> dict[str, Any]:
         # a form capped by the wall clock depends on the host's speed: no form is stored for it
         found = ev.structure
         edges, forces, rest = ev.model.drawn_members(ev.result.forces)
-        form = pack_form(nodes=ev.result.nodes, edges=edges, forces=forces,
+        body = ev.model.n_body  # the sockets' anchors are no part of the shell
+        form = pack_form(nodes=ev.result.nodes[:body], edges=edges, forces=forces,
                          rest_length=rest, feet=ev.pattern.feet, n_struts=ev.model.n_struts,
                          status=ev.result.status.value,
                          strut_utilization=None if found is None else found.strut_utilization(),
-                         cases=None if found is None else {c.name: c.nodes for c in found.cases})
+                         cases=None if found is None else {c.name: c.nodes[:body] for c in found.cases})
     row.update(solver_version=SOLVER_VERSION, status=str(metrics.get("status", "")), metrics=metrics, form=form)
     return row

@@ -168,6 +168,30 @@ class Network:
                        membrane_coef=self.membrane_coef / length, membrane_area=self.membrane_area * length**2,
                        membrane_weight=self.membrane_weight * force / length)
 
+    def with_anchored_hinges(self, anchors: FloatNx3, joints: IntArray, stiffness: FloatArray) -> Network:
+        """The same network with rotational springs to fixed directions: for each row ``(b, c)`` of ``joints``
+        a fixed node at ``anchors[i]``, appended after the nodes, and a hinge (anchor, b, c) of stiffness
+        ``stiffness[i]`` (N m per radian; 0 allowed, a spring switched off). The member b-c then resists
+        turning away from the direction anchor -> b with the moment ``k sin(theta)`` about b: a strut end
+        held in a socket, a clamp. The anchor carries the reaction of the couple; move it (:meth:`at`)
+        to set the direction the spring is free in."""
+        anchors = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
+        joints = np.asarray(joints, dtype=np.int64).reshape(-1, 2)
+        k = np.asarray(stiffness, dtype=np.float64).reshape(-1)
+        n, f = self.n_nodes, len(anchors)
+        if len(joints) != f or len(k) != f:
+            raise NetworkError("anchors", f"needs one joint and one stiffness per anchor ({f}), got "
+                                          f"{len(joints)} and {len(k)}")
+        _finite("anchors", anchors)
+        if f and (joints.min() < 0 or joints.max() >= n or np.any(joints[:, 0] == joints[:, 1])):
+            raise NetworkError("anchors", f"joints must be two distinct nodes in 0..{n - 1}")
+        if not np.all(np.isfinite(k) & (k >= 0.0)):
+            raise NetworkError("anchors", "stiffness must be finite and >= 0, N m per radian")
+        rows = np.c_[n + np.arange(f), joints]
+        return replace(self, nodes=np.r_[self.nodes, anchors], fixed=np.r_[self.fixed, np.ones((f, 3), bool)],
+                       loads=np.r_[self.loads, np.zeros((f, 3))], hinges=np.r_[self.hinges, rows].astype(np.int64),
+                       hinge_stiffness=np.r_[self.hinge_stiffness, k])
+
     def with_loads(self, loads: FloatNx3) -> Network:
         """The same network under other nodal loads (N)."""
         return replace(self, loads=np.asarray(loads, dtype=np.float64))

@@ -151,8 +151,8 @@ def _knit_files(plan: KnitPlan, design: Design, formats: set[str], sections: set
 
 def _geometry_files(evaluation: Evaluation, formats: set[str], name: str) -> dict[str, bytes]:
     """The form-found shell as OBJ, glb and 3dm, as asked for."""
-    assert evaluation.result is not None and evaluation.cable_net is not None
-    x = evaluation.result.nodes
+    assert evaluation.result is not None and evaluation.cable_net is not None and evaluation.model is not None
+    x = evaluation.result.nodes[:evaluation.model.n_body]
     n_struts = evaluation.pattern.n_struts
     struts = np.c_[np.arange(0, 2 * n_struts, 2), np.arange(1, 2 * n_struts, 2)]
     cables, tri = evaluation.cable_net.edges, evaluation.cable_net.triangles

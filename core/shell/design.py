@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from core.shell.materials import POCKET_YARN, KnitMaterial, Loads, SafetyFactors, StrutSection
+from core.shell.materials import POCKET_YARN, Footing, KnitMaterial, Loads, SafetyFactors, StrutSection
 from core.shell.pattern import outline_violations
 from core.versions import DESIGN_VERSION
 
@@ -200,6 +200,11 @@ class Design(_Strict):
                     "assembled, the knit on the table and the struts inserted on top of it (paper Sec. 4.2); "
                     "'struts': turned over. The piece is form-found free and weightless first, then laid on "
                     "that face under its own weight")
+    footing: Footing = Field(
+        default_factory=lambda: Footing(),
+        description="'physical' model, feet 'outer_row': how each foot stands (pin, socket or clamp) and the base it "
+                    "stands in (mass, friction): the socket resists the strut's turning from the direction it was set "
+                    "in (the weightless form's), the base is checked for lift, sliding and tipping in every load case")
     footprint_radius: float | None = Field(
         default=None, gt=0.0, le=50.0,
         description="radius the feet stand on, m; when set it replaces footprint_contraction")
@@ -318,6 +323,11 @@ class Design(_Strict):
     def _membrane_elements(self) -> Design:
         if self.membrane_element == "triangles" and self.crossing_contact:
             raise ValueError("membrane_element: 'triangles' with crossing_contact is not wired yet; use 'bars'")
+        if self.footing.kind != "pin" and (self.membrane_model != "physical" or self.feet != "outer_row"
+                                           or self.crossing_contact):
+            raise ValueError(f"footing.kind: '{self.footing.kind}' needs membrane_model 'physical', feet 'outer_row' "
+                             f"and no crossing_contact (the 'linear' model's forces are abstract; a piece without "
+                             f"feet has nothing to seat)")
         return self
 
     @model_validator(mode="after")

@@ -74,7 +74,7 @@ class Evaluation:
         """Nodes, struts, cables and forces of the form-found shell."""
         if self.result is None or self.model is None:
             return {}
-        x = self.result.nodes
+        x = self.result.nodes[:self.model.n_body]  # without the sockets' anchors
         s = self.model.n_struts
         members = [
             {"i": int(i), "j": int(j), "force": float(f), "rest_length": float(r)}
@@ -159,11 +159,13 @@ def _form_reasons(design: Design, result: SolveResult, metrics: Metrics) -> list
         floor = metrics.get("on_floor", 0)
         reasons.append(f"on the floor: {floor} free nodes rest on the ground" if floor and design.feet == "outer_row"
                        else "below ground: a free node is under z = 0")
-    snap = metrics.get("snap_through_load")
-    if snap is not None:
-        reasons.append(f"snap-through: along the gravity path from the weightless form the shell stood up to "
-                       f"{metrics.get('standing_load', 0.0):.3g} x its weight and failed at {snap:.3g} x; the form "
-                       f"reported is where the whole weight took it from there")
+    if metrics.get("standing_load", 1.0) < 1.0:
+        snaps = result.extra.get("snaps") or [[metrics.get("standing_load", 0.0), None]]
+        failed = snaps[-1][1]
+        reasons.append(f"collapsed: along the gravity path from the weightless form the shell stood up to "
+                       f"{metrics.get('standing_load', 0.0):.3g} x its weight"
+                       + (f" and failed at {failed:.3g} x" if failed is not None else "")
+                       + "; the form reported is where the whole weight took it from there")
     if metrics["min_opening_height"] < design.required_opening_height:
         reasons.append(f"openings too low: min_opening_height {metrics['min_opening_height']:.2f} m < "
                        f"required_opening_height {design.required_opening_height:.2f} m")
@@ -186,7 +188,7 @@ def _structure_stage(design: Design, pattern: StrutPattern, net: CableNet, model
         metrics["structurally_sound"] = False
         reasons.append("structure: not checked, the form was not found")
         return None
-    if metrics.get("snap_through_load") is not None or (design.feet == "outer_row" and metrics.get("on_floor")):
+    if metrics.get("standing_load", 1.0) < 1.0 or (design.feet == "outer_row" and metrics.get("on_floor")):
         # load cases from a collapsed form would report demands of a state no builder designs for
         metrics.update(Metrics(structurally_sound=False, load_factor=0.0))
         reasons.append("structure: not checked, the form does not stand under its own weight (load_factor 0)")

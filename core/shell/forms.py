@@ -9,8 +9,8 @@
 - a piece on a table (:func:`on_table`): form-found free and weightless, then laid on its face under
   its own weight;
 - a physical shell on its feet under its weight (:func:`along_gravity`): the weightless form first, then
-  gravity ramped up in steps, each from the last, with a limit point (snap-through) located by bisection
-  and reported; past it the solve goes on to full weight from the last standing form.
+  the struts set into their sockets, then gravity ramped up in steps, each from the last, continued through
+  limit points (each located by bisection and reported) while the branch it lands on stands.
 
 Every solve that reaches the wall-clock safety cap raises :class:`TimedOut`: where it stopped depends on
 the host's speed, so no strategy goes on from it.
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from core.engine import SolveResult, SolverOptions, Status, contact_gradient, polish, solve, stopped_at
+from core.engine import Network, SolveResult, SolverOptions, Status, contact_gradient, polish, solve, stopped_at
 from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
 from core.shell.design import Design
 from core.shell.metrics import shape_metrics
@@ -117,8 +117,12 @@ def form_find(design: Design, pattern: StrutPattern, net: CableNet, model: Shell
     if net.resolution is None and gravity:
         return along_gravity(model, opts)
     if net.resolution is None:
-        return checked(solve(model.network, options=opts), "form-finding")
-    return through_levels(build, net, model, opts, levels, gravity=gravity)
+        found = checked(solve(model.pinned, options=opts), "form-finding")
+    else:
+        found = through_levels(build, net, model, opts, levels, gravity=gravity)
+        if gravity:
+            return found
+    return replace(found, nodes=model.seat(found.nodes))  # the struts set into their sockets in the form
 
 
 def interpolate(coarse: CableNet, x: FloatArray, fine: CableNet) -> FloatArray:
@@ -156,7 +160,7 @@ def through_levels(build: _Builder, net: CableNet, model: ShellModel, opts: Solv
         level_opts = replace(opts, compute_stability=opts.compute_stability and last,
                              max_iterations=opts.max_iterations * max(1, cur_net.n_nodes // coarse.n_nodes))
         if prev is None:
-            result = checked(solve(cur.network, options=replace(level_opts, perturbation=cur.perturbation)),
+            result = checked(solve(cur.pinned, options=replace(level_opts, perturbation=cur.perturbation)),
                              "form-finding level 0")
         else:
             result = from_coarse(cur, cur_net, prev_net, prev, level_opts)
@@ -190,7 +194,7 @@ def from_coarse(cur: ShellModel, cur_net: CableNet, prev_net: CableNet, prev: So
     """A level's solve from the coarser level's form, Newton first; where that does not converge,
     relaxation and Newton from the same start (not the flat one: it is nearer). Where the relaxation
     ends farther from equilibrium than Newton got, the level keeps Newton's state, and says so."""
-    start = cur.network.at(_coarse_start(cur, cur_net, prev_net, prev))
+    start = cur.pinned.at(_coarse_start(cur, cur_net, prev_net, prev))
     steps = LEVEL_NEWTON_STEPS if prev_net.resolution is None else REFINED_NEWTON_STEPS
     newton = checked(polish(start, options=replace(opts, max_newton_iterations=steps, compute_stability=False)),
                      "Newton from the coarser level")
@@ -281,53 +285,100 @@ def _stands(res: SolveResult, prev: FloatArray, span: float, ends: np.ndarray) -
     return not bool(np.any((x[ends, 2] <= 1e-6) & (prev[ends, 2] > 1e-6)))
 
 
+def _landed(res: SolveResult, ends: np.ndarray) -> bool:
+    """The state past a limit point stands: an equilibrium with no negative stiffness and no strut end on the
+    floor (a shell that snapped onto another standing branch, not into a heap)."""
+    if not res.converged:
+        return False
+    if res.stable is False and (res.min_stiffness_eigenvalue is None or res.min_stiffness_eigenvalue < 0.0):
+        return False
+    return not bool(np.any(res.nodes[ends, 2] <= 1e-6))
+
+
 def along_gravity(model: ShellModel, opts: SolverOptions, start: SolveResult | None = None) -> SolveResult:
-    """The weightless form, then gravity ramped through :data:`GRAVITY_STEPS` (see the module). The result's
-    ``extra`` names the path: ``path``, ``standing_load`` (the largest multiple of the weight reached
-    standing along it, 1 when the whole weight stands) and ``snap_through_load`` (where a step first failed,
-    after bisection; None when none did). ``start``: the weightless form, when already found (a resolution
-    level's, from the coarser level's)."""
+    """The weightless form (the feet free to turn), the struts set into their sockets there, then gravity ramped
+    through :data:`GRAVITY_STEPS`, continued through limit points: a step that fails is bisected to its limit
+    point, and the state the load there jumps to is kept when it stands (:func:`_landed`: another equilibrium
+    branch) and the ramp goes on from it; when it does not (a heap on the floor) the path ends there. The
+    result's ``extra`` names the path: ``path``, ``standing_load`` (the largest multiple of the weight at which
+    the path stood, 1 when it stands under its whole weight), ``snap_through_load`` (the first limit point,
+    None when there was none) and ``snaps`` (each limit point passed, as [stood at, failed at]). ``start``:
+    the weightless form, when already found (a resolution level's, from the coarser level's)."""
     net = model.network
     weight = net.loads
-    weightless = start if start is not None else checked(solve(net.with_loads(np.zeros_like(weight)), options=opts),
-                                                            "weightless form")
+    weightless = start if start is not None else checked(
+        solve(model.pinned.with_loads(np.zeros_like(weight)), options=opts), "weightless form")
     path = "weightless form, then gravity ramped by steps"
+    if model.n_anchors:
+        path = "weightless form with the feet free to turn, the struts set into their sockets there, then gravity " \
+               "ramped by steps"
     if not weightless.converged:
         return replace(weightless, extra={**weightless.extra, "path": path, "standing_load": 0.0,
-                                          "snap_through_load": None})
+                                          "snap_through_load": None, "snaps": []})
+    weightless = replace(weightless, nodes=model.seat(weightless.nodes))
     feet = np.asarray(net.fixed.all(axis=1), dtype=bool)
+    feet[model.n_body:] = False  # the sockets' anchors
     span = max(float(2 * np.linalg.norm(net.nodes[feet, :2], axis=1).max(initial=0.0)), net.size() * 1e-3)
     ends = np.flatnonzero(~feet[:2 * model.n_struts])  # the struts' free ends: what a snap moves
     step_opts = replace(GRAVITY_SOLVER, perturbation=None, compute_stability=opts.compute_stability)
-    last, good = weightless, 0.0
-    snap = None
-    for factor in GRAVITY_STEPS:
-        res = checked(solve(net.at(last.nodes).with_loads(factor * weight), options=step_opts), f"gravity x {factor:g}")
-        if _stands(res, last.nodes, span, ends):
-            last, good = res, factor
-            continue
-        lo, hi = good, factor
-        for _ in range(LIMIT_BISECTIONS):
-            mid = 0.5 * (lo + hi)
-            res = checked(solve(net.at(last.nodes).with_loads(mid * weight), options=step_opts), f"gravity x {mid:.3g}")
-            if _stands(res, last.nodes, span, ends):
-                last, lo = res, mid
-            else:
-                hi = mid
-        good, snap = lo, hi
-        break
-    extra: dict[str, Any] = {"path": path, "standing_load": good, "snap_through_load": snap}
-    if snap is None:
+
+    last, good, snaps, collapsed = _ramp(net, weightless, span, ends, step_opts)
+    extra: dict[str, Any] = {"path": path, "standing_load": 1.0 if collapsed is None else good,
+                             "snap_through_load": snaps[0][1] if snaps else None, "snaps": snaps}
+    if collapsed is None:
         final = last
+        if snaps:
+            extra["path"] = (f"{path}; snapped through at {snaps[0][1]:.3g} x its weight to another equilibrium"
+                             + (f" ({len(snaps)} limit points)" if len(snaps) > 1 else "") + ", where it stands")
     else:  # past the limit point: where the whole weight takes it from the last standing form
         final = checked(solve(net.at(last.nodes), options=replace(opts, perturbation=None)),
                         "gravity x 1 past the limit point")
     if start is None:  # level 0: does the flat start under the whole weight find the same equilibrium?
-        other = checked(solve(net, options=opts), "form-finding from the flat start")
+        flat = np.array(net.nodes)
+        flat[model.n_body:] = weightless.nodes[model.n_body:]  # the sockets as set in the weightless form
+        other = checked(solve(net.at(flat), options=opts), "form-finding from the flat start")
         moved = float(np.linalg.norm(other.nodes - final.nodes, axis=1).max())
         if other.converged and moved > OTHER_EQUILIBRIUM * span:
-            apex = float(other.nodes[:, 2].max())
-            extra["path"] = (f"{path}; the flat start under the whole weight finds another equilibrium (apex "
-                             f"{apex:.2f} m, nodes up to {moved:.2f} m away)")
+            apex = float(other.nodes[:model.n_body, 2].max())
+            extra["path"] = (f"{extra['path']}; the flat start under the whole weight finds another equilibrium "
+                             f"(apex {apex:.2f} m, nodes up to {moved:.2f} m away)")
             extra["other_apex_height"] = apex
     return replace(final, extra={**final.extra, **extra})
+
+
+def _ramp(net: Network, weightless: SolveResult, span: float, ends: np.ndarray, step_opts: SolverOptions
+          ) -> tuple[SolveResult, float, list[list[float]], float | None]:
+    """Gravity ramped from ``weightless`` through the limit points (see :func:`along_gravity`): (the last
+    standing state, its multiple of the weight, the limit points passed, where it collapsed or None)."""
+    weight = net.loads
+
+    def at(x: FloatArray, factor: float, what: str) -> SolveResult:
+        return checked(solve(net.at(x).with_loads(factor * weight), options=step_opts), what)
+
+    last, good = weightless, 0.0
+    snaps: list[list[float]] = []
+    collapsed = None
+    targets = list(GRAVITY_STEPS)
+    while targets:
+        factor = targets[0]
+        res = at(last.nodes, factor, f"gravity x {factor:g}")
+        if _stands(res, last.nodes, span, ends):
+            last, good = res, factor
+            targets.pop(0)
+            continue
+        lo, hi = good, factor
+        for _ in range(LIMIT_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            res = at(last.nodes, mid, f"gravity x {mid:.3g}")
+            if _stands(res, last.nodes, span, ends):
+                last, lo = res, mid
+            else:
+                hi = mid
+        snaps.append([lo, hi])
+        jumped = at(last.nodes, hi, f"gravity x {hi:.3g} past the limit point")
+        if not _landed(jumped, ends) or len(snaps) > len(GRAVITY_STEPS):
+            good, collapsed = lo, hi
+            break
+        last, good = jumped, hi
+        targets = [f for f in targets if f > hi]
+    return last, good, snaps, collapsed

@@ -9,6 +9,8 @@
   (Sec. 3.1) with an *assumed* J-curve (no test data for it is published; replace it with
   measured curves, e.g. those of Monticelli and Zanelli, IABSE Prague 2022).
 - The pocket yarn (540D UHMWPE-spandex, single jersey) as its own :class:`KnitMaterial`.
+- :class:`Footing`: how a foot stands: a pin, a socket (a tube end in a printed cone) or a clamp, on a
+  base of a given mass that may lift, slide or tip.
 - :class:`SafetyFactors`: partial factors, named, with their sources.
 - :class:`Loads`: the load cases' magnitudes (wind pressure and pattern, a visitor's push, an
   apex load), with their sources.
@@ -25,7 +27,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["KnitCurve", "KnitMaterial", "Loads", "SafetyFactors", "StrutSection", "j_curve"]
+__all__ = ["Footing", "KnitCurve", "KnitMaterial", "Loads", "SafetyFactors", "StrutSection", "j_curve"]
 
 
 class _Strict(BaseModel):
@@ -98,6 +100,99 @@ class StrutSection(_Strict):
     def crushing_load(self) -> float:
         """Axial compressive strength times area, N."""
         return self.compressive_strength * self.area
+
+
+class Footing(_Strict):
+    """How each foot stands (default: a pin on the ground, anchored; the pavilion's: sockets in weighted bases).
+
+    - ``pin``: the strut end is held in place and free to turn (the form-finding's support).
+    - ``socket``: the tube end sits in a printed cone of depth d. The tube bears on the cone's wall over d,
+      a Winkler bed of modulus ``k_w = E_s D / t`` (the wall of thickness t compressed across the tube's
+      diameter D), so the socket turns as a rigid pile in that bed: ``k_socket = k_w d^3 / 12`` (N m per
+      radian, the rotation about mid-depth under a moment). In series with the strut's own bending: the
+      strut's far end is pinned in its pocket, so its chord turns under a moment M at the foot by
+      ``M / k_socket + M L / (3 EI)`` (a cantilever with a tip load: ``P L^3 / (3 EI)`` over L, with M = P L).
+      The foot's rotational stiffness on the strut's chord is therefore ``1 / (1 / k_socket + L / (3 EI))``.
+    - ``clamp``: a socket that does not give: ``3 EI / L``.
+
+    The moment capacity of the seat is the smaller of the tube's elastic moment (``f W``) and the cone's
+    bearing, ``p_b D d^2 / 4`` (the plastic couple of a pile over its depth).
+
+    The base is a body of ``base_mass`` standing on the floor (None: anchored to it, not checked). It lifts
+    when the foot pulls it up by more than its weight, slides when the foot's horizontal force exceeds
+    ``friction`` times what presses it down, and tips when the foot's moment (the socket's, plus the
+    horizontal force times ``seat_height``) exceeds what presses it down times ``base_radius``. Every value
+    below is an assumption (the paper publishes only "3D-printed conical bases ... further weighted down",
+    Sec. 4.2), each a parameter.
+    """
+
+    kind: Literal["pin", "socket", "clamp"] = Field(
+        default="pin", description="'pin': free to turn; 'socket': a tube end in a printed cone (its depth, wall "
+                                   "and material below); 'clamp': held against turning (3 EI / L on the chord)")
+    socket_depth: float = Field(default=0.05, gt=0.0, le=1.0, description="depth of the cone the tube sits in, m "
+                                                                          "(assumed: 50 mm, 3.5 tube diameters)")
+    socket_wall: float = Field(default=0.003, gt=0.0, le=0.1,
+                               description="printed wall between the tube and the cone's outside, m (assumed)")
+    socket_modulus: float = Field(default=3.5e9, gt=0.0, le=1e12,
+                                  description="E of the printed cone, Pa (assumed: PLA, 3-3.6 GPa)")
+    socket_bearing_strength: float = Field(
+        default=40e6, gt=0.0, le=10e9, description="bearing strength of the printed cone, Pa (assumed: PLA, 40-60 MPa)")
+    base_mass: float | None = Field(
+        default=None, gt=0.0, le=10_000.0,
+        description="kg of each base with its weights; unset: anchored to the floor (lift, slide and tip not checked)")
+    friction: float = Field(default=0.4, gt=0.0, le=2.0,
+                            description="static friction coefficient of a base on the floor (assumed: plastic on "
+                                        "a wooden or concrete floor, 0.3-0.5)")
+    base_radius: float = Field(default=0.15, gt=0.0, le=5.0,
+                               description="distance from the foot to the base's edge it would tip over, m (assumed)")
+    seat_height: float = Field(default=0.05, ge=0.0, le=5.0,
+                               description="height of the foot above the floor, m: the lever of its horizontal force "
+                                           "about the base's edge (assumed: the cone's depth)")
+
+    def socket_stiffness(self, section: StrutSection) -> float:
+        """``k_w d^3 / 12`` (N m per radian) of the cone alone (see the class); inf for a clamp, 0 for a pin."""
+        if self.kind == "pin":
+            return 0.0
+        if self.kind == "clamp":
+            return math.inf
+        bed = self.socket_modulus * section.outer_diameter / self.socket_wall
+        return bed * self.socket_depth**3 / 12.0
+
+    def rotational_stiffness(self, section: StrutSection, length: np.ndarray | float) -> np.ndarray:
+        """The foot's stiffness against its strut's chord turning, N m per radian (see the class): the seat in
+        series with the strut's bending (EI with the sleeve's knock-down), 0 for a pin."""
+        length = np.asarray(length, dtype=float)
+        seat = self.socket_stiffness(section)
+        if seat == 0.0:
+            return np.zeros_like(length)
+        strut = 3.0 * section.sleeve_knockdown * section.ei / length
+        return np.asarray(strut if math.isinf(seat) else 1.0 / (1.0 / seat + 1.0 / strut))
+
+    def moment_capacity(self, section: StrutSection) -> float:
+        """The seat's moment capacity before the material factor, N m: the tube's elastic moment or the
+        cone's bearing ``p_b D d^2 / 4``, the smaller (a clamp: the tube's; a pin: 0)."""
+        if self.kind == "pin":
+            return 0.0
+        bearing = self.socket_bearing_strength * section.outer_diameter * self.socket_depth**2 / 4.0
+        return section.elastic_moment if self.kind == "clamp" else min(section.elastic_moment, bearing)
+
+    def base_checks(self, reaction: np.ndarray, moment: np.ndarray, gravity: float) -> dict[str, np.ndarray]:
+        """Each base's utilizations (lift, slide, tip) under the foot reactions ``reaction`` ((F, 3) N, the
+        force the base gives the structure, z up) and the socket moments ``moment`` ((F,) N m). 1 is the
+        threshold; a lifted base slides and tips at any force (its utilizations are then capped at 1e3).
+        Empty arrays for an anchored base."""
+        reaction = np.asarray(reaction, dtype=float).reshape(-1, 3)
+        if self.base_mass is None:
+            empty = np.zeros(0)
+            return {"lift": empty, "slide": empty, "tip": empty}
+        weight = self.base_mass * gravity
+        pressed = weight + reaction[:, 2]  # the floor's normal force on the base
+        horizontal = np.hypot(reaction[:, 0], reaction[:, 1])
+        lift = np.maximum(-reaction[:, 2], 0.0) / weight
+        held = np.maximum(pressed, 1e-3 * weight)
+        slide = np.minimum(horizontal / (self.friction * held), 1e3)
+        tip = np.minimum((np.abs(moment) + horizontal * self.seat_height) / (held * self.base_radius), 1e3)
+        return {"lift": lift, "slide": slide, "tip": tip}
 
 
 def j_curve(secant_at_100: float, linear_share: float = 0.3, max_strain: float = 3.0, points: int = 25

@@ -26,7 +26,7 @@ negative where it sags, a bowl's); and the principal curvatures of a quadratic f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -307,11 +307,14 @@ def shape_metrics(design: Design, pattern: StrutPattern, net: CableNet, model: S
                   result: SolveResult) -> dict[str, Any]:
     """The form metrics of ``result`` on ``model`` (built on ``net``), with the membrane's size and, in the
     physical model, the largest knit tension per width."""
+    edge_forces = model.edge_forces(net, result.nodes, result.forces)
+    if model.n_anchors:  # the sockets' anchors are no part of the shell
+        result = replace(result, nodes=result.nodes[:model.n_body])
     out = form_metrics(pattern, net, result, model.n_struts, design.hub_radius, design.head_height,
-                       model.strut_forces(result.forces), model.edge_forces(net, result.nodes, result.forces))
+                       model.strut_forces(result.forces), edge_forces)
     out["membrane_nodes"] = net.n_nodes
     out["membrane_resolution"] = net.resolution
-    free = ~model.network.fixed.all(axis=1)
+    free = ~model.network.fixed[:model.n_body].all(axis=1)
     floor = int(np.sum(free & (result.nodes[:, 2] <= ON_FLOOR)))
     out["on_floor"] = floor
     if floor and design.feet == "outer_row":

@@ -10,7 +10,7 @@ contact; the start is the flat pattern lifted by a dome-shaped ``upward_bias``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -84,6 +84,51 @@ class ShellModel:
     """Physical model: the dead load and its parts."""
     triangles: bool = False
     """The membrane is the network's triangles (:mod:`core.engine.elements.membranes`), not knit strips."""
+    n_anchors: int = 0
+    """Socketed or clamped feet: a fixed anchor node for each, after every other node, and the network's last
+    ``n_anchors`` hinges (anchor, foot, the strut's other end) of the feet's rotational stiffness."""
+    socket_foot: IntArray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The foot node of each socket (the pattern's feet, in order)."""
+
+    @property
+    def sockets(self) -> slice:
+        """The sockets' hinges."""
+        h = len(self.network.hinges)
+        return slice(h - self.n_anchors, h)
+
+    @property
+    def n_body(self) -> int:
+        """The nodes of the shell itself: all but the sockets' anchors."""
+        return self.network.n_nodes - self.n_anchors
+
+    @property
+    def pinned(self) -> Network:
+        """The network with the feet free to turn (the form-finding's supports: the struts are set into their
+        sockets once the form is found, :meth:`seat`)."""
+        if not self.n_anchors:
+            return self.network
+        k = self.network.hinge_stiffness.copy()
+        k[self.sockets] = 0.0
+        return replace(self.network, hinge_stiffness=k)
+
+    def seat(self, x: FloatNx3) -> FloatNx3:
+        """``x`` with each socket's anchor on its strut's line below the foot: the struts set into their sockets
+        in the directions they have in ``x`` (their sockets are made to that angle), so no socket holds a
+        moment there."""
+        if not self.n_anchors:
+            return x
+        out = np.array(x, dtype=float)
+        rows = self.network.hinges[self.sockets]
+        d = out[rows[:, 2]] - out[rows[:, 1]]
+        out[rows[:, 0]] = out[rows[:, 1]] - d
+        return out
+
+    def socket_moments(self, x: FloatNx3) -> FloatArray:
+        """Each socket's moment at ``x``, N m (``k sin theta``, the hinge's)."""
+        from core.engine.elements.hinges import hinge_moments
+
+        net = self.network
+        return hinge_moments(x, net.hinges[self.sockets], net.hinge_stiffness[self.sockets])
 
     @property
     def cables(self) -> slice:
@@ -273,9 +318,29 @@ def build_model(pattern: StrutPattern, net: CableNet, design: Design, *, contact
     lift[:, 2] = design.upward_bias * np.clip(1.0 - (radius / float(radius.max())) ** 2, 0.0, None)
     if design.membrane_model == "physical":
         if design.membrane_elements == "triangles":
-            return _triangles(pattern, net, design, choice, nodes, fixed, lift)
-        return _physical(pattern, net, design, choice, nodes, fixed, lift)
+            model = _triangles(pattern, net, design, choice, nodes, fixed, lift)
+        else:
+            model = _physical(pattern, net, design, choice, nodes, fixed, lift)
+        return _socketed(model, pattern, design) if choice.ground and not choice.contact else model
     return _linear(pattern, net, design, choice, nodes, fixed, lift)
+
+
+def _socketed(model: ShellModel, pattern: StrutPattern, design: Design) -> ShellModel:
+    """``model`` with each foot's rotational stiffness (:class:`core.shell.materials.Footing`) as a hinge to a
+    fixed anchor, seated in the start's directions (:meth:`ShellModel.seat` sets them in the found form's)."""
+    footing = design.footing
+    if footing.kind == "pin":
+        return model
+    feet = np.asarray(pattern.feet, dtype=np.int64)
+    tops = feet ^ 1  # strut k joins the ends 2k and 2k + 1
+    k = footing.rotational_stiffness(design.strut_section, pattern.physical_length[feet // 2])
+    net = model.network
+    x = net.nodes + model.perturbation
+    network = net.with_anchored_hinges(2 * x[feet] - x[tops], np.c_[feet, tops], k)
+    perturbation = np.r_[model.perturbation, np.zeros((len(feet), 3))]
+    node_mass = None if model.node_mass is None else np.r_[model.node_mass, np.zeros(len(feet))]
+    return replace(model, network=network, perturbation=perturbation, node_mass=node_mass, n_anchors=len(feet),
+                   socket_foot=feet)
 
 
 def _linear(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,

@@ -46,6 +46,9 @@ PAVILION_PHYSICAL: dict[str, Any] = {
     # J-curve shared to the net by tributary width, self-weight on (core.shell.materials); the
     # abstract stiffnesses above no longer apply. It does not stand: see docs/studies/structure.md.
     **PAVILION, "membrane_model": "physical", "required_opening_height": 2.5,
+    # the nine feet in 3D-printed conical bases "further weighted down" (Sec. 4.2): sockets 50 mm deep in PLA,
+    # each base weighted to 10 kg, 0.15 m from the foot to its edge (assumed; core.shell.materials.Footing)
+    "footing": {"kind": "socket", "base_mass": 10.0},
 }
 
 STUDY_1_20: dict[str, Any] = dict(

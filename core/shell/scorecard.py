@@ -96,8 +96,9 @@ METRICS: tuple[Metric, ...] = (
        "physical shell on its feet: the largest multiple of its weight it stood under along the gravity path "
        "(1: the whole weight)", "higher"),
     _m("snap_through_load", "float", "", "form",
-       "the multiple of its weight at which the gravity path first failed (a limit point, to a sixteenth of "
-       "a step); none when it did not", "higher"),
+       "the multiple of its weight at which the gravity path first passed a limit point (to a sixteenth of a "
+       "step; the shell snapped through, onto another branch that stands or into a collapse: standing_load "
+       "says which); none when it passed none", "higher"),
     _m("dead_load", "float", "N", "form", "the shell's weight: tubes, sleeves, end caps, body and pocket yarn"),
     _m("dead_load_parts", "dict", "kg", "form", "the dead load's parts (kg) and the knitted area (m^2)"),
     _m("membrane_nodes", "int", "", "form", "nodes of the membrane's mesh", column=True),
@@ -139,6 +140,17 @@ METRICS: tuple[Metric, ...] = (
        column=True),
     _m("max_uplift", "float", "N", "structure", "largest upward foot reaction", "lower", column=True),
     _m("max_foot_horizontal", "float", "N", "structure", "largest horizontal foot reaction", "lower", column=True),
+    _m("max_socket_moment", "float", "N m", "structure", "largest moment a foot's socket holds", "lower"),
+    _m("max_footing_utilization", "float", "", "structure",
+       "largest footing demand over capacity: a socket's moment, a base's lift, sliding or tipping", "lower",
+       column=True),
+    _m("max_socket_utilization", "float", "", "structure", "largest socket moment over its design capacity",
+       "lower"),
+    _m("max_lift_utilization", "float", "", "structure", "largest foot uplift over its base's weight", "lower"),
+    _m("max_slide_utilization", "float", "", "structure",
+       "largest horizontal foot force over its base's friction", "lower"),
+    _m("max_tip_utilization", "float", "", "structure",
+       "largest overturning moment on a base over its restoring moment", "lower"),
     _m("slack_fraction", "float", "", "structure", "share of the membrane area that is slack (wrinkled)", "lower",
        column=True),
     _m("load_factor", "float", "", "structure", "largest multiple of gravity the shell stands under", "higher",
@@ -238,6 +250,12 @@ class Metrics(TypedDict, total=False):
     max_displacement: float
     max_uplift: float
     max_foot_horizontal: float
+    max_socket_moment: float
+    max_footing_utilization: float
+    max_socket_utilization: float
+    max_lift_utilization: float
+    max_slide_utilization: float
+    max_tip_utilization: float
     slack_fraction: float
     load_factor: float
     sag_self_weight: float

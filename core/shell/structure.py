@@ -52,8 +52,11 @@ from core.types import GRAVITY, FloatArray, FloatNx3
 __all__ = ["CASES", "LoadCase", "Structure", "structure"]
 
 CASES = ("self_weight", "wind", "visitor_push", "apex_load")
+FOOTING_CHECKS = ("socket", "lift", "slide", "tip")
+"""The footing checks: the socket's moment over its capacity, and the base's lift, sliding and tipping."""
 DEMANDS = ("max_displacement", "slack_fraction", "max_strut_utilization", "max_membrane_utilization",
-           "max_strut_moment", "max_contact_force", "max_pocket_utilization", "max_uplift", "max_foot_horizontal")
+           "max_strut_moment", "max_contact_force", "max_pocket_utilization", "max_uplift", "max_foot_horizontal",
+           "max_socket_moment", "max_footing_utilization", *(f"max_{c}_utilization" for c in FOOTING_CHECKS))
 """The demands a case reports when it stands."""
 LOAD_FACTORS = (1.5, 2.0, 3.0, 5.0)
 """Gravity multiples tried for the load factor, in order."""
@@ -90,6 +93,10 @@ class LoadCase:
     """(S,) each strut's largest bending moment, N m (0 without crossing contact)."""
     contact_force: FloatArray = field(default_factory=lambda: np.zeros(0))
     """(C,) the crossing struts' contact forces, N."""
+    socket_moment: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(F,) each socket's moment, N m (none for pinned feet)."""
+    footing: dict[str, FloatArray] = field(default_factory=dict)
+    """Each footing check's utilization per foot (:data:`FOOTING_CHECKS`; a check that does not apply, none)."""
     applied: FloatArray | None = None
     """The nodal loads of the case's last solve (the wind's follower pressure), N."""
     standing_level: float = 1.0
@@ -118,6 +125,9 @@ class LoadCase:
             "max_pocket_utilization": _max(self.pocket_utilization),
             "max_uplift": float(max(0.0, -self.reactions[:, 2].min(initial=0.0))),
             "max_foot_horizontal": float(np.hypot(self.reactions[:, 0], self.reactions[:, 1]).max(initial=0.0)),
+            "max_socket_moment": _max(self.socket_moment),
+            **{f"max_{c}_utilization": _max(self.footing.get(c, np.zeros(0))) for c in FOOTING_CHECKS},
+            "max_footing_utilization": max((_max(v) for v in self.footing.values()), default=0.0),
         }
 
 
@@ -145,6 +155,8 @@ class _Checks:
         length = pattern.physical_length
         self.strut_capacity = np.minimum(section.euler_load(length), section.crushing_load) / safety.strut
         self.moment_capacity = section.elastic_moment / safety.strut
+        footing = design.footing
+        self.socket_capacity = footing.moment_capacity(section) / safety.strut
         pocket = design.pocket_yarn
         self.pocket_capacity = design.machine.pocket_width * min(pocket.strength_wale, pocket.strength_course) \
             / safety.pocket
@@ -167,6 +179,25 @@ class _Checks:
                                      axis=1))
         self.tri_area = triangle_areas(net.nodes, tri)
 
+    def footings(self, net: Network, x: FloatNx3, moment: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, dict[str, FloatArray]]:
+        """(the foot reactions (F, 3) N, the sockets' moments (F,) N m, each footing check's utilizations) at
+        ``x``; the sockets' moments also raise their struts' ``moment``."""
+        model = self.model
+        r, _, _ = residual(net, x)
+        feet = self.pattern.feet
+        reactions = -r[feet]
+        footing: dict[str, FloatArray] = {}
+        socket = np.zeros(0)
+        if model.n_anchors:  # the anchor carries the socket's couple: the base gives the foot both
+            reactions = reactions - r[model.n_body:]
+            socket = model.socket_moments(x)
+            np.maximum.at(moment, feet // 2, socket)
+            footing["socket"] = socket / self.socket_capacity
+        footing.update({k: v for k, v in self.design.footing.base_checks(
+            reactions, socket if len(socket) else np.zeros(len(feet)), GRAVITY).items() if len(v)})
+        return reactions, socket, footing
+
     def case(self, name: str, net: Network, form: FloatNx3, result: SolveResult, why: str = "") -> LoadCase:
         model = self.model
         x, f = result.nodes, result.forces
@@ -174,8 +205,10 @@ class _Checks:
         cables = f[model.cables]
         moment = np.zeros(model.n_struts)
         contact = np.zeros(0)
-        if len(net.hinges):
-            np.maximum.at(moment, model.segment_strut, hinge_moments(x, net.hinges, net.hinge_stiffness))
+        bent = len(net.hinges) - model.n_anchors  # the struts' own hinges (crossing contact), then the sockets'
+        if bent:
+            np.maximum.at(moment, model.segment_strut,
+                          hinge_moments(x, net.hinges[:bent], net.hinge_stiffness[:bent]))
         if len(net.contacts):
             contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
         if model.triangles:
@@ -190,11 +223,11 @@ class _Checks:
             tri_slack = np.any(on & slack[np.where(on, self.tri_members, 0)], axis=1)
         area = float(self.tri_area.sum())
         slack_fraction = float(self.tri_area[tri_slack].sum() / area) if area > 0 else 0.0
-        r, _, _ = residual(net, x)
-        reactions = -r[self.pattern.feet]
         feet = self.pattern.feet
+        reactions, socket, footing = self.footings(net, x, moment)
         free = np.ones(len(x), dtype=bool)
         free[feet] = False
+        free[model.n_body:] = False
         grounded = free & (x[:, 2] <= 1e-6) & (form[:, 2] > 1e-6)
         stands = result.converged and bool(result.stable)
         if not why:
@@ -219,7 +252,7 @@ class _Checks:
         return LoadCase(
             name=name, status=result.status.value, message=result.message, stands=stands, nodes=x, forces=f,
             reactions=reactions, strut_utilization=comp / self.strut_capacity + moment / self.moment_capacity,
-            strut_moment=moment, contact_force=contact,
+            strut_moment=moment, contact_force=contact, socket_moment=socket, footing=footing,
             membrane_utilization=np.maximum(membrane, 0.0), pocket_utilization=comp / self.pocket_capacity,
             max_displacement=moved, slack_fraction=slack_fraction,
             why=why)
@@ -372,6 +405,9 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         "max_displacement": worst("max_displacement"),
         "max_uplift": worst("max_uplift"),
         "max_foot_horizontal": worst("max_foot_horizontal"),
+        "max_socket_moment": worst("max_socket_moment"),
+        "max_footing_utilization": worst("max_footing_utilization"),
+        **{f"max_{c}_utilization": worst(f"max_{c}_utilization") for c in FOOTING_CHECKS},
         "slack_fraction": worst("slack_fraction"),
         "load_cases_converged": all(c.status == "converged" for c in cases),
         "load_factor": load_factor,
@@ -395,7 +431,11 @@ def _reasons(design: Design, cases: list[LoadCase], summaries: dict[str, Any], m
         reasons.append("no load case stands: no demand is reported (they would come from collapsed states)")
     for key, label in (("max_strut_utilization", "strut buckling, crushing or bending"),
                        ("max_pocket_utilization", "pocket bearing"),
-                       ("max_membrane_utilization", "knit tension")):
+                       ("max_membrane_utilization", "knit tension"),
+                       ("max_socket_utilization", "socket moment"),
+                       ("max_lift_utilization", "a base lifts"),
+                       ("max_slide_utilization", "a base slides"),
+                       ("max_tip_utilization", "a base tips over")):
         if metrics[key] is not None and metrics[key] > 1.0:
             worst_case = max((n for n in summaries if summaries[n]["stands"]),
                              key=lambda name, k=key: float(summaries[name][k]))  # type: ignore[misc]

@@ -215,6 +215,7 @@ class Result(Base):
     max_displacement: Mapped[float | None] = mapped_column(Float, nullable=True)
     max_uplift: Mapped[float | None] = mapped_column(Float, nullable=True)
     max_foot_horizontal: Mapped[float | None] = mapped_column(Float, nullable=True)
+    max_footing_utilization: Mapped[float | None] = mapped_column(Float, nullable=True)  # migration 0011
     slack_fraction: Mapped[float | None] = mapped_column(Float, nullable=True)
     load_factor: Mapped[float | None] = mapped_column(Float, nullable=True)
     sag_self_weight: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -26,8 +26,13 @@ def digest(array):
     return hashlib.sha256(np.ascontiguousarray(array, dtype=np.float64).tobytes()).hexdigest()
 
 out = {}
+# the pavilion on pins: its gravity path is the socketed one's without the sockets' staircase of limit points
+# (about 20 s, not 4 min, a run)
 for name, compute in (("study-1-20-table-wale-first", "form"), ("pavilion-2019", "structure")):
-    ev = evaluate(preset(name), compute=compute)
+    design = preset(name)
+    if name == "pavilion-2019":
+        design = design.model_copy(update={"footing": design.footing.model_copy(update={"kind": "pin"})})
+    ev = evaluate(design, compute=compute)
     r = ev.result
     metrics = {k: v for k, v in ev.metrics.items() if k != "solve_ms"}
     for level in metrics.get("resolution_levels") or []:

@@ -17,7 +17,9 @@ def test_a_solve_out_of_steps_never_returns_a_state_farther_than_its_start() -> 
     """The physical pavilion's form under 5 % more load, to a tolerance it cannot reach in 3,000 steps:
     the relaxation wanders off, and the solve says so and returns the nearest to equilibrium it had (the
     start, or a Newton polish's state nearer than it), never where the relaxation ended farther."""
-    ev = evaluate(preset("pavilion-2019"), compute="form")
+    design = preset("pavilion-2019")
+    ev = evaluate(design.model_copy(update={"footing": design.footing.model_copy(update={"kind": "pin"})}),
+                  compute="form")
     assert ev.result is not None and ev.result.converged
     net = ev.model.network
     x = ev.result.nodes

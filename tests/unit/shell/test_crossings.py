@@ -11,6 +11,7 @@ from core.engine.elements.contacts import contact_gaps
 from core.knit.assembly import insertion_order
 from core.shell.cable_net import cable_net
 from core.shell.design import Design
+from core.shell.materials import Footing
 from core.shell.model import build_model
 from core.shell.pattern import COURSE, crossings, strut_pattern
 from core.shell.presets import preset
@@ -18,8 +19,9 @@ from tests.support.references import strut_distance
 
 
 def _model(**update: object):
-    """The pavilion on the bar net (crossing contact is wired to it), with and without crossings."""
-    design = preset("pavilion-2019").model_copy(update={"membrane_element": "bars", **update})
+    """The pavilion on the bar net (crossing contact is wired to it), with and without crossings, on pins
+    (sockets are not wired to crossing contact)."""
+    design = preset("pavilion-2019").model_copy(update={"membrane_element": "bars", "footing": Footing(), **update})
     pattern = strut_pattern(design)
     return design, pattern, build_model(pattern, cable_net(pattern, design), design)
 

@@ -83,7 +83,8 @@ def standing() -> object:
 
     knit = KnitMaterial(wale=j_curve(3000.0), course=j_curve(1500.0))
     # the bar net: the OpenSees peer below is corotational trusses (the triangles have their own, tri31)
-    return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit, "membrane_element": "bars"}),
+    return evaluate(Design(**{**PRESETS["pavilion-2019"], "knit": knit, "membrane_element": "bars",
+                              "footing": {"kind": "pin"}}),
                     compute=Compute.FORM)
 
 
@@ -132,12 +133,13 @@ def test_more_wale_wise_than_course_wise_stretch_stands_taller() -> None:
 
 @pytest.fixture(scope="module")
 def physical() -> object:
-    return evaluate(preset("pavilion-2019"), compute=Compute.STRUCTURE)
+    """The pavilion as knitted on pinned feet (its sockets taken out)."""
+    return evaluate(Design(**{**PRESETS["pavilion-2019"], "footing": {"kind": "pin"}}), compute=Compute.STRUCTURE)
 
 
 @pytest.mark.slow
-def test_the_physical_pavilion_does_not_pass_as_standing(physical) -> None:  # type: ignore[no-untyped-def]
-    """The pavilion as knitted (triangles, the hub sewn, its true weight) snaps through along its gravity
+def test_the_pinned_pavilion_does_not_pass_as_standing(physical) -> None:  # type: ignore[no-untyped-def]
+    """The pavilion as knitted (triangles, the hub sewn, its true weight) on pins snaps through along its gravity
     path at a small share of its weight and comes down onto the floor: the verdict must say so, report no
     demand from the collapsed cases and a load factor of 0 (1.35 G fails), with finite numbers."""
     m = physical.metrics
@@ -146,7 +148,7 @@ def test_the_physical_pavilion_does_not_pass_as_standing(physical) -> None:  # t
     assert m["snap_through_load"] is not None and 0.0 < m["standing_load"] < m["snap_through_load"] < 1.0
     assert m["apex_height"] < 2.0
     assert m["on_floor"] > 0 and m["above_ground"] is False
-    assert any("on the floor" in r for r in physical.reasons) and any("snap-through" in r for r in physical.reasons)
+    assert any("on the floor" in r for r in physical.reasons) and any("collapsed" in r for r in physical.reasons)
     assert m["structurally_sound"] is False and m["feasible"] is False
     assert any("openings too low" in r for r in physical.reasons)
     assert m["load_factor"] == 0.0  # not even its own weight, less 1.35 G
@@ -184,6 +186,7 @@ def test_demands_come_only_from_standing_states(stiff_triangles) -> None:  # typ
     factor is the largest gravity multiple it stood under, at least 1.35 when the 1.35 G case stands."""
     m = stiff_triangles.metrics
     assert m["snap_through_load"] is None and m["standing_load"] == 1.0 and m["on_floor"] == 0
+    assert m["form_path"].startswith("weightless form with the feet free to turn, the struts set into their sockets")
     cases = m["load_cases"]
     standing = {n: c for n, c in cases.items() if c["stands"]}
     failed = {n: c for n, c in cases.items() if not c["stands"]}
@@ -201,3 +204,38 @@ def test_demands_come_only_from_standing_states(stiff_triangles) -> None:  # typ
         assert m["load_factor"] >= 1.35
     else:
         assert m["load_factor"] == 0.0
+
+
+@pytest.fixture(scope="module")
+def socketed() -> object:
+    """The pavilion as built: the knit as knitted, its feet in sockets in 10 kg bases (the preset)."""
+    return evaluate(preset("pavilion-2019"), compute=Compute.STRUCTURE)
+
+
+@pytest.mark.slow
+def test_the_socketed_pavilion_stands_under_its_weight_and_says_what_it_lacks(socketed) -> None:  # type: ignore[no-untyped-def]
+    """On sockets the pavilion passes the gravity path's limit points onto branches that stand (on pins the same
+    path ends in a heap on the floor), so it stands under its weight, off the floor, with a positive-definite
+    tangent; it is not sound, and the verdict names why: its openings are too low, load cases fail, it is a
+    near-mechanism, and its 10 kg bases slide and tip under the knit's pull on the feet. Demands come only from
+    the standing cases; the footing checks are among them."""
+    m = socketed.metrics
+    assert m["standing_load"] == 1.0 and m["snap_through_load"] is not None and m["on_floor"] == 0
+    assert "snapped through" in m["form_path"] and "where it stands" in m["form_path"]
+    assert m["stable"] is True and m["above_ground"] is True
+    assert 2.0 < m["apex_height"] < 4.9  # below its weightless 4.93 m
+    cases = m["load_cases"]
+    assert cases["self_weight"]["stands"] is True and m["load_factor"] >= 1.35
+    assert m["structurally_sound"] is False and m["feasible"] is False
+    standing = [c for c in cases.values() if c["stands"]]
+    for key in ("max_socket_moment", "max_footing_utilization", "max_slide_utilization", "max_tip_utilization"):
+        assert m[key] == pytest.approx(max(c[key] for c in standing)), key
+    assert 0.0 < m["max_socket_utilization"] < 1.0  # the sockets hold, the bases do not
+    assert m["max_footing_utilization"] > 1.0 and any("a base" in r for r in socketed.reasons)
+    assert any("openings too low" in r for r in socketed.reasons)
+    # the engine's own reactions, foot and anchor together: the bases carry the weight of every free node
+    # (1.35 G; the feet's own share goes straight into their supports) in the self-weight case
+    case = socketed.structure.cases[0]
+    model = socketed.model
+    free = ~model.network.fixed.all(axis=1)
+    assert case.reactions[:, 2].sum() == pytest.approx(1.35 * GRAVITY * model.node_mass[free].sum(), rel=1e-6)
