@@ -80,6 +80,7 @@ bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10
 	$(PY) -m benchmarks.generic
 	$(PY) -m benchmarks.physics --n 0
+	$(PY) -m benchmarks.footings
 
 # the membrane convergence study (about 40 minutes here): levels up to 28,000 nodes on three shells
 bench-resolution: $(VENV)/.bench

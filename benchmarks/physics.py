@@ -13,6 +13,7 @@
    only from a form that stands), the largest knit tension and its error, and the seconds an evaluation
    took, with its ratio to the bar net's in the same run. A piece is switched off by replacing one
    function for the row (the sewn rest shape, the dead load, the path).
+   All on pinned feet, as 0.13.0 measured them: the footings' rows are ``benchmarks.footings``.
 2. The earlier ablation of the bar net (abstract springs to the physical default) and a seeded Sobol
    search over the physical knobs (knit stiffness and stiffening, anisotropy, foot radius, stretches):
    the best standing shells, to say measured whether any stands tall with its struts below their
@@ -105,7 +106,7 @@ def _row(values: dict[str, Any], **pieces: bool) -> dict[str, Any]:
         "max_knit_tension_error", "dead_load", "on_floor", "membrane_nodes")}
     out["seconds"] = seconds
     assert ev.result is not None and ev.model is not None
-    stands = ev.result.converged and bool(ev.result.stable) and m.get("snap_through_load") is None \
+    stands = ev.result.converged and bool(ev.result.stable) and m.get("standing_load", 1.0) == 1.0 \
         and not m.get("on_floor")
     s = ev.model.n_struts
     comp = np.maximum(-ev.model.strut_forces(ev.result.forces), 0.0)
@@ -117,8 +118,12 @@ def _row(values: dict[str, Any], **pieces: bool) -> dict[str, Any]:
     return out
 
 
+PINNED = {**PRESETS["pavilion-2019"], "footing": {"kind": "pin"}}
+"""The pavilion on pins, as 0.13.0 measured it (the footings are benchmarks.footings')."""
+
+
 def membrane_rows() -> list[tuple[str, dict[str, Any]]]:
-    base = dict(PRESETS["pavilion-2019"])
+    base = dict(PINNED)
     bars = {**base, "membrane_element": "bars"}
     tri = {**base, "membrane_element": "triangles"}
     old = dict(dead=False, path=False)
@@ -129,7 +134,7 @@ def membrane_rows() -> list[tuple[str, dict[str, Any]]]:
         ("triangles + the hub sewn", tri, {**old}),
         ("triangles + the dead load alone (darts open, flat start)", tri, {"path": False, "sewn": False}),
         ("triangles + the path alone (darts open, 0.19 kg/m^2)", tri, {"dead": False, "sewn": False}),
-        ("all together (the physical default)", tri, {}),
+        ("all together (the 0.13.0 default, on pins)", tri, {}),
         ("all together, weightless (the path's start)", {**tri, "self_weight": False}, {}),
         ("bar net, weightless", {**bars, "self_weight": False}, {}),
         ("all together at the 0.3 m level", {**tri, "membrane_resolution": 0.3}, {}),
@@ -148,7 +153,7 @@ def _fmt(value: Any, spec: str = ".2f") -> str:
 
 def ablation() -> list[tuple[str, dict[str, Any]]]:
     """The bar net from the abstract springs to the physical default (its knit strips, flat start)."""
-    base = {**PRESETS["pavilion-2019"], "membrane_element": "bars"}
+    base = {**PINNED, "membrane_element": "bars"}
     steps = [
         ("abstract springs (cable_ea 1e5 N, strut_ea 2e6 N), no weight",
          {**base, "membrane_model": "linear", "self_weight": False}),
@@ -180,7 +185,7 @@ def search(n: int, seed: int) -> list[dict[str, Any]]:
     for v in sample(unit, method="sobol", n=n, seed=seed):
         lo, hi = KNOBS["secant"]
         v["secant"] = float(np.exp(np.log(lo) + v["secant"] * (np.log(hi) - np.log(lo))))
-        values = {**PRESETS["pavilion-2019"], "knit": _knit(v["secant"], v["linear_share"], v["anisotropy"]),
+        values = {**PINNED, "knit": _knit(v["secant"], v["linear_share"], v["anisotropy"]),
                   "footprint_contraction": v["footprint_contraction"], "course_stretch": v["course_stretch"],
                   "wale_stretch": v["wale_stretch"]}
         try:

@@ -29,6 +29,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from core.shell.design import Design
+from core.shell.materials import Footing, StrutSection
 from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
@@ -44,6 +45,11 @@ DEFAULT_VARIABLES = ("row_spacing", "column_spacing", "column_offset", "stagger"
 stands for every entry of the base design's tuple (``wale_strut_lengths[0]``, ``[1]``, ...)."""
 INDEXED = re.compile(r"^([a-z_]+)\[(\d+)\]$")
 """A variable that is one entry of a tuple parameter: ``wale_strut_lengths[1]``."""
+DOTTED = re.compile(r"^([a-z_]+)\.([a-z_]+)$")
+"""A variable that is a field of a nested part of the design: ``footing.base_mass``,
+``strut_section.outer_diameter`` (the parts in :data:`NESTED`)."""
+NESTED: dict[str, type[BaseModel]] = {"footing": Footing, "strut_section": StrutSection}
+"""The nested parts of a design whose numeric fields a campaign may vary."""
 TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0)}
 """Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""
 FABRICATION_METRICS = frozenset(n for n in metrics_of_stage("pattern", "fabrication") if by_name(n).kind != "str")
@@ -60,8 +66,14 @@ def bounds_of(name: str) -> tuple[float, float, bool]:
         if indexed.group(1) not in TUPLE_ENTRY_BOUNDS:
             raise KeyError(name)
         return (*TUPLE_ENTRY_BOUNDS[indexed.group(1)], False)
-    field = Design.model_fields.get(name)
-    if field is None or field.annotation not in (int, float):
+    dotted = DOTTED.match(name)
+    model: type[BaseModel] = Design
+    if dotted:
+        if dotted.group(1) not in NESTED:
+            raise KeyError(name)
+        model, name = NESTED[dotted.group(1)], dotted.group(2)
+    field = model.model_fields.get(name)
+    if field is None or field.annotation not in (int, float, float | None):
         raise KeyError(name)
     lo, hi = -math.inf, math.inf
     for m in field.metadata:
@@ -99,6 +111,12 @@ def apply_point(base: Mapping[str, Any], point: Mapping[str, Any]) -> dict[str, 
     ValueError naming the variable when an index is past the end of the base's tuple."""
     out = dict(base)
     for name, value in point.items():
+        dotted = DOTTED.match(name)
+        if dotted:
+            part = out.get(dotted.group(1))
+            part = part.model_dump() if isinstance(part, BaseModel) else dict(part or {})
+            out[dotted.group(1)] = {**part, dotted.group(2): value}
+            continue
         indexed = INDEXED.match(name)
         if indexed is None:
             out[name] = value
@@ -117,6 +135,13 @@ def point_of(params: Mapping[str, Any], names: list[str]) -> dict[str, Any] | No
     """The values of the variables ``names`` in a design's parameters (None if one is missing)."""
     out: dict[str, Any] = {}
     for name in names:
+        dotted = DOTTED.match(name)
+        if dotted:
+            part = params.get(dotted.group(1))
+            if not isinstance(part, Mapping) or part.get(dotted.group(2)) is None:
+                return None
+            out[name] = part[dotted.group(2)]
+            continue
         indexed = INDEXED.match(name)
         if indexed is None:
             if name not in params:
@@ -160,8 +185,9 @@ class CampaignSpec(BaseModel):
             try:
                 f_lo, f_hi, _ = bounds_of(name)
             except KeyError:
-                raise ValueError(f"{name}: not a numeric design parameter (or an entry of one, "
-                                 f"as wale_strut_lengths[0])") from None
+                raise ValueError(f"{name}: not a numeric design parameter (or an entry of one, as "
+                                 f"wale_strut_lengths[0], or a field of {', '.join(sorted(NESTED))}, as "
+                                 f"footing.base_mass)") from None
             if not (math.isfinite(lo) and math.isfinite(hi)) or not lo < hi:
                 raise ValueError(f"{name}: empty bounds [{lo}, {hi}] (low must be below high)")
             if lo < f_lo or hi > f_hi:

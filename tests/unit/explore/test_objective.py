@@ -61,6 +61,30 @@ def test_bad_specs_name_the_field() -> None:
         assert expected in str(info.value), (kw, str(info.value))
 
 
+def test_fields_of_a_designs_parts_are_variables() -> None:
+    """``footing.base_mass``, ``strut_section.outer_diameter``: a campaign varies the pavilion's bases and tubes;
+    the rest of the part stays as the base design has it, and the bounds are the part's own."""
+    base = dict(PRESETS["pavilion-2019"])
+    params = apply_point(base, {"footing.base_mass": 25.0, "strut_section.outer_diameter": 0.018})
+    design = Design(**params)
+    assert design.footing.base_mass == 25.0 and design.footing.kind == "socket"  # the preset's kind kept
+    assert design.strut_section.outer_diameter == 0.018 and design.strut_section.wall == 0.001
+    assert base["footing"] == {"kind": "socket", "base_mass": 10.0}  # the base untouched
+    stored = design.model_dump(mode="json")
+    assert point_of(stored, ["footing.base_mass", "strut_section.outer_diameter"]) == {
+        "footing.base_mass": 25.0, "strut_section.outer_diameter": 0.018}
+    assert point_of(Design(**PRESETS["pavilion-2019-linear"]).model_dump(mode="json"), ["footing.base_mass"]) is None
+    s = CampaignSpec(preset="pavilion-2019", variables={"footing.base_mass": (5.0, 50.0)}, objective={
+        "minimize": "max_footing_utilization"}, budget=4)
+    assert s.bounds()["footing.base_mass"] == (5.0, 50.0, False)
+    with pytest.raises(ValidationError, match=r"footing.base_mass: bounds \[-1.0, 50.0\] leave the field's range"):
+        CampaignSpec(preset="pavilion-2019", variables={"footing.base_mass": (-1.0, 50.0)}, budget=4)
+    with pytest.raises(ValidationError, match=r"knit.thickness: not a numeric design parameter"):
+        CampaignSpec(preset="pavilion-2019", variables={"knit.thickness": (0.001, 0.002)}, budget=4)
+    with pytest.raises(ValidationError, match=r"footing.kind: not a numeric design parameter"):
+        CampaignSpec(preset="pavilion-2019", variables={"footing.kind": (0.0, 1.0)}, budget=4)
+
+
 def test_tuple_entries_are_variables() -> None:
     base = dict(PRESETS["pavilion-2019-linear"])
     params = apply_point(base, {"wale_strut_lengths[1]": 1.6, "row_spacing": 0.5})
