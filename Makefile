@@ -81,6 +81,7 @@ bench: $(VENV)/.bench
 	$(PY) -m benchmarks.generic
 	$(PY) -m benchmarks.physics --n 0
 	$(PY) -m benchmarks.footings
+	$(PY) -m benchmarks.throughput --physical --n 2 --workers 2
 
 # the membrane convergence study (about 40 minutes here): levels up to 28,000 nodes on three shells
 bench-resolution: $(VENV)/.bench

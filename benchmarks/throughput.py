@@ -2,6 +2,7 @@
 
     python -m benchmarks.throughput [--n 300] [--workers 1,2,4]
     python -m benchmarks.throughput --contact [--n 40] [--workers 2]
+    python -m benchmarks.throughput --physical [--n 4] [--workers 2]
 
 For SQLite (a temporary file) and PostgreSQL (a fresh database on 127.0.0.1:5432) and each worker
 count: start the API (uvicorn) and the workers, submit one Sobol sweep of pavilion-sized designs
@@ -10,6 +11,11 @@ and compiled-code loading are reported apart). Writes benchmarks/results/through
 
 ``--contact`` (performance): the same sweep with and without ``crossing_contact`` in one
 run, on SQLite, and the ratio; writes throughput-contact.json and the ``throughput-contact`` section.
+
+``--physical``: a catalog sweep of the physical pavilion (``pavilion-2019``: the knit as knitted, sockets,
+self-weight, the gravity path and every load case) beside the same sweep of the sketch model
+(``pavilion-2019-linear``, 25 x as many designs) in one run, on SQLite; designs per second per core against
+the target of 1 (issue 32), and each verdict's count. Writes throughput-physical.json and its section.
 """
 
 from __future__ import annotations
@@ -43,7 +49,8 @@ def _finish_times(url: str) -> list[float]:
     return sorted(times)
 
 
-def run_once(url: str, workers: int, n: int, log: Path, overrides: dict | None = None) -> dict:
+def run_once(url: str, workers: int, n: int, log: Path, overrides: dict | None = None,
+             preset: str = "pavilion-2019-linear", deadline_s: float = 600.0) -> dict:
     upgrade(url)
     engine = create_engine(url)
     with Session(engine) as s:
@@ -53,20 +60,20 @@ def run_once(url: str, workers: int, n: int, log: Path, overrides: dict | None =
     env = env_for(url, KNITSHELL_CLAIM_BATCH="4", KNITSHELL_POLL_SECONDS="0.05")
     api, base = start_api(env, log)
     # within the preset's valid stretches (core/presets.py): every point is a design to compute
-    body = {"preset": "pavilion-2019-linear", "vary": {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]},
+    body = {"preset": preset, "vary": {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]},
             "method": "sobol", "n": n, "seed": 7, **({"overrides": overrides} if overrides else {})}
     t_submit = time.time()
     r = httpx.post(base + "/api/v1/sweeps", json=body, headers={"X-API-Key": key}, timeout=120)
     location = r.headers["Location"]
     t_start = time.time()
     procs = [start(["worker"], env, log) for _ in range(workers)]
-    deadline = time.monotonic() + 600
+    deadline = time.monotonic() + deadline_s
     while True:
-        p = httpx.get(base + location, timeout=30).json()
-        if p["done"] + p["failed"] >= n:
+        progress = httpx.get(base + location, timeout=30).json()
+        if progress["done"] + progress["failed"] >= n:
             break
         if time.monotonic() > deadline:
-            raise RuntimeError(f"sweep not finished in 600 s: {p}")
+            raise RuntimeError(f"sweep not finished in {deadline_s:.0f} s: {progress}")
         time.sleep(0.2)
     for p in procs:
         stop(p)
@@ -78,7 +85,43 @@ def run_once(url: str, workers: int, n: int, log: Path, overrides: dict | None =
     engine.dispose()
     steady = (n - 1) / max(times[-1] - times[0], 1e-9)
     return {"workers": workers, "n": n, "designs_per_s": steady, "first_result_s": times[0] - t_start,
-            "total_s": times[-1] - t_start, "submit_s": t_start - t_submit, "converged": converged}
+            "total_s": times[-1] - t_start, "submit_s": t_start - t_submit, "converged": converged,
+            "overall_designs_per_s": n / max(times[-1] - t_start, 1e-9),
+            "verdicts": {k: progress.get(k, 0) for k in ("feasible", "form_only", "infeasible", "failed")}}
+
+
+def physical(n: int, workers: int) -> None:
+    """A catalog sweep of the physical pavilion beside the sketch model's, in one run (SQLite)."""
+    import os
+
+    cores = min(workers, os.cpu_count() or 1)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "bench.log"
+        for model, preset, count in (("sketch (linear)", "pavilion-2019-linear", 25 * n),
+                                     ("physical", "pavilion-2019", n)):
+            with backend_database("sqlite", tmp, preset) as url:
+                row = {"model": model, "preset": preset,
+                       **run_once(url, workers, count, log, preset=preset, deadline_s=3600.0 * max(1, n // 2))}
+            row["designs_per_s_per_core"] = row["overall_designs_per_s"] / cores
+            rows.append(row)
+            print(f"{model}: {row['n']} designs in {row['total_s']:.1f} s with {workers} workers: "
+                  f"{row['designs_per_s_per_core']:.4g} designs/s per core; verdicts {row['verdicts']}")
+    OUT.mkdir(exist_ok=True)
+    (OUT / "throughput-physical.json").write_text(json.dumps(rows, indent=1))
+    sketch, phys = rows
+    body = table(["model", "preset", "workers", "designs", "total (s)", "designs/s per core", "s per design per core",
+                  "feasible", "form only", "infeasible", "failed"],
+                 [[r["model"], r["preset"], r["workers"], r["n"], f"{r['total_s']:.1f}",
+                   f"{r['designs_per_s_per_core']:.4g}", f"{1 / r['designs_per_s_per_core']:.3g}",
+                   *[r["verdicts"][k] for k in ("feasible", "form_only", "infeasible", "failed")]] for r in rows])
+    body += (f"\n\nThe physical pavilion (the whole evaluation: the gravity path through its limit points and every "
+             f"load case) costs {sketch['designs_per_s_per_core'] / phys['designs_per_s_per_core']:.0f} x the sketch "
+             f"model a design; the target is 1 physical design per second per core, "
+             f"{1 / phys['designs_per_s_per_core']:.0f} x away. Wall clock from the workers' start to the last "
+             "result (start-up and compilation included: a physical design's solve dwarfs them).")
+    print(body)
+    publish("throughput-physical", f"python -m benchmarks.throughput --physical --n {n} --workers {workers}", body)
 
 
 def contact(n: int, workers: int) -> None:
@@ -110,7 +153,11 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=None)
     parser.add_argument("--workers", default=None)
     parser.add_argument("--contact", action="store_true", help="with and without crossing contact, one run")
+    parser.add_argument("--physical", action="store_true", help="the physical pavilion beside the sketch model")
     args = parser.parse_args()
+    if args.physical:
+        physical(args.n or 4, int(args.workers or 2))
+        return
     if args.contact:
         contact(args.n or 40, int(args.workers or 2))
         return

@@ -13,7 +13,8 @@ and the method (``rbfopt``, or the baselines ``random`` and ``lhs``). The value 
   with ``d_i`` the distance of metric i from its ideal on the wrong side, over its scale.
 
 Penalties: each violated constraint adds ``PENALTY * (1 + |violation| / max(1, |threshold|))``
-(a boolean constraint counts as a violation of 1); an evaluation that yields no value (the point
+(a boolean constraint, or a text one such as ``"verdict": ["in", ["feasible", "form only"]]``, counts as a
+violation of 1); an evaluation that yields no value (the point
 is not a valid design, or the metric is missing because form-finding failed) scores ``FAILED``.
 Both are finite so the radial basis model stays well conditioned; RBFOpt's own clipping of large
 values (``dynamism_clipping``) keeps them from flattening the model.
@@ -165,8 +166,10 @@ class CampaignSpec(BaseModel):
     variables: dict[str, tuple[float, float]] | None = Field(
         default=None, description="parameter -> [low, high]; default: the pattern's geometric parameters")
     objective: Any = "paper"
-    constraints: dict[str, Any] = Field(default_factory=dict,
-                                        description='metric -> [">=" | "<=" | "==", value]; "feasible": true')
+    constraints: dict[str, Any] = Field(
+        default_factory=dict, description='metric -> [">=" | "<=" | "==", value]; "feasible": true; "verdict": '
+                                          '["in", ["feasible", "form only"]] (the linear sketch model is never '
+                                          'feasible, at best form only)')
     budget: int = Field(default=300, ge=1, le=MAX_BUDGET, strict=True, description="evaluations")
     seed: int = Field(default=1, ge=0, le=2**31 - 1, strict=True)
     parallelism: int = Field(default=4, ge=1, le=64, strict=True, description="evaluations in flight at once")
@@ -200,8 +203,11 @@ class CampaignSpec(BaseModel):
         for name, rule in v.items():
             if isinstance(rule, bool):
                 continue
+            if (isinstance(rule, list | tuple) and len(rule) == 2 and rule[0] == "in" and isinstance(rule[1], list)
+                    and rule[1] and all(isinstance(x, str) for x in rule[1])):
+                continue
             if not (isinstance(rule, list | tuple) and len(rule) == 2 and isinstance(rule[0], str) and rule[0] in OPS):
-                raise ValueError(f'{name}: a constraint is [">=" | "<=" | "==", value] or true')
+                raise ValueError(f'{name}: a constraint is [">=" | "<=" | "==", value], ["in", [text, ...]] or true')
         return v
 
     @model_validator(mode="after")
@@ -373,6 +379,10 @@ def _penalized(raw: float, constraints: dict[str, Any], metrics: Mapping[str, An
         v = _num(metrics, name)
         if isinstance(rule, bool):
             if v is None or bool(v) != rule:
+                total += PENALTY * 2.0
+            continue
+        if rule[0] == "in" or isinstance(rule[1], str):  # a text metric: one of the values
+            if metrics.get(name) not in (rule[1] if rule[0] == "in" else [rule[1]]):
                 total += PENALTY * 2.0
             continue
         op, threshold = rule[0], float(rule[1])

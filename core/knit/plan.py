@@ -330,7 +330,7 @@ def _draw_petal(pattern: StrutPattern, design: Design, p: int, piece: np.ndarray
         inners.append(_spans(grid.shape, tube_rect, s0, t0, m) or [(centre[0], centre[1], centre[1])])
         pockets.append(Pocket(
             end=int(ends[k]), strut=int(ends[k] // 2), petal=p, centre=centre,
-            kind="course" if pattern.kind[ends[k] // 2] == COURSE else "wale",
+            kind="course" if pattern.kind[pattern.strut_of(ends[k])] == COURSE else "wale",
             courses=(inners[k][0][0], inners[k][-1][0]),
             needles=(min(a for _, a, _ in inners[k]), max(b for _, _, b in inners[k])),
         ))

@@ -7,7 +7,13 @@
 - ``form`` (the default): the cable net, form-finding, the form metrics and the geometric verdict
   (sweeps that only need the shape stop here);
 - ``structure``: also the load cases, the structural checks and the structural
-  verdict (:mod:`core.shell.structure`); ``feasible`` then requires ``structurally_sound``.
+  verdict (:mod:`core.shell.structure`).
+
+``metrics["verdict"]`` says what the evaluation promises (:func:`verdict`): ``feasible`` (it would stand and
+can be made) only from the physical model's structure stage with every check passing; ``form only`` when the
+shape and the knitting pass but no structural verdict was made (the linear sketch model, whose stiffnesses
+are abstract, at any stage; a form-stage evaluation); ``layout only`` for the pattern and fabrication stages;
+``infeasible`` when a check fails. ``metrics["feasible"]`` is the verdict ``feasible``.
 
 ``metrics["stage"]`` records the last stage computed.
 """
@@ -32,7 +38,7 @@ from core.shell.pattern import StrutPattern, strut_pattern
 from core.shell.scorecard import Metrics, form_metric_names
 from core.shell.structure import Structure, structure
 
-__all__ = ["Compute", "Evaluation", "Level", "evaluate", "DEFAULT_SOLVER"]
+__all__ = ["Compute", "Evaluation", "Level", "evaluate", "verdict", "DEFAULT_SOLVER"]
 
 DEFAULT_SOLVER = SolverOptions(tolerance=1e-9)
 """Budgets in steps (the same result on every host); the wall clock only as the solver's safety cap."""
@@ -70,6 +76,23 @@ class Evaluation:
     def feasible(self) -> bool | None:
         return self.metrics.get("feasible")
 
+    @property
+    def verdict(self) -> str | None:
+        return self.metrics.get("verdict")
+
+    def verdict_text(self) -> str:
+        """The verdict with what it rests on, in a line."""
+        v = self.verdict
+        if v == "infeasible":
+            return "infeasible: " + "; ".join(self.reasons)
+        if v == "feasible":
+            return "feasible: it stands under every load case and can be made"
+        if v == "layout only":
+            return "layout only: the layout and the knitting checks pass (no form was found)"
+        why = ("the linear sketch model's stiffnesses are abstract" if self.design.membrane_model == "linear"
+               else "the structure stage was not computed")
+        return f"form only: the shape and the knitting pass, no structural verdict ({why})"
+
     def form_json(self) -> dict[str, Any]:
         """Nodes, struts, cables and forces of the form-found shell."""
         if self.result is None or self.model is None:
@@ -91,10 +114,12 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
     pattern = strut_pattern(design)
     metrics = Metrics(n_struts=pattern.n_struts, n_feet=int(pattern.feet.size), stage=compute.value)
     if compute is Compute.PATTERN:
+        metrics.update(_verdict(design, compute, metrics, []))
         return Evaluation(design, compute, pattern, metrics=metrics)
     fab = fabrication(pattern, design)
     metrics.update(fab.metrics())  # type: ignore[typeddict-item]
     if compute is Compute.FABRICATION:
+        metrics.update(_verdict(design, compute, metrics, fab.reasons))
         return Evaluation(design, compute, pattern, fabrication=fab, metrics=metrics,
                           reasons=list(fab.reasons))
     net = cable_net(pattern, design)
@@ -116,9 +141,27 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
             found = _structure_stage(design, pattern, net, model, result, metrics, reasons)
         except TimedOut as stop:
             return _timed_out(design, compute, pattern, fab, net, model, metrics, stop)
-    metrics["feasible"] = not reasons
+    metrics.update(_verdict(design, compute, metrics, reasons))
     return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model,
                       result=result, metrics=_finite(metrics), reasons=reasons, structure=found, levels=levels)
+
+
+def verdict(design: Design, compute: Compute | str, structurally_sound: bool | None, reasons: list[str]) -> str:
+    """What an evaluation of ``design`` up to ``compute`` promises (see the module): ``feasible`` only when the
+    physical model's structure stage found the shell sound and no check failed."""
+    compute = Compute(compute)
+    if reasons:
+        return "infeasible"
+    if compute in (Compute.PATTERN, Compute.FABRICATION):
+        return "layout only"
+    if compute is Compute.STRUCTURE and design.membrane_model == "physical" and structurally_sound is True:
+        return "feasible"
+    return "form only"
+
+
+def _verdict(design: Design, compute: Compute, metrics: Metrics, reasons: list[str]) -> Metrics:
+    v = verdict(design, compute, metrics.get("structurally_sound"), reasons)
+    return Metrics(verdict=v, feasible=v == "feasible")
 
 
 def _solve_metrics(result: SolveResult) -> Metrics:
@@ -141,7 +184,8 @@ def _timed_out(design: Design, compute: Compute, pattern: StrutPattern, fab: Fab
     stopped in depends on the host's speed), not feasible."""
     for name in form_metric_names():
         metrics.pop(name, None)  # type: ignore[misc]
-    metrics.update(Metrics(converged=False, status=Status.TIMEOUT.value, solve_ms=stop.result.solve_ms, feasible=False))
+    metrics.update(Metrics(converged=False, status=Status.TIMEOUT.value, solve_ms=stop.result.solve_ms,
+                           verdict="infeasible", feasible=False))
     reasons = [f"timeout: {stop}", *fab.reasons]
     return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model, result=stop.result,
                       metrics=metrics, reasons=reasons)
@@ -195,5 +239,6 @@ def _structure_stage(design: Design, pattern: StrutPattern, net: CableNet, model
         return None
     found = structure(design, pattern, net, model, result)
     metrics.update(found.metrics)  # type: ignore[typeddict-item]
-    reasons += found.reasons
+    if design.membrane_model == "physical":  # the sketch model's abstract springs make no verdict
+        reasons += found.reasons
     return found

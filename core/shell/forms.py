@@ -270,14 +270,21 @@ def laid_on_table(model: ShellModel, x: FloatArray, face: str) -> FloatArray:
     return out
 
 
+def _stable_equilibrium(res: SolveResult) -> bool:
+    """An equilibrium with no negative stiffness (a tangent singular to round-off is slack knit free to hang,
+    not a limit point)."""
+    if not res.converged:
+        return False
+    return not (res.stable is False
+                and (res.min_stiffness_eigenvalue is None or res.min_stiffness_eigenvalue < 0.0))
+
+
 def _stands(res: SolveResult, prev: FloatArray, span: float, ends: np.ndarray) -> bool:
     """A gravity step stands: an equilibrium with no negative stiffness (a tangent singular to round-off is
     slack knit free to hang, not a limit point, which the step's failure to find a near equilibrium shows),
     its struts' ends near the last form (no snap: slack knit may fall far as it takes up its slack), and
     no strut end newly on the floor."""
-    if not res.converged:
-        return False
-    if res.stable is False and (res.min_stiffness_eigenvalue is None or res.min_stiffness_eigenvalue < 0.0):
+    if not _stable_equilibrium(res):
         return False
     x = res.nodes
     if float(np.linalg.norm(x[ends] - prev[ends], axis=1).max(initial=0.0)) > SNAP_JUMP * span:
@@ -288,11 +295,7 @@ def _stands(res: SolveResult, prev: FloatArray, span: float, ends: np.ndarray) -
 def _landed(res: SolveResult, ends: np.ndarray) -> bool:
     """The state past a limit point stands: an equilibrium with no negative stiffness and no strut end on the
     floor (a shell that snapped onto another standing branch, not into a heap)."""
-    if not res.converged:
-        return False
-    if res.stable is False and (res.min_stiffness_eigenvalue is None or res.min_stiffness_eigenvalue < 0.0):
-        return False
-    return not bool(np.any(res.nodes[ends, 2] <= 1e-6))
+    return _stable_equilibrium(res) and not bool(np.any(res.nodes[ends, 2] <= 1e-6))
 
 
 def along_gravity(model: ShellModel, opts: SolverOptions, start: SolveResult | None = None) -> SolveResult:

@@ -332,8 +332,8 @@ def _socketed(model: ShellModel, pattern: StrutPattern, design: Design) -> Shell
     if footing.kind == "pin":
         return model
     feet = np.asarray(pattern.feet, dtype=np.int64)
-    tops = feet ^ 1  # strut k joins the ends 2k and 2k + 1
-    k = footing.rotational_stiffness(design.strut_section, pattern.physical_length[feet // 2])
+    tops = pattern.other_end(feet)
+    k = footing.rotational_stiffness(design.strut_section, pattern.physical_length[pattern.strut_of(feet)])
     net = model.network
     x = net.nodes + model.perturbation
     network = net.with_anchored_hinges(2 * x[feet] - x[tops], np.c_[feet, tops], k)

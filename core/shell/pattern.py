@@ -103,6 +103,14 @@ class StrutPattern:
     def end_petal(self) -> IntArray:
         return np.repeat(self.petal, 2)
 
+    def strut_of(self, ends: IntArray) -> IntArray:
+        """The strut each of ``ends`` belongs to."""
+        return np.asarray(ends, dtype=np.int64) // 2
+
+    def other_end(self, ends: IntArray) -> IntArray:
+        """The far end of each of ``ends``' struts."""
+        return np.asarray(ends, dtype=np.int64) ^ 1
+
 
 def to_local(points: FloatArray, axis: FloatArray, hub_radius: float) -> FloatArray:
     """Petal coordinates (s along the axis from the hub edge, t across) of flat points."""

@@ -159,8 +159,14 @@ METRICS: tuple[Metric, ...] = (
        column=True),
     _m("load_cases", "dict", "", "structure", "each load case's summary"),
     # the verdict
+    _m("verdict", "str", "", "pattern",
+       "'feasible': the shell would stand and can be made (the physical model's structure stage ran and every "
+       "check passes); 'form only': the shape and the knitting pass but no structural verdict was made (the "
+       "linear sketch model, or a form-stage evaluation); 'layout only': the layout and knitting checks pass "
+       "(pattern and fabrication stages); 'infeasible': a check fails, the reasons say which", column=True),
     _m("feasible", "bool", "", "pattern",
-       "the shell would stand and can be made: every check of the stages computed passes", column=True),
+       "the verdict is 'feasible': the shell would stand and can be made (never from the linear sketch model "
+       "or a form-stage evaluation: those are 'form only')", column=True),
 )
 """Every metric, in the order the CLI prints them."""
 
@@ -260,4 +266,5 @@ class Metrics(TypedDict, total=False):
     load_factor: float
     sag_self_weight: float
     load_cases: dict[str, Any]
+    verdict: str
     feasible: bool

@@ -192,7 +192,7 @@ class _Checks:
         if model.n_anchors:  # the anchor carries the socket's couple: the base gives the foot both
             reactions = reactions - r[model.n_body:]
             socket = model.socket_moments(x)
-            np.maximum.at(moment, feet // 2, socket)
+            np.maximum.at(moment, self.pattern.strut_of(feet), socket)
             footing["socket"] = socket / self.socket_capacity
         footing.update({k: v for k, v in self.design.footing.base_checks(
             reactions, socket if len(socket) else np.zeros(len(feet)), GRAVITY).items() if len(v)})
@@ -415,7 +415,8 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         "load_cases": summaries,
     }
     reasons = _reasons(design, cases, summaries, metrics, span, load_factor, bool(standing))
-    metrics["structurally_sound"] = not reasons
+    # the linear sketch model's springs are abstract: its demands are reported, but it makes no verdict
+    metrics["structurally_sound"] = not reasons if design.membrane_model == "physical" else None
     return Structure(cases=cases, metrics=metrics, reasons=reasons)
 
 

@@ -72,7 +72,13 @@ class SweepOut(_Out):
     running: int
     done: int
     failed: int
+    """Designs whose evaluation failed (invalid parameters, a crash): the job's ``error`` says why."""
     feasible: int
+    """Designs done whose verdict is 'feasible': they would stand (physical model, structure stage)."""
+    form_only: int
+    """Designs done whose shape and knitting pass with no structural verdict (the linear sketch model)."""
+    infeasible: int
+    """Designs done that fail a check (their reasons say which)."""
     rate_per_s: float
     """Designs computed per second since the sweep was queued."""
     eta_s: float | None
@@ -150,7 +156,7 @@ class SampleOut(_Out):
     step: int
     sampled: bool
     fields: list[str]
-    columns: dict[str, list[bool | int | float | None]]
+    columns: dict[str, list[bool | int | float | str | None]]
 
 
 class RunsOut(_Out):

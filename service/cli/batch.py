@@ -47,7 +47,8 @@ def sweep(
     processes: Annotated[int, typer.Option(min=1, max=64, help="local worker processes")] = 2,
     top: int = 10,
 ) -> None:
-    """Queue a sweep, work it with local worker processes (progress bar), print the best feasible shells."""
+    """Queue a sweep, work it with local worker processes (progress bar), print the best shells that pass (feasible,
+    or form only: the linear sketch model makes no structural verdict)."""
     from sqlalchemy.orm import Session
 
     from service.store.jobs import expand_sweeps, submit_sweep
@@ -70,10 +71,10 @@ def sweep(
     with local_workers(processes, max_idle=2) as procs:
         _follow_sweep(engine, sweep_id, total, lambda: all(p.poll() is not None for p in procs))
     with Session(engine) as session:
-        best = list_shells(session, filters={"sweep": sweep_id, "feasible": "true"}, sort="apex_height",
+        best = list_shells(session, filters={"sweep": sweep_id, "verdict": "feasible,form only"}, sort="apex_height",
                            order="desc", limit=top, cursor=None, fields=None)["items"]
-    table = Table(title=f"sweep {sweep_id}: best feasible shells by apex height")
-    cols = ["id", "apex_height", "min_opening_height", "footprint_diameter", "petal_width", *ranges]
+    table = Table(title=f"sweep {sweep_id}: best shells that pass, by apex height")
+    cols = ["id", "verdict", "apex_height", "min_opening_height", "footprint_diameter", "petal_width", *ranges]
     for c in cols:
         table.add_column(c)
     for item in best:
@@ -89,12 +90,14 @@ def _follow_sweep(engine: Engine, sweep_id: int, total: int, workers_gone: Calla
     from service.store.jobs import sweep_progress
 
     with Progress(TextColumn("sweep {task.fields[id]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
-                  TextColumn("{task.fields[feasible]} feasible"), TimeRemainingColumn(), console=err) as bar:
-        task = bar.add_task("sweep", total=total, id=sweep_id, feasible=0)
+                  TextColumn("{task.fields[feasible]} feasible, {task.fields[form_only]} form only, "
+                             "{task.fields[failed]} failed"), TimeRemainingColumn(), console=err) as bar:
+        task = bar.add_task("sweep", total=total, id=sweep_id, feasible=0, form_only=0, failed=0)
         while True:
             with Session(engine) as session:
                 p = sweep_progress(session, sweep_id) or {}
-            bar.update(task, completed=p["done"] + p["failed"], feasible=p["feasible"])
+            bar.update(task, completed=p["done"] + p["failed"], feasible=p["feasible"], form_only=p["form_only"],
+                       failed=p["failed"])
             if p["done"] + p["failed"] >= total:
                 return
             if workers_gone():
@@ -174,7 +177,7 @@ def _report_campaign(cid: int, final: str, st: dict[str, Any], as_json: bool) ->
     for k, v in (payload["best_point"] or {}).items():
         table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
     metrics = payload["best_metrics"] or {}
-    for k in ("feasible", "apex_height", "min_opening_height", "footprint_diameter", "petal_width",
+    for k in ("verdict", "apex_height", "min_opening_height", "footprint_diameter", "petal_width",
               "pocket_intersections", "max_pockets_per_course", "fabricable"):
         if k in metrics:
             v = metrics[k]

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from core.shell.scorecard import by_name, metrics_of_stage
@@ -48,14 +49,15 @@ def formfind(
     if compute not in {c.value for c in Compute}:
         fail(f"--compute: must be one of {', '.join(c.value for c in Compute)}, got {compute!r}")
     ev = evaluate(design_from(data, resolution), compute=compute)
-    payload = {"feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
+    payload = {"verdict": ev.verdict, "feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
     if out_file is not None:
         out_file.write_text(json.dumps(ev.form_json()))
     if as_json:
         sys.stdout.write(json.dumps(payload) + "\n")
         return
     _print_metrics(ev.metrics)
-    out.print("[green]feasible[/]" if ev.feasible else "[red]not feasible[/]: " + "; ".join(ev.reasons))
+    colour = {"feasible": "green", "infeasible": "red"}.get(str(ev.verdict), "yellow")
+    out.print(f"[{colour}]{escape(ev.verdict_text())}[/]")
 
 
 STRUCTURAL = tuple(n for n in metrics_of_stage("structure") if by_name(n).kind != "dict")
@@ -185,7 +187,7 @@ def preview(
     assert ev.cable_net is not None and ev.result is not None
     m = ev.metrics
     title = (f"{preset_name or file}: apex {m['apex_height']:.2f} m, footprint {m['footprint_diameter']:.2f} m, "
-             f"openings >= {m['min_opening_height']:.2f} m, {'feasible' if ev.feasible else 'not feasible'}")
+             f"openings >= {m['min_opening_height']:.2f} m, {ev.verdict}")
     out_file.write_bytes(preview_png(ev.pattern, ev.cable_net, ev.result, title, ev.structure))
     out.print(f"wrote {out_file}")
 

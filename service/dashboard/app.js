@@ -7,12 +7,16 @@ const LINES = 2000;       // parallel-coordinate lines (a 2D canvas draws them i
 const PAGE = 50;
 const DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
 const TABLE_FIELDS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections",
-  "feasible"];
+  "verdict"];
+// the verdicts, drawn in this order (the best on top): 'feasible' only from the physical model's structure stage
+const VERDICTS = [["infeasible", "#d62728", 0.3], ["layout only", "#9467bd", 0.35], ["form only", "#7f7f7f", 0.4],
+  ["feasible", "#1f77b4", 0.5]];
+const verdictOf = (cols, i) => cols.verdict?.[i] ?? (cols.feasible?.[i] ? "feasible" : "infeasible");
 
 let fields = {metrics: {}, parameters: [], about: {}};  // the score card, from /api/v1/fields
 const unitOf = (name) => fields.about[name]?.unit ?? "";
 let state = {view: "explore", dims: DEFAULT_DIMS.slice(), filters: {}, x: "footprint_diameter", y: "apex_height",
-  sort: "id", order: "asc", feasible: false, shell: null, compare: [], section: null};
+  sort: "id", order: "asc", passing: false, shell: null, compare: [], section: null};
 let cursor = null;
 let refreshTimer = null;
 window.knitshell = {ready: false, tableIds: [], lastQuery: null, renders: 0};
@@ -24,7 +28,7 @@ function readHash() {
   if (p.get("view")) s.view = p.get("view");
   if (p.get("dims")) s.dims = p.get("dims").split(",");
   for (const k of ["x", "y", "sort", "order", "section"]) if (p.get(k)) s[k] = p.get(k);
-  s.feasible = p.get("feasible") === "1";
+  s.passing = p.get("passing") === "1";
   s.shell = p.get("shell") ? Number(p.get("shell")) : null;
   s.compare = p.get("compare") ? p.get("compare").split(",").map(Number) : [];
   for (const [k, v] of p) if (k.startsWith("f.")) s.filters[k.slice(2)] = v.split(":").map(Number);
@@ -36,7 +40,7 @@ function writeHash() {
   if (state.view !== "explore" && state.view !== "shell") p.set("view", state.view);
   if (state.dims.join(",") !== DEFAULT_DIMS.join(",")) p.set("dims", state.dims.join(","));
   for (const k of ["x", "y", "sort", "order"]) p.set(k, state[k]);
-  if (state.feasible) p.set("feasible", "1");
+  if (state.passing) p.set("passing", "1");
   if (state.shell) p.set("shell", state.shell);
   if (state.section) p.set("section", state.section);
   if (state.compare.length) p.set("compare", state.compare.join(","));
@@ -97,7 +101,7 @@ async function api(path, opts = {}) {
 function filterParams() {
   const p = new URLSearchParams();
   for (const [k, [lo, hi]] of Object.entries(state.filters)) { p.set("min_" + k, lo); p.set("max_" + k, hi); }
-  if (state.feasible) p.set("feasible", "true");
+  if (state.passing) p.set("verdict", "feasible,form only");
   return p;
 }
 const fmt = (v) => v === null || v === undefined ? "–" : typeof v === "number" ?
@@ -112,7 +116,7 @@ async function refreshRuns() {
       `queue ${health.queue_depth}, running ${health.running}, workers ${health.workers_seen}, ` +
       `${health.jobs_finished_last_minute} done in the last minute`;
     const sb = document.querySelector("#sweeps tbody"); sb.replaceChildren();
-    for (const s of runs.sweeps) sb.append(el("tr", {}, ...[s.id, s.n, s.done, s.failed, s.feasible, s.rate_per_s, s.eta_s]
+    for (const s of runs.sweeps) sb.append(el("tr", {}, ...[s.id, s.n, s.done, s.failed, s.feasible, s.form_only, s.rate_per_s, s.eta_s]
       .map((v) => el("td", {textContent: fmt(v)}))));
     const cb = document.querySelector("#campaigns tbody"); cb.replaceChildren();
     for (const c of runs.campaigns) {
@@ -182,8 +186,8 @@ window.knitshell.parcoordsAxis = (k) => {  // page coordinates of axis k (for te
     top: r.top + window.scrollY + PC.top, bottom: r.bottom + window.scrollY - PC.bottom};
 };
 async function refreshParcoords() {
-  const p = new URLSearchParams({fields: [...state.dims, "feasible"].join(","), limit: LINES});
-  if (state.feasible) p.set("feasible", "true");
+  const p = new URLSearchParams({fields: [...state.dims, "verdict", "feasible"].join(","), limit: LINES});
+  if (state.passing) p.set("verdict", "feasible,form only");
   const s = await api("/api/v1/shells/sample?" + p);
   document.getElementById("sample-note").textContent = s.sampled ?
     `${s.total} shells: the axes show a sample of ${s.columns.id.length} (1 in ${s.step}); filters apply to all` :
@@ -196,18 +200,16 @@ async function refreshParcoords() {
   }
   const rows = (want) => {
     const out = [];
-    s.columns.id.forEach((_, i) => { if (Boolean(s.columns.feasible[i]) === want) out.push(state.dims.map((d) => s.columns[d][i] ?? "-")); });
+    s.columns.id.forEach((_, i) => { if (verdictOf(s.columns, i) === want) out.push(state.dims.map((d) => s.columns[d][i] ?? "-")); });
     return out;
   };
   pc.setOption({animation: false,
     parallel: {...PC, parallelAxisDefault: {scale: true, nameLocation: "end", nameGap: 12, nameTextStyle: {fontSize: 11},
       areaSelectStyle: {width: 18}}},
     parallelAxis: state.dims.map((d, k) => ({id: "ax-" + d, dim: k, name: d + (unitOf(d) ? ` (${unitOf(d)})` : "")})),
-    legend: {top: 0, right: 0, data: ["feasible", "not feasible"]},
-    series: [  // feasible drawn last, on top
-      {type: "parallel", name: "not feasible", data: rows(false), lineStyle: {color: "#d62728", width: 1, opacity: 0.3}},
-      {type: "parallel", name: "feasible", data: rows(true), lineStyle: {color: "#1f77b4", width: 1, opacity: 0.45}},
-    ]}, {notMerge: true});
+    legend: {top: 0, right: 0, data: VERDICTS.map(([v]) => v).reverse()},
+    series: VERDICTS.map(([v, color, opacity]) =>  // feasible drawn last, on top
+      ({type: "parallel", name: v, data: rows(v), lineStyle: {color, width: 1, opacity}}))}, {notMerge: true});
   pcRestoring = true;  // the URL's ranges drawn back onto their axes
   for (const d of state.dims) {
     if (state.filters[d]) pc.dispatchAction({type: "axisAreaSelect", parallelAxisId: "ax-" + d, intervals: [state.filters[d]]});
@@ -219,20 +221,19 @@ async function refreshParcoords() {
 const latest = {table: 0, scatter: 0};
 async function refreshScatter() {
   const seq = ++latest.scatter;
-  const p = filterParams(); p.set("fields", [state.x, state.y, "feasible"].join(",")); p.set("limit", SAMPLE);
+  const p = filterParams(); p.set("fields", [state.x, state.y, "verdict", "feasible"].join(",")); p.set("limit", SAMPLE);
   const q = filterParams(); q.set("objectives", `${state.x}:${document.getElementById("px-sense").value},` +
     `${state.y}:${document.getElementById("py-sense").value}`);
   const [s, front] = await Promise.all([api("/api/v1/shells/sample?" + p), api("/api/v1/shells/pareto?" + q)]);
   if (seq !== latest.scatter) return;
-  const ok = s.columns.feasible.map(Boolean);
-  const pick = (col, want) => s.columns[col].filter((_, i) => ok[i] === want);
+  const verdicts = s.columns.id.map((_, i) => verdictOf(s.columns, i));
+  const pick = (col, want) => s.columns[col].filter((_, i) => verdicts[i] === want);
   const pf = front.items.slice().sort((a, b) => a[state.x] - b[state.x]);
   const Plotly = await plotly("gl2d");
   await Plotly.react("scatter", [
-    {type: "scattergl", mode: "markers", x: pick(state.x, true), y: pick(state.y, true), name: "feasible",
-      marker: {size: 5, color: "#1f77b4"}, customdata: s.columns.id.filter((_, i) => ok[i])},
-    {type: "scattergl", mode: "markers", x: pick(state.x, false), y: pick(state.y, false), name: "not feasible",
-      marker: {size: 4, color: "#d62728", opacity: 0.5}, customdata: s.columns.id.filter((_, i) => !ok[i])},
+    ...VERDICTS.map(([v, color, opacity]) => ({type: "scattergl", mode: "markers", x: pick(state.x, v), y: pick(state.y, v),
+      name: v, marker: {size: v === "feasible" ? 5 : 4, color, opacity: Math.min(1, 2 * opacity)},
+      customdata: pick("id", v)})),
     {type: "scatter", mode: "lines+markers", x: pf.map((i) => i[state.x]), y: pf.map((i) => i[state.y]),
       name: "Pareto front", line: {color: "#222", shape: "hv"}, marker: {size: 7, symbol: "diamond"},
       customdata: pf.map((i) => i.id)}],
@@ -334,7 +335,7 @@ async function renderShell() {
     plotly("gl3d")]);
   const m = shell.metrics || {};
   document.getElementById("shell-title").textContent =
-    `Shell ${id}: ${m.feasible ? "feasible" : "not feasible"}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m` +
+    `Shell ${id}: ${m.verdict ?? (m.feasible ? "feasible" : "infeasible")}, apex ${fmt(m.apex_height)} m, openings ≥ ${fmt(m.min_opening_height)} m` +
     (m.membrane_resolution ? `, membrane meshed at ${fmt(m.membrane_resolution)} m (${m.membrane_nodes} nodes, apex ± ${fmt(m.apex_height_error)} m)`
       : ", membrane at level 0");
   const actions = document.getElementById("shell-actions"); actions.replaceChildren();
@@ -413,8 +414,8 @@ async function start() {
   plotly(state.view === "explore" ? "gl2d" : "gl3d");  // starts the downloads; the data is fetched meanwhile
   if (state.view === "explore") echartsLib();
   const picker = api("/api/v1/fields").then((f) => { fields = f; renderDimPicker(); });
-  document.getElementById("feasible-only").checked = state.feasible;
-  document.getElementById("feasible-only").onchange = (e) => { state.feasible = e.target.checked; writeHash(); refreshExplorer(); };
+  document.getElementById("passing-only").checked = state.passing;
+  document.getElementById("passing-only").onchange = (e) => { state.passing = e.target.checked; writeHash(); refreshExplorer(); };
   document.getElementById("clear-filters").onclick = () => { state.filters = {}; writeHash(); refreshExplorer(); };
   document.getElementById("more").onclick = () => refreshTable(true);
   for (const id of ["px-sense", "py-sense"]) document.getElementById(id).onchange = refreshScatter;

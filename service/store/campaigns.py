@@ -74,7 +74,9 @@ def metric_errors(spec: CampaignSpec) -> list[tuple[str, str]]:
                 errors.append((where, f"true or false constrains a yes/no metric; {name} is a {kind.__name__}"))
             continue
         op, value = rule
-        if kind is bool:
+        if op == "in":
+            ok = kind is str
+        elif kind is bool:
             ok = isinstance(value, bool) and op == "=="
         elif kind is str:
             ok = isinstance(value, str) and op == "=="
@@ -82,7 +84,8 @@ def metric_errors(spec: CampaignSpec) -> list[tuple[str, str]]:
             ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) \
                 and abs(value) <= 1e300
         if not ok:
-            want = {bool: '["==", true|false]', str: '["==", TEXT]'}.get(kind, '[">=" | "<=" | "==", NUMBER]')
+            want = {bool: '["==", true|false]', str: '["==", TEXT] or ["in", [TEXT, ...]]'}.get(
+                kind, '[">=" | "<=" | "==", NUMBER]')
             errors.append((where, f"{name} takes {want}, got {rule!r}"[:300]))
     return errors
 

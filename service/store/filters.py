@@ -67,9 +67,11 @@ def _number(value: Any) -> float:
 
 
 def _compare(col: Any, kind: type, key: str, name: str, value: Any) -> Any:
-    """The condition of one metric filter: equality for a text or yes/no metric, else a bound."""
+    """The condition of one metric filter: equality for a text metric (any of comma-separated values:
+    ``verdict=feasible,form only``) or a yes/no one, else a bound."""
     if kind is str and key == name:
-        return col == str(value)
+        values = [v.strip() for v in str(value).split(",")]
+        return col == values[0] if len(values) == 1 else col.in_(values)
     if kind is bool and key == name:
         return col.is_(str(value).lower() in ("1", "true", "yes"))
     if key.startswith("min_"):

@@ -143,10 +143,10 @@ def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:
         return None
     counts = dict(session.execute(select(Job.status, func.count()).where(Job.sweep_id == sweep_id)
                                   .group_by(Job.status)).all())
-    feasible = session.scalar(
-        select(func.count()).select_from(Job).join(Result, and_(Result.design_id == Job.design_id,
-                                                                Result.solver_version == SOLVER_VERSION))
-        .where(Job.sweep_id == sweep_id, Job.status == JobStatus.DONE, Result.feasible.is_(True))) or 0
+    verdicts = dict(session.execute(
+        select(Result.verdict, func.count()).select_from(Job)
+        .join(Result, and_(Result.design_id == Job.design_id, Result.solver_version == SOLVER_VERSION))
+        .where(Job.sweep_id == sweep_id, Job.status == JobStatus.DONE).group_by(Result.verdict)).all())
     done = counts.get(JobStatus.DONE, 0)
     failed = counts.get(JobStatus.FAILED, 0)
     created = sweep.created_at if sweep.created_at.tzinfo else sweep.created_at.replace(tzinfo=UTC)
@@ -158,7 +158,8 @@ def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:
     left = sweep.n - done - failed
     return {"id": sweep.id, "n": sweep.n, "expanded": sweep.expanded, "queued": counts.get(JobStatus.QUEUED, 0),
             "running": counts.get(JobStatus.RUNNING, 0), "done": done, "failed": failed,
-            "feasible": int(feasible), "rate_per_s": rate,
+            "feasible": int(verdicts.get("feasible", 0)), "form_only": int(verdicts.get("form only", 0)),
+            "infeasible": int(verdicts.get("infeasible", 0)), "rate_per_s": rate,
             "eta_s": 0.0 if not left else (left / rate if rate > 0 else None)}
 
 

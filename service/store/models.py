@@ -183,6 +183,7 @@ class Result(Base):
     form: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     feasible: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    verdict: Mapped[str | None] = mapped_column(String(16), nullable=True)  # migration 0012
     converged: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
     stable: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
     above_ground: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
@@ -231,6 +232,7 @@ class Result(Base):
     __table_args__ = (
         UniqueConstraint("design_id", "solver_version", name="uq_results_design_solver"),
         Index("ix_results_feasible_apex", "feasible", "apex_height"),
+        Index("ix_results_verdict_apex", "verdict", "apex_height"),
         Index("ix_results_opening", "min_opening_height"),
         Index("ix_results_petal_width", "petal_width"),
         Index("ix_results_sound_apex", "structurally_sound", "apex_height"),

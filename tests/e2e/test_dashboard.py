@@ -152,7 +152,8 @@ def test_shell_page_renders_form_and_stitch_map(site, browser) -> None:
     metrics = httpx.get(f"{base}/api/v1/shells/{real}").json()["metrics"]
     assert rows == len([k for k in metrics if k != "reasons"])
     assert page.locator("#shell-actions a").count() == 8  # every export format
-    assert "feasible" in page.locator("#shell-title").inner_text()
+    assert metrics["verdict"] in ("form only", "infeasible")  # the sketch model's shell: never "feasible"
+    assert page.locator("#shell-title").inner_text().startswith(f"Shell {real}: {metrics['verdict']}, apex")
     page.screenshot(path=str(ARTIFACTS / "shell.png"), full_page=True)
     assert not errors
 

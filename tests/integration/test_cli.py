@@ -126,13 +126,17 @@ def test_formfind_a_design(tmp_path: Path) -> None:
     out = run("formfind", "--preset", "study-1-10", "--compute", "form", "--json", "--out", str(form))
     assert out.returncode == 0, out.stderr
     payload = json.loads(out.stdout)
-    assert payload["feasible"] is True and payload["metrics"]["n_struts"] == 90
-    # the default runs the structure stage: the linear model's abstract stiffnesses never pass it
+    # the sketch model's shape and knitting pass; it makes no structural verdict, so never "feasible"
+    assert payload["verdict"] == "form only" and payload["feasible"] is False and not payload["reasons"]
+    assert payload["metrics"]["n_struts"] == 90
+    # the default runs the structure stage: the linear model's abstract stiffnesses give it no verdict either
     out = run("formfind", "--preset", "study-1-10", "--json")
     assert out.returncode == 0, out.stderr
     payload = json.loads(out.stdout)
-    assert payload["metrics"]["stage"] == "structure" and payload["metrics"]["structurally_sound"] is False
-    assert payload["feasible"] is False and any("abstract stiffnesses" in r for r in payload["reasons"])
+    assert payload["metrics"]["stage"] == "structure" and payload["metrics"]["structurally_sound"] is None
+    assert payload["verdict"] == "form only" and payload["feasible"] is False
+    out = run("formfind", "--preset", "study-1-10")
+    assert out.returncode == 0 and "form only" in out.stdout and "abstract" in out.stdout, out.stdout[-800:]
     out = run("formfind", "--preset", "study-1-10", "--compute", "everything")
     assert out.returncode != 0 and "--compute" in out.stderr
     shape = json.loads(form.read_text())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 from sqlalchemy import create_engine, func, select
@@ -47,6 +48,28 @@ def _health_seeing(base: str, workers: int, seconds: float = 30.0) -> dict:
     return health
 
 
+def _filters_answer_as_stored(base: str, every: list[dict[str, Any]]) -> None:
+    """Catalog filters on metrics (a bound, a verdict, any of several) and on design parameters select exactly
+    the shells the stored metrics say."""
+    threshold = sorted(i["apex_height"] for i in every)[len(every) // 2]
+    # the sketch model passes as "form only", never "feasible" (no structural verdict)
+    assert not any(i["feasible"] for i in every)
+    got = httpx.get(base + "/api/v1/shells", params={"verdict": "form only", "min_apex_height": threshold,
+                                                      "limit": 1000}).json()["items"]
+    expected = {i["id"] for i in every if i["verdict"] == "form only" and i["apex_height"] >= threshold}
+    assert expected and {i["id"] for i in got} == expected
+    both = {i["id"] for i in httpx.get(base + "/api/v1/shells", params={"verdict": "infeasible,form only",
+                                                                      "limit": 1000}).json()["items"]}
+    assert both == {i["id"] for i in every if i["verdict"] in ("infeasible", "form only")}
+    # and filters on design parameters too (stored as JSON, filtered in SQL on both databases)
+    cut = sorted(i["params"]["wale_stretch"] for i in every)[len(every) // 2]
+    got = httpx.get(base + "/api/v1/shells", params={"min_wale_stretch": cut, "max_course_stretch": 2.0,
+                                                      "limit": 1000}).json()["items"]
+    expected = {i["id"] for i in every
+                if i["params"]["wale_stretch"] >= cut and i["params"]["course_stretch"] <= 2.0}
+    assert expected and {i["id"] for i in got} == expected
+
+
 def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
     url = migrated
     key = _key(url)
@@ -69,18 +92,7 @@ def test_sweep_through_api_and_workers(migrated: str, tmp_path: Path) -> None:
         # the catalog answers filters exactly as the stored metrics say
         every = httpx.get(base + "/api/v1/shells", params={"limit": 1000}).json()["items"]
         assert len(every) == len(per_design)
-        threshold = sorted(i["apex_height"] for i in every)[len(every) // 2]
-        got = httpx.get(base + "/api/v1/shells", params={"feasible": "true", "min_apex_height": threshold,
-                                                          "limit": 1000}).json()["items"]
-        expected = {i["id"] for i in every if i["feasible"] and i["apex_height"] >= threshold}
-        assert {i["id"] for i in got} == expected
-        # and filters on design parameters too (stored as JSON, filtered in SQL on both databases)
-        cut = sorted(i["params"]["wale_stretch"] for i in every)[len(every) // 2]
-        got = httpx.get(base + "/api/v1/shells", params={"min_wale_stretch": cut, "max_course_stretch": 2.0,
-                                                          "limit": 1000}).json()["items"]
-        expected = {i["id"] for i in every
-                    if i["params"]["wale_stretch"] >= cut and i["params"]["course_stretch"] <= 2.0}
-        assert expected and {i["id"] for i in got} == expected
+        _filters_answer_as_stored(base, every)
         # keyset paging walks the same set once, in order
         seen, cursor = [], None
         while True:

@@ -47,11 +47,12 @@ def seed_catalog(url: str, n: int, real: int = 2, seed: int = 0) -> list[int]:
             foot = rng.uniform(0.35, 0.55, m)
             width = rng.uniform(0.11, 0.13, m)
             crossings = rng.integers(0, 200, m)
-            feasible = (opening > 0.2) & (width < 0.125)
+            feasible = (opening > 0.2) & (width < 0.125)  # the sketch model's shells pass as "form only"
             s.execute(insert(Result), [
                 {"design_id": i, "solver_version": SOLVER_VERSION, "status": "converged", "metrics": {},
                  "apex_height": float(a), "min_opening_height": float(o), "footprint_diameter": float(f),
-                 "petal_width": float(w), "pocket_intersections": int(c), "feasible": bool(ok), "fabricable": True,
+                 "petal_width": float(w), "pocket_intersections": int(c), "feasible": False,
+                 "verdict": "form only" if ok else "infeasible", "fabricable": True,
                  "converged": True, "stable": True}
                 for i, a, o, f, w, c, ok in zip(ids, apex, opening, foot, width, crossings, feasible, strict=True)])
             s.commit()

@@ -31,6 +31,12 @@ def test_paper_criterion_and_penalties_by_hand() -> None:
     value, raw = score(c, low, 1.25)
     assert raw == -3.0 and value == pytest.approx(-3.0 + PENALTY * (1 + 0.5 / 2.5) + 2 * PENALTY)
     assert score(c, {**ok, "apex_height": None}, 1.25)[0] == FAILED  # form-finding gave no value
+    # a text constraint: the linear sketch model passes as "form only", never "feasible"
+    v = spec(objective={"maximize": "apex_height"}, constraints={"verdict": ["in", ["feasible", "form only"]]})
+    assert score(v, {"apex_height": 3.0, "verdict": "form only"}, 1.25) == (-3.0, -3.0)
+    assert score(v, {"apex_height": 3.0, "verdict": "infeasible"}, 1.25) == (-3.0 + 2 * PENALTY, -3.0)
+    with pytest.raises(ValueError, match=r'\["in", \[text'):
+        spec(constraints={"verdict": ["in", [1, 2]]})
 
 
 def test_weighted_and_tchebycheff_by_hand() -> None:

@@ -120,7 +120,7 @@ def test_pavilion_rebuilt_within_the_published_ranges(pavilion) -> None:
     """shared/reference/pavilion-2019-linear.md: about 4 m (paper) to 4.5 m (lab) across, 3 m high,
     entrance at least 2.5 m, 9 feet, petals within the 1.25 m bed, 2 pockets a course, 6 sections."""
     m = pavilion.metrics
-    assert m["feasible"] is True, pavilion.reasons
+    assert m["verdict"] == "form only" and m["feasible"] is False, pavilion.reasons  # the sketch model
     assert 3.8 <= m["footprint_diameter"] <= 4.7
     assert 2.7 <= m["apex_height"] <= 3.3
     assert len(m["opening_heights"]) == 3 and min(m["opening_heights"]) >= 2.5
@@ -223,7 +223,9 @@ def test_every_design_gets_a_full_score_card_or_reasons(design: Design) -> None:
                 "max_strut_compression", "max_cable_tension", "membrane_area", "petal_width", "residual_rel"):
         assert m[key] is not None and math.isfinite(m[key]), key
     assert len(m["opening_heights"]) == design.n_petals
-    if m["feasible"]:
+    # a form-stage evaluation makes no structural verdict: it passes as "form only", never "feasible"
+    assert m["verdict"] in ("form only", "infeasible") and m["feasible"] is False
+    if m["verdict"] == "form only":
         assert not ev.reasons and m["converged"] and m["stable"] and m["fabricable"]
     else:
         assert ev.reasons

@@ -149,7 +149,7 @@ def test_the_pinned_pavilion_does_not_pass_as_standing(physical) -> None:  # typ
     assert m["apex_height"] < 2.0
     assert m["on_floor"] > 0 and m["above_ground"] is False
     assert any("on the floor" in r for r in physical.reasons) and any("collapsed" in r for r in physical.reasons)
-    assert m["structurally_sound"] is False and m["feasible"] is False
+    assert m["structurally_sound"] is False and m["feasible"] is False and m["verdict"] == "infeasible"
     assert any("openings too low" in r for r in physical.reasons)
     assert m["load_factor"] == 0.0  # not even its own weight, less 1.35 G
     # load cases from the collapsed form would report demands of a state no builder designs for: none run
@@ -162,12 +162,36 @@ def test_the_pinned_pavilion_does_not_pass_as_standing(physical) -> None:  # typ
     assert 1.0 < m["max_strut_compression"] < 2000.0
 
 
+def test_feasible_is_only_the_physical_models_sound_structure_stage() -> None:
+    """The verdict's rule: every stage and model with no failing check, and what each may promise."""
+    from core.shell.evaluation import verdict
+
+    physical, linear = preset("study-1-10").model_copy(update={"membrane_model": "physical"}), preset("study-1-10")
+    assert verdict(physical, "structure", True, []) == "feasible"
+    assert verdict(physical, "structure", True, ["openings too low"]) == "infeasible"
+    assert verdict(physical, "structure", None, []) == "form only"  # the stage did not judge it
+    assert verdict(physical, "form", None, []) == "form only"
+    assert verdict(linear, "structure", True, []) == "form only"  # abstract springs never promise it stands
+    assert verdict(linear, "fabrication", None, []) == "layout only"
+    assert verdict(linear, "pattern", None, ["x"]) == "infeasible"
+
+
 def test_abstract_stiffnesses_never_make_a_structural_verdict() -> None:
+    """The linear sketch model is "form only" at every stage: its load cases run, but its springs are abstract,
+    so it gets no structural verdict and is never "feasible"."""
     ev = evaluate(preset("pavilion-2019-linear"), compute=Compute.STRUCTURE)
-    assert ev.metrics["structurally_sound"] is False and ev.metrics["feasible"] is False
-    assert any("abstract stiffnesses" in r for r in ev.reasons)
-    # and the form stage alone keeps its geometric verdict
-    assert evaluate(preset("pavilion-2019-linear"), compute=Compute.FORM).metrics["feasible"] is True
+    assert ev.metrics["structurally_sound"] is None and ev.metrics["feasible"] is False
+    assert ev.metrics["verdict"] == "form only" and not ev.reasons
+    assert ev.structure is not None and any("abstract stiffnesses" in r for r in ev.structure.reasons)
+    assert "abstract" in ev.verdict_text()
+    form = evaluate(preset("pavilion-2019-linear"), compute=Compute.FORM)
+    assert form.metrics["verdict"] == "form only" and form.metrics["feasible"] is False
+    assert "structure stage was not computed" not in form.verdict_text()  # the model is why, not the stage
+    # a failing check makes it infeasible, with the reason
+    low = evaluate(preset("pavilion-2019-linear").model_copy(update={"required_opening_height": 10.0}))
+    assert low.metrics["verdict"] == "infeasible" and any("openings too low" in r for r in low.reasons)
+    # the layout stages promise the layout only
+    assert evaluate(preset("pavilion-2019-linear"), compute=Compute.FABRICATION).metrics["verdict"] == "layout only"
 
 
 @pytest.fixture(scope="module")
