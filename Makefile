@@ -2,7 +2,12 @@
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
+# the service's runtime packages alone (make run), then the development tools beside them (make test, check)
+RUN_STAMP := $(VENV)/.installed-run
 STAMP := $(VENV)/.installed
+# make run PORT=8100; the catalog and the local API key live in DATA_DIR (KNITSHELL_DATA_DIR)
+PORT ?= 8000
+DATA_DIR ?= $(CURDIR)/data
 
 DAT_VENV := .venv-dat
 DAT_STAMP := $(DAT_VENV)/.installed
@@ -21,8 +26,12 @@ lapack:
 	ldconfig -p | grep -q liblapack.so.3 || (DEBIAN_FRONTEND=noninteractive apt-get install -y -q libblas3 liblapack3 \
 	  || (apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q libblas3 liblapack3))
 
-$(STAMP): pyproject.toml $(PY) | lapack
+$(RUN_STAMP): pyproject.toml $(PY)
 	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e .
+	touch $(RUN_STAMP)
+
+$(STAMP): $(RUN_STAMP) | lapack
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
@@ -51,7 +60,7 @@ chromium:
 # the engine's compiled kernels, cached in a directory keyed by the engine's source (core/engine/jit.py): compiled once here (about 25 s), not
 # in the first job a worker claims or the first test that solves
 WARM_STAMP := $(VENV)/.warm
-$(WARM_STAMP): $(STAMP) $(wildcard core/engine/*.py core/engine/*/*.py)
+$(WARM_STAMP): $(RUN_STAMP) $(wildcard core/engine/*.py core/engine/*/*.py)
 	$(VENV)/bin/knitshell warm
 	touch $(WARM_STAMP)
 
@@ -59,8 +68,8 @@ $(VENV)/.bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(VENV)/.bench
 
-run: $(STAMP) $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP)
-	$(VENV)/bin/knitshell run
+run: $(RUN_STAMP) $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP)
+	KNITSHELL_DATA_DIR=$${KNITSHELL_DATA_DIR:-$(DATA_DIR)} $(VENV)/bin/knitshell run --port $(PORT)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check core service workers tests benchmarks
@@ -73,8 +82,12 @@ check: lint $(WARM_STAMP)
 	$(PY) -m pytest -q -m "not slow" tests/unit
 
 # everything: unit, integration (SQLite and PostgreSQL, real processes) and e2e (chromium, compose, DAT)
+# every test: those not marked serial on every core (a test file to a process), then the serial ones alone (timing
+# bounds, a CPU hog, fixed ports)
+TEST_PROCESSES ?= $(shell nproc 2>/dev/null || echo 2)
 test: lint $(WARM_STAMP) $(DAT_STAMP) $(DASH_STAMP) chromium
-	$(PY) -m pytest -q --durations=25
+	$(PY) -m pytest -q -m "not serial" -n $(TEST_PROCESSES) --dist loadfile --durations=15
+	$(PY) -m pytest -q -m serial --durations=10
 
 bench: $(VENV)/.bench
 	$(PY) -m benchmarks.formfind --sizes 1,10

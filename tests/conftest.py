@@ -3,6 +3,8 @@ on this machine's server (127.0.0.1:5432, trust auth), dropped afterwards."""
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -10,6 +12,13 @@ import pytest
 
 from service.store.migrate import upgrade
 from tests.support.pg import temporary_database
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """No test touches the user's own catalog: a command that falls back on the default data folder
+    (``KNITSHELL_DATA_DIR``, else ``~/.local/share/knitshell``) gets a temporary one, for this run."""
+    if "KNITSHELL_DATA_DIR" not in os.environ:
+        os.environ["KNITSHELL_DATA_DIR"] = tempfile.mkdtemp(prefix="knitshell-test-data-")
 
 
 @pytest.fixture

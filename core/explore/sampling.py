@@ -1,11 +1,16 @@
 """Design-space sampling for sweeps: grid, random, Latin hypercube, Sobol (scipy.stats.qmc).
 
 Pure: parameter ranges in, points out; the same seed gives the same points.
+
+Sobol' points are the first ``n`` of a scrambled sequence (Owen scrambling, seeded). Its balance properties
+hold for the first 2^m points; any other ``n`` is that sequence's prefix, as good a fill as its size allows,
+and no warning is raised for it (scipy warns once per call: the sweep sizes are the user's to choose).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Literal
 
 import numpy as np
@@ -32,7 +37,10 @@ def sample(vary: dict[str, tuple[float, float]], *, method: Method, n: int, seed
     elif method == "lhs":
         unit = qmc.LatinHypercube(d=d, seed=seed).random(n)
     elif method == "sobol":
-        unit = qmc.Sobol(d=d, scramble=True, seed=seed).random(n)
+        with warnings.catch_warnings():  # a prefix of the sequence, documented above
+            warnings.filterwarnings("ignore", message="The balance properties of Sobol' points require",
+                                    category=UserWarning)
+            unit = qmc.Sobol(d=d, scramble=True, seed=seed).random(n)
     else:
         raise ValueError(f"method must be grid, random, lhs or sobol, got {method!r}")
     points = lo + unit * (hi - lo)

@@ -15,7 +15,7 @@ from sqlalchemy.exc import OperationalError
 
 from service.api import errors
 from service.api.guard import Guard
-from service.api.routes import campaigns, dashboard, exports, jobs, shells
+from service.api.routes import apidocs, campaigns, dashboard, exports, jobs, shells
 from service.store.db import error_text, make_engine, make_sessionmaker
 from service.store.settings import Settings, get_settings
 
@@ -52,7 +52,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         anyio.to_thread.current_default_thread_limiter().total_tokens = settings.server_threads
         yield
 
-    app = FastAPI(title="knitshell", version=version("knitshell"), lifespan=lifespan,
+    # /docs and /redoc are the project's own pages (routes/apidocs.py): FastAPI's load a CDN and inline code
+    app = FastAPI(title="knitshell", version=version("knitshell"), lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Batch design-space exploration of knit membrane tensegrity shells.")
     engine = make_engine(settings.database_url)
     app.state.settings = settings
@@ -70,4 +71,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(exports.router)
     app.include_router(campaigns.router)
     app.include_router(dashboard.router)
+    app.include_router(apidocs.router)
     return app

@@ -30,7 +30,7 @@ err = Console(stderr=True)
 
 def fail(message: str, code: int = 2) -> NoReturn:
     """Print ``error: message`` on stderr and exit with ``code`` (2: bad input)."""
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)  # the terminal wraps, not rich
     raise typer.Exit(code)
 
 
@@ -97,7 +97,32 @@ def database(*, migrate: bool = True) -> tuple[Settings, Engine]:
     settings = get_settings()
     if migrate:
         upgrade(settings.database_url)
-    return settings, make_engine(settings.database_url)
+        return settings, make_engine(settings.database_url)
+    engine = make_engine(settings.database_url) if settings.sqlite_path is None or settings.sqlite_path.exists() \
+        else None
+    if engine is None or not _migrated(engine):
+        where = settings.sqlite_path or _safe_url(settings.database_url)
+        fail(f"no catalog at {where}: `knitshell db upgrade` (or `knitshell run`) creates it; "
+             "KNITSHELL_DATA_DIR or KNITSHELL_DATABASE_URL names another", code=1)
+    return settings, engine
+
+
+def _migrated(engine: Engine) -> bool:
+    """The database holds a catalog (Alembic has stamped it)."""
+    from sqlalchemy import inspect
+    from sqlalchemy.exc import OperationalError
+
+    try:
+        return inspect(engine).has_table("alembic_version")
+    except OperationalError as exc:
+        fail(f"cannot reach the catalog: {str(exc.orig).strip().splitlines()[0][:200]}", code=1)
+
+
+def _safe_url(url: str) -> str:
+    """The URL without its password."""
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)
 
 
 def stop_before_start() -> threading.Event:

@@ -7,11 +7,15 @@ import signal
 import subprocess
 import sys
 import time
-from typing import Annotated
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from service.cli.common import database, out, stop_before_start
+from service.cli.common import database, fail, out, stop_before_start
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
 
 __all__ = ["driver", "run", "serve", "warm", "worker"]
 
@@ -19,13 +23,46 @@ DEMO_VARY = {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]}
 """The demo sweep ``run`` queues on a fresh database, around pavilion-2019-linear."""
 
 
-def serve(host: str = "127.0.0.1", port: int = 8000) -> None:
-    """Run the HTTP API (uvicorn)."""
+def serve(host: str = "127.0.0.1", port: int = 8000,
+          access_log: Annotated[bool, typer.Option(help="log every request (the dashboard polls every 3 s)")]
+          = False) -> None:
+    """Run the HTTP API (uvicorn). A port already in use exits 1 with the reason."""
     import uvicorn
 
     from service.api.main import create_app
 
-    uvicorn.run(create_app(), host=host, port=port, log_level="info")
+    _port_free(host, port)
+    uvicorn.run(create_app(), host=host, port=port, log_level="info", access_log=access_log)
+
+
+def _port_free(host: str, port: int) -> None:
+    """Exit 1 naming the port when another process listens on it (a server answering there is someone else's)."""
+    import socket
+
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds: TIME_WAIT is no clash
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            fail(f"port {port} on {host} is taken ({exc.strerror}): another server is there; choose another "
+                 f"with --port (make run PORT={port + 100})", code=1)
+
+
+def _listening(host: str, port: int, server: subprocess.Popen[bytes], seconds: float = 120.0) -> None:
+    """Wait until the API server accepts connections; exit with its code when it dies first."""
+    import socket
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        code = server.poll()
+        if code is not None:
+            fail(f"the API server exited with {code} before it listened on {host}:{port}", code=code or 1)
+        try:
+            socket.create_connection((host, port), timeout=1.0).close()
+            return
+        except OSError:
+            time.sleep(0.2)
+    fail(f"the API server did not listen on {host}:{port} within {seconds:.0f} s", code=1)
 
 
 def worker(processes: Annotated[int, typer.Option(min=1, max=64)] = 1,
@@ -65,29 +102,60 @@ def driver(max_idle: Annotated[float | None, typer.Option(help="exit after this 
     run_drivers(settings, max_idle_seconds=max_idle)
 
 
-def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int = 300) -> None:
-    """The main job: migrate, start the API, workers and a campaign driver, queue a demo sweep on first start."""
+def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int = 256,
+        access_log: Annotated[bool, typer.Option(help="log every request")] = False) -> None:
+    """The main job: migrate, start the API, workers and a campaign driver, queue a demo sweep on first start.
+    The addresses are printed once the API listens; a port in use exits 1 before anything starts."""
     from sqlalchemy.orm import Session
 
-    from service.store.auth import create_key
     from service.store.jobs import submit_sweep, sweep_count
     from service.store.requests import design_from_request
 
+    _port_free(host, port)
     settings, engine = database()
     with Session(engine) as session:
-        key = create_key(session, "make-run")
+        key, kept = _local_key(session, settings.data_dir)
         if demo and not sweep_count(session):
             base = design_from_request(None, "pavilion-2019-linear", None)
             sweep = submit_sweep(session, base, DEMO_VARY, "sobol", demo, 1, settings.max_sweep_points)
             out.print(f"queued demo sweep {sweep.id} ({sweep.n} designs around pavilion-2019-linear)")
         session.commit()
     exe = [sys.executable, "-m", "service.cli"]
-    procs = [subprocess.Popen([*exe, "serve", "--host", host, "--port", str(port)]),
-             subprocess.Popen([*exe, "worker", "--processes", str(workers)]),
-             subprocess.Popen([*exe, "driver"])]
-    out.print(f"API http://{host}:{port}/docs  catalog http://{host}:{port}/api/v1/shells  "
-              f"health http://{host}:{port}/health\nAPI key (shown once): {key}\nCtrl-C stops everything.")
+    serve_args = [*exe, "serve", "--host", host, "--port", str(port), *(["--access-log"] if access_log else [])]
+    procs = [subprocess.Popen(serve_args)]
+    _listening(host, port, procs[0])
+    procs += [subprocess.Popen([*exe, "worker", "--processes", str(workers)]), subprocess.Popen([*exe, "driver"])]
+    url = f"http://{host}:{port}"
+    out.print(f"[bold]Dashboard  {url}/[/bold]\nAPI docs   {url}/docs  (ReDoc {url}/redoc)\n"
+              f"Catalog    {url}/api/v1/shells   health {url}/health\n"
+              f"Data       {settings.sqlite_path or 'the database at KNITSHELL_DATABASE_URL'}\n"
+              f"API key    {key}  ({'kept in' if kept else 'new, kept in'} {settings.data_dir / KEY_FILE})\n"
+              "Ctrl-C stops everything.", highlight=False, soft_wrap=True)
     _supervise(procs)
+
+
+KEY_FILE = "local-api-key"
+"""The write key ``run`` keeps in the data folder (mode 0600) and reuses while the catalog knows it."""
+
+
+def _local_key(session: Session, data_dir: Path) -> tuple[str, bool]:
+    """The local write key: the one kept in ``data_dir`` while it is live in this catalog, else a new one kept
+    there. (key, whether it was kept from before)."""
+    from service.store.auth import check_key, create_key
+
+    path = data_dir / KEY_FILE
+    try:
+        kept = path.read_text().strip()
+    except OSError:
+        kept = ""
+    if kept and check_key(session, kept, "write"):
+        return kept, True
+    key = create_key(session, "make-run")
+    data_dir.mkdir(parents=True, exist_ok=True)
+    path.touch(mode=0o600)
+    path.chmod(0o600)
+    path.write_text(key + "\n")
+    return key, False
 
 
 def _supervise(procs: list[subprocess.Popen[bytes]]) -> None:

@@ -1,4 +1,5 @@
-"""Apply or revert the Alembic migrations in ``migrations/`` for a database URL."""
+"""Apply or revert the Alembic migrations of the ``migrations`` package (a checkout's ``migrations/``, or the
+copy an installed wheel ships) for a database URL."""
 
 from __future__ import annotations
 
@@ -7,9 +8,11 @@ from pathlib import Path
 from alembic import command
 from alembic.config import Config
 
+import migrations
+
 __all__ = ["upgrade", "downgrade", "MIGRATIONS"]
 
-MIGRATIONS = Path(__file__).resolve().parents[2] / "migrations"
+MIGRATIONS = Path(migrations.__file__).resolve().parent
 
 
 def _config(url: str) -> Config:

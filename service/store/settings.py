@@ -2,19 +2,34 @@
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
+from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-__all__ = ["Settings", "get_settings"]
+__all__ = ["Settings", "default_data_dir", "get_settings"]
+
+
+def default_data_dir() -> Path:
+    """Where the catalog lives unless told: ``$XDG_DATA_HOME/knitshell`` (``~/.local/share/knitshell``), the
+    same folder whatever the current directory (``make run`` sets ``KNITSHELL_DATA_DIR`` to the checkout's
+    ``data/``)."""
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "knitshell"
 
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="KNITSHELL_", env_file=".env", extra="ignore")
 
-    database_url: str = Field(default="sqlite:///./data/knitshell.db",
-                              description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://...")
+    data_dir: Path = Field(default_factory=default_data_dir,
+                           description="the folder of the embedded catalog (knitshell.db) and of the local API key "
+                                       "`knitshell run` keeps; resolved to an absolute path once")
+    database_url: str = Field(default="",
+                              description="SQLAlchemy URL: sqlite:///FILE or postgresql+psycopg://...; unset: "
+                                          "sqlite:///DATA_DIR/knitshell.db. A relative SQLite file is resolved "
+                                          "against the current directory once, here")
     lease_seconds: float = Field(default=60.0, gt=0, description="a claimed job's lease, s")
     heartbeat_seconds: float = Field(default=2.0, gt=0, description="lease renewal and liveness period, s")
     dead_after_seconds: float = Field(
@@ -68,6 +83,28 @@ class Settings(BaseSettings):
         description="a running export that no client has asked about (request, status poll) for this long is "
                     "cancelled, its knitout check stopped, s")
     max_export_bytes: int = Field(default=256 * 2**20, ge=2**20, description="largest export file cached, bytes")
+
+
+    @model_validator(mode="after")
+    def _resolved(self) -> Settings:
+        """The data folder and a SQLite file as absolute paths: every later use (a worker, a subprocess, another
+        folder) names the same catalog."""
+        self.data_dir = self.data_dir.expanduser().resolve()
+        if not self.database_url:
+            self.database_url = f"sqlite:///{self.data_dir / 'knitshell.db'}"
+        elif self.database_url.startswith("sqlite:///") and not self.database_url.startswith("sqlite:////"):
+            rest = self.database_url.removeprefix("sqlite:///")
+            if rest and not rest.startswith(":memory:") and not rest.startswith("file:"):
+                self.database_url = f"sqlite:///{Path(rest).expanduser().resolve()}"
+        return self
+
+    @property
+    def sqlite_path(self) -> Path | None:
+        """The embedded catalog's file, when the catalog is one."""
+        if not self.database_url.startswith("sqlite:///"):
+            return None
+        rest = self.database_url.removeprefix("sqlite:///").split("?", 1)[0]
+        return None if not rest or rest.startswith(":memory:") else Path(rest)
 
 
 @lru_cache

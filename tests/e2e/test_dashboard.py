@@ -241,3 +241,33 @@ def test_plotting_libraries_come_from_the_installed_packages(site) -> None:
     assert httpx.get(f"{base}/vendor/plotly-gl9d.min.js").status_code == 404
     page = httpx.get(base + "/").text + httpx.get(base + "/static/app.js").text
     assert "http://" not in page and "https://" not in page  # nothing from the internet
+
+
+def test_the_api_documentation_renders_under_the_servers_own_policy(site, browser) -> None:
+    """/docs (Swagger UI) and /redoc (ReDoc) draw every route of the schema from the project's own files:
+    nothing loads from outside the server, and the Content-Security-Policy blocks nothing the pages need. (ReDoc
+    always tries its maker's logo from their CDN beside "API docs by Redocly"; the policy blocks it, and the
+    page hides the image when it fails: the one blocked load allowed.)"""
+    attribution = "https://cdn.redoc.ly/redoc/logo-mini.svg"
+    base, _ = site
+    schema = httpx.get(base + "/openapi.json").json()
+    routes = sum(len(ops) for ops in schema["paths"].values())
+    for path, ready in (("/docs", "document.querySelectorAll('.opblock').length"),
+                        ("/redoc", "document.querySelectorAll('[data-section-id^=\"operation/\"]').length")):
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        errors: list[str] = []
+        foreign: list[str] = []
+        page.on("pageerror", lambda e, errors=errors: errors.append(str(e)))
+        page.on("console", lambda m, errors=errors: errors.append(m.text) if "Content Security Policy" in m.text
+                else None)
+        ours = (base, "data:", "blob:")
+        page.on("request", lambda r, foreign=foreign, ours=ours: foreign.append(r.url)
+                if not r.url.startswith(ours) else None)
+        page.goto(base + path)
+        page.wait_for_function(f"{ready} >= {routes}", timeout=60_000)
+        assert page.evaluate(ready) >= routes, path
+        errors = [e for e in errors if attribution not in e]
+        foreign = [u for u in foreign if u != attribution]
+        assert not errors and not foreign, (path, errors[:3], foreign[:3])
+        page.screenshot(path=str(ARTIFACTS / f"apidocs{path.replace('/', '-')}.png"))
+        page.close()

@@ -19,6 +19,8 @@ from service.store.models import CampaignEvaluation, Job, Worker
 from tests.integration.test_end_to_end import _key
 from tests.support.processes import env_for, start, start_api, stop
 
+pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
+
 SPEC = {"preset": "study-1-10", "variables": {"wale_stretch": [1.9, 2.4], "footprint_contraction": [0.45, 0.75]},
         "objective": {"maximize": "apex_height"}, "constraints": {"min_opening_height": [">=", 0.2]},
         "budget": 30, "seed": 4, "parallelism": 4}

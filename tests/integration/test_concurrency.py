@@ -13,10 +13,13 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import httpx
+import pytest
 
 from service.store.migrate import upgrade
 from tests.integration.test_end_to_end import _key
 from tests.support.processes import env_for, start_api, stop
+
+pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
 
 
 def test_concurrent_posts_on_sqlite_all_land(tmp_path: Path) -> None:

@@ -8,12 +8,15 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import pytest
 from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
 from service.store.auth import create_key
 from service.store.models import Job, Result
 from tests.support.processes import env_for, start, start_api, stop, wait_sweep
+
+pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
 
 SWEEP = {"preset": "study-1-10", "vary": {"wale_stretch": [1.9, 2.3], "course_stretch": [1.8, 2.1]},
          "method": "sobol", "n": 16, "seed": 1}

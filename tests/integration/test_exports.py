@@ -151,6 +151,7 @@ def test_exports_need_a_key_and_the_stitch_map_picture_is_cached(client: TestCli
         assert row is not None and row.status == "done" and row.size == len(png.content), first
 
 
+@pytest.mark.serial  # its bounds are seconds of the interpreter's progress: run alone
 def test_progress_is_reported_and_an_export_nobody_waits_for_stops_its_check(migrated: str) -> None:
     """The knitout check of three sections takes the interpreter about half a minute; a client
     polls for a while, sees the progress rise, then leaves: within the abandon time (3 s) plus a

@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
@@ -20,6 +21,8 @@ from service.store.jobs import submit_sweep
 from service.store.migrate import upgrade
 from service.store.models import Job, JobStatus, Result, Worker
 from tests.support.processes import env_for, start, stop
+
+pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
 
 VARY = {"wale_stretch": [1.9, 2.3], "course_stretch": [1.8, 2.1]}
 

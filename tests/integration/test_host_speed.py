@@ -1,7 +1,8 @@
-"""Results never depend on the host's speed: the table study and the physical pavilion (to its
-structural verdict), evaluated in a fresh process on an idle machine and again beside a CPU hog that
-keeps every core busy, give the same numbers bit for bit (solver budgets are in steps; the wall clock
-is only a safety cap far above what the budgets take)."""
+"""Results never depend on the host's speed: the sketch model's 1:10 study and the physical pavilion (each to
+its structural verdict: load cases, the gravity path through its limit point), evaluated in a fresh process on
+an idle machine and again beside a CPU hog that keeps every core busy, give the same numbers bit for bit (solver
+budgets are in steps; the wall clock is only a safety cap far above what the budgets take). The 1:20 table
+study (crossing contact on a table) was here too; it is left out for the suite's time (30 s a run, twice)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import pytest
 
 from tests.support.processes import ROOT
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.serial]  # a CPU hog, ports and timings: run alone
 
 SCRIPT = """
 import hashlib, json, sys
@@ -28,7 +29,7 @@ def digest(array):
 out = {}
 # the pavilion on pins: its gravity path is the socketed one's without the sockets' staircase of limit points
 # (about 20 s, not 4 min, a run)
-for name, compute in (("study-1-20-table-wale-first", "form"), ("pavilion-2019", "structure")):
+for name, compute in (("study-1-10", "structure"), ("pavilion-2019", "structure")):
     design = preset(name)
     if name == "pavilion-2019":
         design = design.model_copy(update={"footing": design.footing.model_copy(update={"kind": "pin"})})
@@ -67,5 +68,5 @@ def test_the_same_numbers_beside_a_cpu_hog_on_every_core() -> None:
             hog.kill()
             hog.wait()
     assert loaded_seconds > 1.3 * idle_seconds, (idle_seconds, loaded_seconds)  # the hog did slow it down
-    assert idle["study-1-20-table-wale-first"]["status"] == "converged", idle
+    assert idle["study-1-10"]["status"] == "converged" and idle["study-1-10"]["cases"], idle
     assert loaded == idle

@@ -5,7 +5,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from tests.support.soak import export_memory, soak
+
+pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
 
 
 def test_a_soak_of_mixed_traffic_makes_no_server_error_and_loses_nothing(database_url: str, tmp_path: Path) -> None:
