@@ -162,7 +162,7 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
                 continue
         size = claim_size(settings, mean)
         ok, batch = attempt(partial(queue.claim, engine, owner, size, settings.lease_seconds,
-                                    settings.dead_after_seconds), stop, backoff, "claim")
+                                    settings.dead_after_seconds, settings.max_attempts), stop, backoff, "claim")
         if not ok:
             continue
         if not batch:

@@ -56,13 +56,9 @@ class Guard:
 
         headers = {k.lower(): v for k, v in scope.get("headers", [])}
         method = scope["method"]
-        if not headers.get(b"x-api-key") and scope["path"].startswith("/api/") and (
-                method in WRITE_METHODS or (self.exports_need_key and _is_export(scope))):
-            await _answer(send_secure, 401, {"detail": "an X-API-Key header is required"})
-            return
-        declared = headers.get(b"content-length", b"")
-        if declared.isdigit() and int(declared) > self.limit:
-            await _answer(send_secure, 413, self._too_large(int(declared)))
+        refused = self._refusal(scope, headers, method)
+        if refused is not None:
+            await _answer(send_secure, *refused)
             return
         if method not in WRITE_METHODS:
             await self.app(scope, receive, send_secure)
@@ -70,6 +66,11 @@ class Guard:
         body = await self._read(receive)
         if body is None:
             await _answer(send_secure, 413, self._too_large(None))
+            return
+        if b"\\u0000" in body or b"\x00" in body:
+            await _answer(send_secure, 422, {"detail": [{
+                "loc": ["body"], "type": "value_error",
+                "msg": "must not contain a NUL character (U+0000): no text the catalog stores holds one"}]})
             return
         problem = _constant_in(body) if b"json" in headers.get(b"content-type", b"") else None
         if problem is not None:
@@ -88,6 +89,20 @@ class Guard:
 
         await self.app(scope, replay, send_secure)
 
+    def _refusal(self, scope: Scope, headers: dict[bytes, bytes], method: str) -> tuple[int, dict[str, Any]] | None:
+        """The answer to a request refused before it is read: a NUL character, no key, a body declared too large."""
+        nul = _nul_in(scope)
+        if nul is not None:
+            return 422, {"detail": [{"loc": nul, "type": "value_error", "msg": "must not contain a NUL character "
+                                     "(U+0000): no text the catalog stores or compares holds one"}]}
+        if not headers.get(b"x-api-key") and scope["path"].startswith("/api/") and (
+                method in WRITE_METHODS or (self.exports_need_key and _is_export(scope))):
+            return 401, {"detail": "an X-API-Key header is required"}
+        declared = headers.get(b"content-length", b"")
+        if declared.isdigit() and int(declared) > self.limit:
+            return 413, self._too_large(int(declared))
+        return None
+
     async def _read(self, receive: Receive) -> bytes | None:
         """The whole body, or None once more than the limit has arrived (or the client left)."""
         body = bytearray()
@@ -104,6 +119,22 @@ class Guard:
     def _too_large(self, declared: int | None) -> dict[str, str]:
         size = f"of {declared} bytes " if declared is not None else ""
         return {"detail": f"request body {size}exceeds the limit of {self.limit} bytes"}
+
+
+def _nul_in(scope: Scope) -> list[str] | None:
+    """Where a request's path or query holds a NUL character (PostgreSQL's text cannot: a DataError, a 500), as
+    a validation error's location, else None."""
+    from urllib.parse import parse_qsl
+
+    if "\x00" in scope["path"]:
+        return ["path"]
+    query = scope.get("query_string", b"")
+    if b"%00" not in query.lower() and b"\x00" not in query:
+        return None
+    for key, value in parse_qsl(query.decode("latin-1"), keep_blank_values=True):
+        if "\x00" in key or "\x00" in value:
+            return ["query", key.replace("\x00", "")[:60]]
+    return ["query"]
 
 
 def _is_export(scope: Scope) -> bool:

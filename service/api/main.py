@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
 
 from service.api import errors
-from service.api.guard import Guard
+from service.api.guard import SECURITY_HEADERS, Guard
 from service.api.routes import apidocs, campaigns, dashboard, exports, jobs, shells
 from service.store.db import error_text, make_engine, make_sessionmaker
 from service.store.settings import Settings, get_settings
@@ -39,7 +39,9 @@ async def _database_unavailable(request: Request, exc: Exception) -> JSONRespons
 async def _server_error(request: Request, exc: Exception) -> JSONResponse:
     """Any other failure: a JSON 500 naming the error's type (the trace goes to the log)."""
     log.exception("%s %s failed", request.method, request.url.path, exc_info=exc)
-    return JSONResponse(status_code=500, content={"detail": f"internal error ({type(exc).__name__})"})
+    # this handler answers outside the Guard middleware: the security headers are added here
+    return JSONResponse(status_code=500, content={"detail": f"internal error ({type(exc).__name__})"},
+                        headers={k.decode(): v.decode() for k, v in SECURITY_HEADERS})
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

@@ -46,6 +46,8 @@ def sweep(
     seed: int = 1,
     processes: Annotated[int, typer.Option(min=1, max=64, help="local worker processes")] = 2,
     top: int = 10,
+    as_json: Annotated[bool, typer.Option("--json", help="print the sweep's counts, failures and best shells as JSON")]
+    = False,
 ) -> None:
     """Queue a sweep, work it with local worker processes (progress bar), print the best shells that pass (feasible,
     or form only: the linear sketch model makes no structural verdict)."""
@@ -70,9 +72,16 @@ def sweep(
     expand_sweeps(engine, sweep_id=sweep_id)
     with local_workers(processes, max_idle=2) as procs:
         _follow_sweep(engine, sweep_id, total, lambda: all(p.poll() is not None for p in procs))
+    from service.store.jobs import sweep_failures, sweep_progress
+
     with Session(engine) as session:
         best = list_shells(session, filters={"sweep": sweep_id, "verdict": "feasible,form only"}, sort="apex_height",
                            order="desc", limit=top, cursor=None, fields=None)["items"]
+        progress = sweep_progress(session, sweep_id) or {}
+        failures = sweep_failures(session, sweep_id)
+    if as_json:
+        sys.stdout.write(json.dumps({"sweep": progress, "failures": failures, "best": best}, default=str) + "\n")
+        return
     table = Table(title=f"sweep {sweep_id}: best shells that pass, by apex height")
     cols = ["id", "verdict", "apex_height", "min_opening_height", "footprint_diameter", "petal_width", *ranges]
     for c in cols:
@@ -81,6 +90,10 @@ def sweep(
         values = [item.get(c, item["params"].get(c)) for c in cols]
         table.add_row(*[f"{v:.4g}" if isinstance(v, float) else str(v) for v in values])
     out.print(table)
+    out.print(f"{progress.get('done', 0)} done: {progress.get('feasible', 0)} feasible, {progress.get('form_only', 0)} "
+              f"form only, {progress.get('infeasible', 0)} infeasible; {progress.get('failed', 0)} failed")
+    for f in failures:
+        out.print(f"  {f['count']} x {f['reason']}", highlight=False, soft_wrap=True)
 
 
 def _follow_sweep(engine: Engine, sweep_id: int, total: int, workers_gone: Callable[[], bool]) -> None:

@@ -4,6 +4,7 @@ FILE or ``--preset``, the database set-up, and local worker processes."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -24,7 +25,9 @@ if TYPE_CHECKING:
 __all__ = ["database", "design_from", "err", "fail", "fail_fields", "load_json", "local_workers", "out",
            "read_input", "stop_before_start"]
 
-out = Console()
+# piped or captured, rich would cut tables at 80 columns: a wide page unless COLUMNS says otherwise
+_WIDTH = None if sys.stdout.isatty() or os.environ.get("COLUMNS") else 200
+out = Console(width=_WIDTH)
 err = Console(stderr=True)
 
 

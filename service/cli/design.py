@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -141,24 +142,70 @@ def _print_summary(payload: dict[str, Any]) -> None:
     out.print(table)
 
 
-def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON schema")] = False) -> None:
-    """The design parameters: names, units, bounds (``--schema`` for the JSON schema)."""
+UNITS = ("m", "mm", "m^2", "N", "N/m", "N m", "N/m^2", "Pa", "kg", "kg/m", "kg/m^2", "kg/m^3", "degrees", "s",
+         "m/s", "1/m")
+"""The units a design field's description may end with (``..., m``): the ``params`` table's unit column."""
+
+
+_UNIT = re.compile(r",\s*(" + "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True))
+                   + r")(?=\s*(?:\(|;|\.|$))")
+
+
+def _unit(description: str) -> str:
+    """The unit a description states after a comma (``physical length, m``), or "" (a count, a ratio, a
+    choice)."""
+    found = _UNIT.findall(description)
+    return found[-1] if found else ""
+
+
+def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON schema")] = False,
+           as_json: Annotated[bool, typer.Option("--json", help="print the table as JSON")] = False) -> None:
+    """The design parameters: names, defaults, units, bounds (--schema for the JSON schema)."""
     from core.shell.design import Design
 
     if schema:
         sys.stdout.write(json.dumps(Design.model_json_schema(), indent=1) + "\n")
         return
-    table = Table(title="design parameters")
-    for col in ("name", "default", "bounds", "description"):
-        table.add_column(col)
+    rows = []
     for name, f in Design.model_fields.items():
         # annotated-types bounds (Ge, Le, Gt, MinLen...) are slotted dataclasses: read their fields
-        bounds = " ".join(f"{b.name} {getattr(m, b.name)}" for m in f.metadata if dataclasses.is_dataclass(m)
-                          for b in dataclasses.fields(m))
+        bounds = {b.name: getattr(m, b.name) for m in f.metadata if dataclasses.is_dataclass(m)
+                  for b in dataclasses.fields(m)}
         default = f.get_default(call_default_factory=True)
-        shown = f"{type(default).__name__} (knitshell params --schema)" if hasattr(default, "model_fields") \
-            else str(default)
-        table.add_row(name, shown, bounds, f.description or "")
+        rows.append({"name": name, "default": default.model_dump(mode="json") if hasattr(default, "model_fields")
+                     else default, "unit": _unit(f.description or ""), "bounds": bounds,
+                     "description": f.description or ""})
+    if as_json:
+        sys.stdout.write(json.dumps(rows, default=str) + "\n")
+        return
+    table = Table(title="design parameters")
+    for col in ("name", "default", "unit", "bounds", "description"):
+        table.add_column(col, overflow="fold")
+    for r in rows:
+        shown = "(see knitshell params --schema)" if isinstance(r["default"], dict) else str(r["default"])
+        table.add_row(r["name"], shown, r["unit"], " ".join(f"{k} {v}" for k, v in r["bounds"].items()),
+                      r["description"])
+    out.print(table)
+
+
+def presets(as_json: Annotated[bool, typer.Option("--json", help="print the list as JSON")] = False) -> None:
+    """The named designs (knitshell preset NAME prints one), with what each is."""
+    from core.shell.presets import PRESETS
+    from core.shell.presets import preset as get
+
+    rows = []
+    for name in sorted(PRESETS):
+        d = get(name)
+        rows.append({"name": name, "membrane_model": d.membrane_model, "n_petals": d.n_petals, "feet": d.feet,
+                     "footing": d.footing.kind, "self_weight": d.weighted})
+    if as_json:
+        sys.stdout.write(json.dumps(rows) + "\n")
+        return
+    table = Table(title="presets")
+    for col in rows[0]:
+        table.add_column(col)
+    for r in rows:
+        table.add_row(*[str(v) for v in r.values()])
     out.print(table)
 
 
@@ -168,7 +215,7 @@ def preset(name: Annotated[str, typer.Argument(help="preset name")]) -> None:
     from core.shell.presets import preset as get
 
     if name not in PRESETS:
-        fail(f"unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))}")
+        fail(f"unknown preset {name!r}; presets: {', '.join(sorted(PRESETS))} (knitshell presets lists them)")
     sys.stdout.write(get(name).model_dump_json(indent=1) + "\n")
 
 
@@ -205,6 +252,7 @@ def export(
         "--validate/--no-validate",
         help="run the knitout on knitout-interpreter (default: when the programs are small enough)")] = None,
     resolution: ResolutionOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print what was written as JSON")] = False,
 ) -> None:
     """Knit files, manifest, assembly documents and geometry of a shell, into a directory (``--resolution``:
     its form found at that membrane resolution first; the manifest says which level and its error)."""
@@ -221,7 +269,10 @@ def export(
     else:
         data, name = read_input(file, preset_name)
         design = design_from(data, resolution)
-    with err.status(f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"):
+    doing = f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"
+    if not err.is_terminal:  # no spinner off a terminal: say it once
+        err.print(doing + "...", highlight=False, soft_wrap=True)
+    with err.status(doing):
         try:
             result = export_shell(design, wanted, sections=set(section) or None, validate=validate, name=name)
         except (KnitPlanError, ValueError) as exc:
@@ -232,14 +283,25 @@ def export(
     else:
         for fname, blob in result.files.items():
             (out_dir / fname).write_bytes(blob)
-    m = result.manifest
-    if m:
+    if _report(name, out_dir, as_zip, sorted(result.files), result.manifest, as_json):
+        raise typer.Exit(1)
+
+
+def _report(name: str, out_dir: Path, as_zip: bool, files: list[str], m: dict[str, Any], as_json: bool) -> bool:
+    """What an export wrote, as a table or as JSON; True when its knitout check failed."""
+    failed = bool(m) and m.get("validation", {}).get("status") == "failed"
+    if as_json:
+        sys.stdout.write(json.dumps({
+            "name": name, "out": str(out_dir), "zip": as_zip, "files": [f"{name}.zip"] if as_zip else files,
+            "validation": m.get("validation"), "dat": m.get("dat"), "sections": m.get("sections")},
+            default=str) + "\n")
+        return failed
+    if m and "sections" in m:
         _print_sections(name, m)
     for sec, d in m.get("dat", {}).get("sections", {}).items():
         out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
-    out.print(f"wrote {len(result.files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
-    if m and m["validation"]["status"] == "failed":
-        raise typer.Exit(1)
+    out.print(f"wrote {len(files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
+    return failed
 
 
 def _formats(formats: str) -> tuple[set[str], bool]:
@@ -263,7 +325,8 @@ def _print_sections(name: str, m: dict[str, Any]) -> None:
     table = Table(title=f"{name}: knit sections")
     for col in ("section", "needles", "courses", "pockets", "passes", "machine time h", "check"):
         table.add_column(col)
-    checks = m["validation"].get("programs", {})
+    validation = m.get("validation", {})
+    checks = validation.get("programs", {})
     for s in m["sections"]:
         est = m["estimates"]["sections"][s["name"]]
         chk = checks.get(s["files"]["knitout"])
@@ -278,7 +341,7 @@ def _print_sections(name: str, m: dict[str, Any]) -> None:
     out.print(f"{len(m['pockets'])} pockets, {tot['stitches']:,} stitches, {tot['machine_time_h']:.1f} h "
               f"machine time (calibrated on the paper's ~30 h{basis}), yarn "
               f"{tot['yarn_g']['body'] / 1e3:.2f} kg body + {tot['yarn_g']['pocket'] / 1e3:.2f} kg pocket; "
-              f"knitout check: {m['validation']['status']}")
+              f"knitout check: {validation.get('status', 'not run')}")
 
 
 def _design_of_shell(shell_id: int) -> Design:

@@ -30,7 +30,7 @@ def _fits(value: Any, kind: type) -> bool:
         return isinstance(value, int) and abs(value) <= 2**63 - 1
     if kind is float:
         return isinstance(value, int | float) and math.isfinite(value) and abs(value) <= 1e300
-    return isinstance(value, str) and len(value) <= 1000
+    return isinstance(value, str) and len(value) <= 1000 and "\x00" not in value  # PostgreSQL text holds no NUL
 
 
 def decode(cursor: str, kind: type = int) -> list[Any]:

@@ -17,7 +17,7 @@ from service.store.queue import enqueue, enqueue_invalid
 from service.store.requests import INTEGER_FIELDS, CatalogError, sweep_errors
 
 __all__ = ["QuotaExceeded", "check_quota", "expand_sweeps", "iso", "job_status", "submit_design", "submit_sweep",
-           "sweep_count", "sweep_progress", "waiting"]
+           "sweep_count", "sweep_failures", "sweep_progress", "waiting"]
 
 
 class QuotaExceeded(CatalogError):
@@ -161,6 +161,14 @@ def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:
             "feasible": int(verdicts.get("feasible", 0)), "form_only": int(verdicts.get("form only", 0)),
             "infeasible": int(verdicts.get("infeasible", 0)), "rate_per_s": rate,
             "eta_s": 0.0 if not left else (left / rate if rate > 0 else None)}
+
+
+def sweep_failures(session: Session, sweep_id: int, top: int = 5) -> list[dict[str, Any]]:
+    """The most common reasons a sweep's designs failed (invalid parameters, a crash), with their counts."""
+    rows = session.execute(select(Job.error, func.count()).where(Job.sweep_id == sweep_id,
+                                                                 Job.status == JobStatus.FAILED)
+                           .group_by(Job.error).order_by(func.count().desc(), Job.error).limit(top)).all()
+    return [{"reason": (error or "no reason recorded")[:300], "count": int(n)} for error, n in rows]
 
 
 def sweep_count(session: Session) -> int:

@@ -93,11 +93,31 @@ RETURNING id, design_id
 """
 
 
+_STALE = ("status = 'running' AND (lease_expires < :now OR lease_owner IN (SELECT owner FROM workers "
+          "WHERE last_seen < :dead))")
+_FIRST_STALE = f"SELECT MIN(id) FROM jobs WHERE {_STALE} GROUP BY lease_owner"
+_RECLAIM = (
+    # the first unfinished job of each dead worker's batch (a batch is worked in id order) is the one it was
+    # computing when it died; the rest never started (or were computed but not yet stored): their attempt is
+    # given back
+    text(f"UPDATE jobs SET attempts = attempts - 1 WHERE {_STALE} AND attempts > 0 AND id NOT IN ({_FIRST_STALE})"),
+    # the first keeps the attempt, and fails once it has killed max_attempts workers
+    text(f"UPDATE jobs SET status = 'failed', finished_at = :now_dt, lease_owner = NULL, lease_expires = NULL, "
+         f"error = :why WHERE {_STALE} AND attempts >= :max AND id IN ({_FIRST_STALE})"),
+    text(f"UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires = NULL WHERE {_STALE}"),
+)
+DIED = ("its worker died while computing it, as many times as max_attempts allows (the process was killed: a "
+        "crash in compiled code, the out-of-memory killer, or a signal); the design is not retried")
+
+
 def claim(engine: Engine, owner: str, n: int, lease_seconds: float,
-          dead_after_seconds: float | None = None) -> list[tuple[int, int]]:
-    """Claim up to ``n`` jobs for ``owner``: queued ones, and running ones whose lease expired or
-    whose worker has not been seen for ``dead_after_seconds`` (it was killed: its jobs need not wait
-    for the lease). Returns (job id, design id) pairs."""
+          dead_after_seconds: float | None = None, max_attempts: int | None = None) -> list[tuple[int, int]]:
+    """Claim up to ``n`` jobs for ``owner``, lowest id first within a priority: queued ones, and running ones
+    whose lease expired or whose worker has not been seen for ``dead_after_seconds`` (it was killed: its jobs
+    need not wait for the lease). With ``max_attempts``, those dead workers' jobs are first put back in the
+    queue, each dead batch's first unfinished job charged the attempt and failed (:data:`DIED`) once it has
+    had ``max_attempts`` (a design that kills its worker is not retried forever), the rest not charged.
+    Returns (job id, design id) pairs, in id order (the order a worker works them)."""
     now = time.time()
     dead = now - (dead_after_seconds if dead_after_seconds is not None else lease_seconds)
     postgres = engine.dialect.name == "postgresql"
@@ -105,8 +125,11 @@ def claim(engine: Engine, owner: str, n: int, lease_seconds: float,
     params = {"owner": owner, "expires": now + lease_seconds, "now": now, "n": n, "dead": dead,
               "now_dt": datetime.now(UTC)}
     with engine.connect().execution_options(immediate=True) as conn, conn.begin():
+        if max_attempts is not None:
+            for statement in _RECLAIM:
+                conn.execute(statement, {**params, "max": max_attempts, "why": DIED})
         rows = conn.execute(sql, params).all()
-    return [(int(r[0]), int(r[1])) for r in rows]
+    return sorted((int(r[0]), int(r[1])) for r in rows)
 
 
 def heartbeat(engine: Engine, owner: str, job_ids: list[int], lease_seconds: float) -> None:

@@ -383,3 +383,37 @@ def test_each_key_has_a_quota_of_waiting_designs(migrated: str) -> None:
         assert c.post("/api/v1/sweeps", json={**sweep, "n": 2}, headers={"X-API-Key": one}).status_code == 429
         assert c.post("/api/v1/sweeps", json=sweep, headers={"X-API-Key": two}).status_code == 202
     app.state.engine.dispose()
+
+
+def test_a_nul_character_anywhere_is_a_422_and_a_500_keeps_the_security_headers(client: TestClient,
+                                                                               monkeypatch) -> None:
+    """PostgreSQL's text holds no NUL: a NUL in a text filter, a cursor, any query or a body is refused at the door
+    with the parameter named, on every route that filters (here on both databases); a server error still carries
+    the security headers."""
+    import base64
+    import json
+
+    for path in ("/api/v1/shells", "/api/v1/shells/pareto", "/api/v1/shells/sample", "/api/v1/shells/export.csv"):
+        r = client.get(path, params={"stage": "a\x00b", "objectives": "apex_height:max"})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "stage"], (path, r.text)
+        assert "NUL" in r.text and r.headers["x-content-type-options"] == "nosniff"
+    cursor = base64.urlsafe_b64encode(json.dumps(["a\x00b", 1]).encode()).decode()
+    r = client.get("/api/v1/shells", params={"sort": "stage", "cursor": cursor})
+    assert r.status_code == 422 and "cursor" in r.text
+    r = client.post("/api/v1/jobs", content=b'{"preset": "pavilion-2019-linear", "overrides": {"stage": "a\\u0000"}}',
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body"]
+    r = client.get("/api/v1/shells", params={"stage": "form"})
+    assert r.status_code == 200  # the same filter without it answers
+
+    from service.api.routes import shells
+
+    def broken(*_a: object, **_k: object) -> None:
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(shells.store, "list_shells", broken)
+    with TestClient(client.app, raise_server_exceptions=False) as plain:
+        r = plain.get("/api/v1/shells")
+    assert r.status_code == 500 and r.json()["detail"] == "internal error (RuntimeError)"
+    assert r.headers["x-content-type-options"] == "nosniff" and "default-src 'self'" in r.headers[
+        "content-security-policy"]

@@ -227,3 +227,39 @@ def test_formfind_at_a_resolution_level_prints_its_levels_and_errors(tmp_path: P
     for value, words in (("0.001", "greater than or equal to 0.005"), ("0.006", "more than 60,000")):
         bad = run("formfind", str(design), "--resolution", value)
         assert bad.returncode == 2 and "membrane_resolution" in bad.stderr and words in bad.stderr, bad.stderr
+
+
+def test_a_sweep_counts_its_verdicts_and_says_why_designs_failed(tmp_path: Path) -> None:
+    """``sweep --json``: the counts by verdict add up, the failed designs' reasons are listed with their counts
+    (an invalid point fails at once, with the field that makes it so), and the best shells all pass."""
+    import os
+
+    env = {**os.environ, "KNITSHELL_DATABASE_URL": f"sqlite:///{tmp_path / 'c.db'}"}
+    done = subprocess.run([sys.executable, "-m", "service.cli", "sweep", "--vary", "wale_stretch=1.8:2.6",
+                           "--vary", "course_stretch=1.8:2.4", "--n", "16", "--processes", "1", "--json"],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads(done.stdout)
+    sweep = result["sweep"]
+    assert sweep["done"] + sweep["failed"] == 16 and sweep["feasible"] == 0  # the sketch model is never feasible
+    assert sweep["form_only"] + sweep["infeasible"] == sweep["done"]
+    assert sum(f["count"] for f in result["failures"]) == sweep["failed"] > 0
+    assert all("ends outside the petal outline" in f["reason"] for f in result["failures"])
+    assert result["best"] and all(b["verdict"] == "form only" for b in result["best"])
+    table = subprocess.run([sys.executable, "-m", "service.cli", "sweep", "--vary", "wale_stretch=1.8:2.6", "--n", "4",
+                            "--processes", "1"], capture_output=True, text=True, cwd=ROOT, timeout=600, env=env)
+    assert table.returncode == 0 and "form only" in table.stdout and "failed" in table.stdout, table.stdout
+
+
+def test_version_presets_params_and_plain_help() -> None:
+    version = run("--version")
+    assert version.returncode == 0 and version.stdout.startswith("knitshell 0.") and "solver" in version.stdout
+    presets = json.loads(run("presets", "--json").stdout)
+    assert {"pavilion-2019", "pavilion-2019-linear"} <= {p["name"] for p in presets}
+    assert next(p for p in presets if p["name"] == "pavilion-2019")["footing"] == "socket"
+    rows = {r["name"]: r for r in json.loads(run("params", "--json").stdout)}
+    assert rows["petal_length"]["unit"] == "m" and rows["cable_ea"]["unit"] == "N" and rows["n_petals"]["unit"] == ""
+    assert rows["petal_length"]["bounds"] and "unit" in run("params").stdout
+    for command in ("formfind", "params", "export", "sweep", "run"):
+        assert "``" not in run(command, "--help").stdout, command
+    assert "knitshell presets" in run("preset", "nope").stderr
