@@ -38,7 +38,7 @@ from core.shell.model import ShellModel, edge_index, tributary_widths
 from core.shell.pattern import StrutPattern, to_local
 from core.types import GRAVITY, FloatArray
 
-__all__ = ["Extrapolation", "form_metrics", "knit_tension", "richardson", "shape_metrics"]
+__all__ = ["Extrapolation", "SideView", "form_metrics", "knit_tension", "richardson", "shape_metrics", "side_view"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,48 @@ def knit_tension(cable_forces: FloatArray, width: FloatArray) -> float:
 def _arc_curvature(chord: float, height: float) -> float:
     denom = chord * chord + 4 * height * height
     return 8 * height / denom if denom > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class SideView:
+    """A piece seen from the side, as a person measures a model on a table: the top line of its silhouette
+    along an axis, its chord, and the height of its middle above the chord (negative: below it, a trough)."""
+
+    chord: float
+    """m: the extent of the piece along the axis."""
+    height: float
+    """m, signed: the silhouette's middle above (+) or below (-) the straight line between its two ends."""
+
+    @property
+    def curvature(self) -> float:
+        """1/m, signed: the circle through the chord's ends and the middle, 8 h / (c^2 + 4 h^2) (the paper's
+        chord-and-height curvature, Sec. 4.1)."""
+        return 8.0 * self.height / (self.chord ** 2 + 4.0 * self.height ** 2) if self.chord > 0 else 0.0
+
+
+def side_view(x: FloatArray, axis: FloatArray, band: float = 0.005) -> SideView:
+    """The side view of the points ``x`` looking across the horizontal ``axis``. The silhouette's top line is
+    the highest point of each slice ``band`` of the extent wide, joined straight across empty slices; the chord
+    joins its two ends, the height is its middle above that line."""
+    a = np.asarray(axis, dtype=float)[:2]
+    a = a / np.linalg.norm(a)
+    s = x[:, :2] @ a
+    lo, hi = float(s.min()), float(s.max())
+    chord = hi - lo
+    if chord <= 0:
+        return SideView(0.0, 0.0)
+    bins = max(3, int(np.ceil(1.0 / band)))
+    k = np.minimum(((s - lo) / chord * bins).astype(np.int64), bins - 1)
+    order = np.lexsort((x[:, 2], k))  # by slice, then height: each slice's top is its last
+    last = np.r_[k[order][1:] != k[order][:-1], True]
+    ts, tz = (s[order][last] - lo) / chord, x[order, 2][last]  # the top line through each slice's top point
+    if len(ts) < 2:
+        return SideView(chord, 0.0)
+    middle = float(np.interp(0.5, ts, tz))
+    # its ends carried out straight to the extent's ends from the end slices' tops
+    left = tz[0] - (tz[1] - tz[0]) * ts[0] / (ts[1] - ts[0])
+    right = tz[-1] + (tz[-1] - tz[-2]) * (1.0 - ts[-1]) / (ts[-1] - ts[-2])
+    return SideView(chord, middle - 0.5 * (float(left) + float(right)))
 
 
 def _section(x: FloatArray, edges: np.ndarray, angle: float, centre: FloatArray | None = None) -> FloatArray:

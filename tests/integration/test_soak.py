@@ -9,9 +9,7 @@ import pytest
 
 from tests.support.soak import export_memory, soak
 
-pytestmark = pytest.mark.serial  # timing bounds or a CPU hog: run alone, after the parallel part (Makefile)
-
-
+@pytest.mark.serial  # latency bounds: run alone, after the parallel part (Makefile)
 def test_a_soak_of_mixed_traffic_makes_no_server_error_and_loses_nothing(database_url: str, tmp_path: Path) -> None:
     r = soak(database_url, seconds=15, clients=8, workers=2, log=tmp_path / "soak.log")
     assert r["requests"] > 100 and r["server_errors"] == 0 and r["resets"] == 0, r

@@ -64,3 +64,23 @@ def test_course_curvature_is_signed_convex_positive_concave_negative() -> None:
             found[(side, p)] = course[0]
     for p in range(3):
         assert found[(1.0, p)] == pytest.approx(-found[(-1.0, p)], rel=1e-9)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_side_view_of_a_circular_arc_gives_its_curvature(sign: float) -> None:
+    """A shell of a circle's arc (radius 0.4 m, chord 0.3 m) with a knit 3 mm thick under its top line, seen
+    across its axis: the chord-and-height curvature is 1/R exactly for a circle (8 h / (c^2 + 4 h^2) with
+    h = R - sqrt(R^2 - c^2/4)), negative for the trough; the silhouette's slices cost it under 0.5 %."""
+    from core.shell.metrics import side_view
+
+    r, c = 0.4, 0.3
+    t = np.linspace(-np.arcsin(c / 2 / r), np.arcsin(c / 2 / r), 401)
+    s, z = r * np.sin(t), sign * (r * np.cos(t) - r)
+    z -= z.min()  # on the table
+    y = np.linspace(-0.05, 0.05, 11)
+    pts = np.array([[si, yi, zi - d] for si, zi in zip(s, z, strict=True) for yi in y for d in (0.0, 0.003)])
+    axis = np.array([np.cos(0.3), np.sin(0.3)])
+    rot = np.array([[axis[0], -axis[1], 0.0], [axis[1], axis[0], 0.0], [0.0, 0.0, 1.0]])
+    view = side_view(pts @ rot.T, axis)
+    assert view.chord == pytest.approx(c, rel=1e-9) and np.sign(view.height) == sign
+    assert view.curvature == pytest.approx(sign / r, rel=5e-3)
