@@ -9,6 +9,7 @@ import pytest
 
 from tests.support.soak import export_memory, soak
 
+
 @pytest.mark.serial  # latency bounds: run alone, after the parallel part (Makefile)
 def test_a_soak_of_mixed_traffic_makes_no_server_error_and_loses_nothing(database_url: str, tmp_path: Path) -> None:
     r = soak(database_url, seconds=15, clients=8, workers=2, log=tmp_path / "soak.log")
