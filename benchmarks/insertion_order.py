@@ -6,7 +6,7 @@ the chord-and-height curvature 8 h / (c^2 + 4 h^2) (``core.shell.metrics.side_vi
 
 Both orders (``study-1-20-table-course-first``, ``-wale-first``), each from its own start (the preset's upward
 bias) and from a lifted and a lowered one, on each face (the knit down, the struts down) and at two membrane
-resolutions (the preset's 5 mm and 4 mm). The paper: "along a given axis, the shell curvature is greater when the
+resolutions (the preset's 5 mm and 6.5 mm). The paper: "along a given axis, the shell curvature is greater when the
 strut perpendicular to the axis is inserted first": along the wale axis, course-first curves more; along the
 course axis, wale-first. Each run says whether it converged; the direction is counted only over pairs that
 both did. Beside the side view, the signless quadric measure the earlier study used, for comparison. Writes
@@ -31,7 +31,7 @@ OUT = Path(__file__).resolve().parent / "results"
 ORDERS = ("course-first", "wale-first")
 STARTS = {"own": None, "lifted": 0.005, "lowered": -0.005}
 FACES = ("membrane", "struts")
-RESOLUTIONS = (0.005, 0.004)
+RESOLUTIONS = (0.005, 0.0065)  # the preset's mesh and a coarser one (the schema's finest is 5 mm)
 
 
 def _quadric(ends: np.ndarray) -> tuple[float, float]:
@@ -58,12 +58,15 @@ def run(case: tuple[str, str, str, float]) -> dict[str, Any]:
     update: dict[str, Any] = {"table_face": face, "membrane_resolution": resolution}
     if STARTS[start] is not None:
         update["upward_bias"] = STARTS[start]
-    design = base.model_validate({**base.model_dump(), **update})
+    row: dict[str, Any] = {"order": order, "start": start, "face": face, "resolution": resolution}
     t0 = time.perf_counter()
-    ev = evaluate(design, compute="form")
-    seconds = time.perf_counter() - t0
-    row: dict[str, Any] = {"order": order, "start": start, "face": face, "resolution": resolution,
-                           "upward_bias": design.upward_bias, "seconds": seconds}
+    try:
+        design = base.model_validate({**base.model_dump(), **update})
+        ev = evaluate(design, compute="form")
+    except ValueError as exc:  # not a design: say so, do not stop the study
+        return {**row, "converged": False, "message": f"invalid: {exc}"[:300], "residual_rel": None,
+                "seconds": time.perf_counter() - t0}
+    row.update(upward_bias=design.upward_bias, seconds=time.perf_counter() - t0)
     res = ev.result
     row.update(converged=bool(res is not None and res.converged), message=res.message if res else "no result",
                residual_rel=res.residual_rel if res else None)
