@@ -85,7 +85,7 @@ def _same_design(a: dict[str, Any], b: dict[str, Any]) -> bool:
 class _Driver:
     def __init__(self, engine: Engine, campaign_id: int, owner: str, settings: Settings) -> None:
         self.engine, self.cid, self.owner, self.settings = engine, campaign_id, owner, settings
-        spec, self.state = driving.campaign_row(engine, campaign_id)
+        spec, self.state, self.key_id = driving.campaign_row(engine, campaign_id)
         self.spec = CampaignSpec.model_validate(spec)
         self.base = design_from_request(self.spec.design, self.spec.preset, self.spec.overrides)
         self.base_params = self.base.model_dump(mode="json")
@@ -132,7 +132,7 @@ class _Driver:
                         pending[k] = (design_id, p, int(old.job_id or 0))
                     continue
                 if params is None:
-                    job = queue.enqueue_invalid(s, raw_params, error or "not a valid design")
+                    job = queue.enqueue_invalid(s, raw_params, error or "not a valid design", key_id=self.key_id)
                     job.campaign_id = self.cid
                     value = invalid_score(self.spec, p)  # a slope back towards valid designs
                     self._record(s, design_id, job.id, p, value, None, "invalid")
@@ -143,7 +143,8 @@ class _Driver:
                     self._record(s, design_id, None, p, value, raw, EvaluationStatus.DONE)
                     values[k] = value
                 else:
-                    job = queue.enqueue(s, params, campaign_id=self.cid, priority=1)
+                    # the owner's key: its evaluations count against that key's waiting quota
+                    job = queue.enqueue(s, params, campaign_id=self.cid, priority=1, key_id=self.key_id)
                     self._record(s, design_id, job.id, p, FAILED, None, EvaluationStatus.PENDING)
                     pending[k] = (design_id, p, job.id)
         while pending:

@@ -71,6 +71,7 @@ def require_key(request: Request, session: SessionDep, x_api_key: Annotated[str 
     if info is None:
         raise HTTPException(status_code=401, detail="a valid X-API-Key header is needed for writes")
     request.state.key_id, scope = info
+    request.state.key_scope = scope
     if scope == "read":
         raise HTTPException(status_code=403, detail="this key's scope is read: writes need a write or admin key")
 

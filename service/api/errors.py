@@ -10,7 +10,7 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import JSONResponse
 
 from service.store.jobs import QuotaExceeded
-from service.store.requests import CatalogError
+from service.store.requests import CatalogError, NotOwner
 
 __all__ = ["install", "unprocessable"]
 
@@ -33,6 +33,8 @@ def unprocessable(exc: CatalogError, where: str) -> HTTPException:
 
 async def _catalog_error(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, CatalogError)
+    if isinstance(exc, NotOwner):
+        return JSONResponse(status_code=403, content={"detail": _details(exc, "path", "not_owner")})
     if isinstance(exc, QuotaExceeded):
         return JSONResponse(status_code=429, content={"detail": _details(exc, "body", "quota")},
                             headers={"Retry-After": RETRY_AFTER_QUOTA})

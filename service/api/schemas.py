@@ -79,6 +79,10 @@ class SweepOut(_Out):
     """Designs done whose shape and knitting pass with no structural verdict (the linear sketch model)."""
     infeasible: int
     """Designs done that fail a check (their reasons say which)."""
+    cancelled: int = 0
+    """Designs cancelled with their sweep (DELETE)."""
+    cancelled_at: str | None = None
+    """When the sweep was cancelled (no more of its points are queued)."""
     rate_per_s: float
     """Designs computed per second since the sweep was queued."""
     eta_s: float | None

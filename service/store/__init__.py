@@ -18,6 +18,7 @@ from core._lazy import front_door
 if TYPE_CHECKING:
     from service.store.campaigns import campaign_status, cancel_campaign, submit_campaign
     from service.store.jobs import (
+        cancel_sweep,
         check_quota,
         expand_sweeps,
         job_status,
@@ -31,7 +32,8 @@ if TYPE_CHECKING:
     from service.store.status import health, list_runs
 
 __all__ = [
-    "CatalogError", "campaign_status", "cancel_campaign", "check_quota", "design_from_request", "expand_sweeps",
+    "CatalogError", "campaign_status", "cancel_campaign", "cancel_sweep", "check_quota", "design_from_request",
+    "expand_sweeps",
     "catalog_rows",
     "fields_info",
     "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto", "sample_shells", "submit_campaign",
@@ -39,7 +41,8 @@ __all__ = [
 ]
 _HOMES = {
     "campaign_status": "campaigns", "cancel_campaign": "campaigns", "submit_campaign": "campaigns",
-    "check_quota": "jobs", "expand_sweeps": "jobs", "job_status": "jobs", "submit_design": "jobs",
+    "cancel_sweep": "jobs", "check_quota": "jobs", "expand_sweeps": "jobs", "job_status": "jobs",
+    "submit_design": "jobs",
     "submit_sweep": "jobs",
     "sweep_count": "jobs",
     "sweep_progress": "jobs", "CatalogError": "requests", "design_from_request": "requests",

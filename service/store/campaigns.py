@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 
 from core.explore.objective import CampaignSpec, objective_metrics
 from core.versions import SOLVER_VERSION
+from service.store.jobs import check_quota
 from service.store.models import (
     METRIC_COLUMNS,
     Campaign,
@@ -24,13 +25,15 @@ from service.store.models import (
     JobStatus,
     Result,
 )
-from service.store.requests import CatalogError, design_from_request
+from service.store.requests import CatalogError, check_owner, design_from_request
 
 __all__ = ["campaign_status", "cancel_campaign", "history", "submit_campaign"]
 
 
-def submit_campaign(session: Session, body: dict[str, Any], max_budget: int) -> Campaign:
-    """Validate and store a campaign (status queued); CatalogError names every bad field."""
+def submit_campaign(session: Session, body: dict[str, Any], max_budget: int, key_id: int | None = None,
+                    max_waiting: int | None = None) -> Campaign:
+    """Validate and store a campaign (status queued) owned by ``key_id``; CatalogError names every bad field,
+    QuotaExceeded when the key has ``max_waiting`` designs waiting or more than its parallelism allows."""
     try:
         spec = CampaignSpec.model_validate(body)
     except ValidationError as exc:
@@ -46,7 +49,9 @@ def submit_campaign(session: Session, body: dict[str, Any], max_budget: int) -> 
     if errors:
         raise CatalogError(errors)
     design_from_request(spec.design, spec.preset, spec.overrides)  # CatalogError names the field
-    row = Campaign(spec=spec.model_dump(mode="json"), status=CampaignStatus.QUEUED, evaluations=0)
+    if max_waiting is not None:  # its evaluations are queued a parallelism at a time, each the key's
+        check_quota(session, key_id, spec.parallelism, max_waiting)
+    row = Campaign(spec=spec.model_dump(mode="json"), status=CampaignStatus.QUEUED, evaluations=0, key_id=key_id)
     session.add(row)
     session.flush()
     return row
@@ -136,10 +141,13 @@ def _fabrication_metrics(params: dict[str, Any]) -> dict[str, Any] | None:
         return None
 
 
-def cancel_campaign(session: Session, campaign_id: int) -> bool:
+def cancel_campaign(session: Session, campaign_id: int, key_id: int | None = None, scope: str = "admin") -> bool:
+    """Cancel a campaign (its queued evaluations too); False when there is none. NotOwner when ``key_id`` (of
+    ``scope``) is not its owner's and not an admin key: no key cancels another's work."""
     row = session.get(Campaign, campaign_id)
     if row is None:
         return False
+    check_owner("campaign", campaign_id, row.key_id, key_id, scope)
     if row.status in (CampaignStatus.QUEUED, CampaignStatus.RUNNING):
         row.status, row.message, row.finished_at = CampaignStatus.CANCELLED, "cancelled by request", datetime.now(UTC)
         session.execute(update(Job).where(Job.campaign_id == campaign_id, Job.status == JobStatus.QUEUED)

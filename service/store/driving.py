@@ -71,12 +71,12 @@ def claim_campaign(engine: Engine, owner: str, lease: float, campaign_id: int | 
         return int(found)
 
 
-def campaign_row(engine: Engine, campaign_id: int) -> tuple[dict[str, Any], bytes | None]:
-    """(spec, saved search state) of a campaign."""
+def campaign_row(engine: Engine, campaign_id: int) -> tuple[dict[str, Any], bytes | None, int | None]:
+    """(spec, saved search state, owner key id) of a campaign."""
     with Session(engine) as s:
         row = s.get(Campaign, campaign_id)
         assert row is not None
-        return row.spec, row.state
+        return row.spec, row.state, row.key_id
 
 
 def renew_lease(engine: Engine, campaign_id: int, owner: str, lease_seconds: float) -> bool:

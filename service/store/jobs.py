@@ -12,12 +12,12 @@ from sqlalchemy.orm import Session
 from core.explore.sampling import sample
 from core.shell.design import Design
 from core.versions import SOLVER_VERSION
-from service.store.models import Job, JobStatus, Result, Sweep
+from service.store.models import ApiKey, Job, JobStatus, Result, Sweep
 from service.store.queue import enqueue, enqueue_invalid
-from service.store.requests import INTEGER_FIELDS, CatalogError, sweep_errors
+from service.store.requests import INTEGER_FIELDS, CatalogError, check_owner, sweep_errors
 
-__all__ = ["QuotaExceeded", "check_quota", "expand_sweeps", "iso", "job_status", "submit_design", "submit_sweep",
-           "sweep_count", "sweep_failures", "sweep_progress", "waiting"]
+__all__ = ["QuotaExceeded", "cancel_sweep", "check_quota", "expand_sweeps", "iso", "job_status", "submit_design",
+           "submit_sweep", "sweep_count", "sweep_failures", "sweep_progress", "waiting"]
 
 
 class QuotaExceeded(CatalogError):
@@ -29,14 +29,18 @@ def waiting(session: Session, key_id: int) -> int:
     jobs = session.scalar(select(func.count()).select_from(Job).where(
         Job.key_id == key_id, Job.status.in_([JobStatus.QUEUED, JobStatus.RUNNING]))) or 0
     points = session.scalar(select(func.coalesce(func.sum(Sweep.n - Sweep.expanded), 0)).where(
-        Sweep.key_id == key_id, Sweep.expanded < Sweep.n)) or 0
+        Sweep.key_id == key_id, Sweep.expanded < Sweep.n, Sweep.cancelled_at.is_(None))) or 0
     return int(jobs) + int(points)
 
 
 def check_quota(session: Session, key_id: int | None, adding: int, limit: int) -> None:
-    """QuotaExceeded when ``adding`` more designs would put the key past ``limit`` waiting."""
+    """QuotaExceeded when ``adding`` more designs would put the key past ``limit`` waiting. The key's row is locked
+    first (PostgreSQL; SQLite's write lock is already held): concurrent requests of one key are counted one
+    after the other, so they cannot all pass the check together. Call it inside the write transaction that
+    queues the work."""
     if key_id is None:
         return
+    session.execute(select(ApiKey.id).where(ApiKey.id == key_id).with_for_update())
     have = waiting(session, key_id)
     if have + adding > limit:
         raise QuotaExceeded([("quota", f"this key has {have} designs waiting; {adding} more would pass the limit "
@@ -94,7 +98,8 @@ def expand_sweeps(engine: Engine, *, chunks: int | None = None, sweep_id: int | 
     done_chunks = 0
     while chunks is None or done_chunks < chunks:
         with Session(engine) as s:
-            q = select(Sweep.id, Sweep.expanded, Sweep.n, Sweep.key_id).where(Sweep.expanded < Sweep.n)
+            q = select(Sweep.id, Sweep.expanded, Sweep.n, Sweep.key_id).where(Sweep.expanded < Sweep.n,
+                                                                             Sweep.cancelled_at.is_(None))
             if sweep_id is not None:
                 q = q.where(Sweep.id == sweep_id)
             row = s.execute(q.order_by(Sweep.id).limit(1)).first()
@@ -107,7 +112,8 @@ def expand_sweeps(engine: Engine, *, chunks: int | None = None, sweep_id: int | 
         points = _validated(spec["base"], _points(spec)[start:stop])
         with Session(engine) as s, s.begin():
             s.connection(execution_options={"immediate": True})
-            moved = s.execute(update(Sweep).where(Sweep.id == ident, Sweep.expanded == start)
+            moved = s.execute(update(Sweep).where(Sweep.id == ident, Sweep.expanded == start,
+                                                  Sweep.cancelled_at.is_(None))
                               .values(expanded=start + len(points)).returning(Sweep.id)).first()
             if moved is None:
                 continue  # another expander took this chunk: draw again
@@ -156,11 +162,29 @@ def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:
     elapsed = max(((last or datetime.now(UTC)) - created).total_seconds(), 1e-3)
     rate = done / elapsed if done else 0.0  # computed designs; invalid points fail at once
     left = sweep.n - done - failed
+    if sweep.cancelled_at is not None:
+        left = 0  # nothing more is coming
     return {"id": sweep.id, "n": sweep.n, "expanded": sweep.expanded, "queued": counts.get(JobStatus.QUEUED, 0),
+            "cancelled": counts.get(JobStatus.CANCELLED, 0), "cancelled_at": iso(sweep.cancelled_at),
             "running": counts.get(JobStatus.RUNNING, 0), "done": done, "failed": failed,
             "feasible": int(verdicts.get("feasible", 0)), "form_only": int(verdicts.get("form only", 0)),
             "infeasible": int(verdicts.get("infeasible", 0)), "rate_per_s": rate,
             "eta_s": 0.0 if not left else (left / rate if rate > 0 else None)}
+
+
+def cancel_sweep(session: Session, sweep_id: int, key_id: int | None = None, scope: str = "admin") -> bool:
+    """Cancel a sweep: no more of its points are queued, its queued jobs are cancelled (running ones finish);
+    False when there is none. NotOwner unless ``key_id`` owns it or is an admin key."""
+    sweep = session.get(Sweep, sweep_id)
+    if sweep is None:
+        return False
+    check_owner("sweep", sweep_id, sweep.key_id, key_id, scope)
+    if sweep.cancelled_at is None:
+        now = datetime.now(UTC)
+        sweep.cancelled_at = now
+        session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == JobStatus.QUEUED)
+                        .values(status=JobStatus.CANCELLED, finished_at=now))
+    return True
 
 
 def sweep_failures(session: Session, sweep_id: int, top: int = 5) -> list[dict[str, Any]]:

@@ -100,6 +100,8 @@ class Sweep(Base):
     expanded: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     """Points queued so far (of ``n``): a sweep is expanded in chunks after its request returns."""
     key_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    cancelled_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)  # migration 0013
+    """When its owner cancelled it: no more of its points are queued, its queued jobs are cancelled."""
     """The API key that asked for it (per-key quotas); None from the command line."""
 
 
@@ -117,6 +119,8 @@ class Campaign(Base):
     best_value: Mapped[float | None] = mapped_column(Float, nullable=True)
     best_design_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     message: Mapped[str | None] = mapped_column(Text, nullable=True)
+    key_id: Mapped[int | None] = mapped_column(Integer, nullable=True)  # migration 0013
+    """The API key that queued it (its owner: only it or an admin key may cancel it); None from the command line."""
     driver_owner: Mapped[str | None] = mapped_column(String(100), nullable=True)
     driver_expires: Mapped[float | None] = mapped_column(Float, nullable=True)
     updated_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)

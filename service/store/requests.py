@@ -22,6 +22,19 @@ class CatalogError(ValueError):
         self.errors = errors
 
 
+class NotOwner(CatalogError):
+    """A key asked to change work another key owns (and is not an admin key)."""
+
+
+def check_owner(what: str, ident: int, owner: int | None, key_id: int | None, scope: str) -> None:
+    """NotOwner unless ``key_id`` owns the work (its ``owner``) or is an admin key: no key cancels another's; work
+    queued from the command line (no owner) only an admin key may touch."""
+    if scope == "admin" or (owner is not None and owner == key_id):
+        return
+    whose = "another key's" if owner is not None else "queued from the command line (no key owns it)"
+    raise NotOwner([(what, f"{what} {ident} is {whose}: only its owner or an admin key may cancel it")])
+
+
 def design_from_request(design: dict[str, Any] | None, preset: str | None,
                         overrides: dict[str, Any] | None, where: str = "design") -> Design:
     if (design is None) == (preset is None):

@@ -417,3 +417,64 @@ def test_a_nul_character_anywhere_is_a_422_and_a_500_keeps_the_security_headers(
     assert r.status_code == 500 and r.json()["detail"] == "internal error (RuntimeError)"
     assert r.headers["x-content-type-options"] == "nosniff" and "default-src 'self'" in r.headers[
         "content-security-policy"]
+
+
+def test_only_its_owner_or_an_admin_cancels_a_sweep_or_a_campaign_and_campaigns_count_against_the_quota(
+        migrated: str) -> None:
+    """Sweeps and campaigns are the key's that queued them: another write key's DELETE is a 403 naming the owner
+    rule and changes nothing; the owner's cancels (queued designs cancelled, no more points queued); an admin key
+    may cancel anyone's. A campaign is refused with 429 when its key's quota is full, and its evaluations are
+    the key's."""
+    from sqlalchemy import func, select
+
+    from service.store.jobs import expand_sweeps
+    from service.store.models import ApiKey, Campaign, Job
+
+    app = create_app(Settings(database_url=migrated, max_waiting_per_key=400))
+    with Session(app.state.engine) as s:
+        one, two, admin = create_key(s, "one"), create_key(s, "two"), create_key(s, "boss", "admin")
+        s.commit()
+    sweep = {"preset": "study-1-10", "vary": {"wale_stretch": [1.9, 2.3]}, "method": "sobol", "n": 300}
+    with TestClient(app) as c:
+        r = c.post("/api/v1/sweeps", json=sweep, headers={"X-API-Key": one})
+        assert r.status_code == 202
+        where = r.headers["Location"]
+        theirs = c.delete(where, headers={"X-API-Key": two})
+        assert theirs.status_code == 403 and "only its owner or an admin key" in theirs.text, theirs.text
+        assert c.get(where).json()["cancelled_at"] is None
+        mine = c.delete(where, headers={"X-API-Key": one}).json()
+        assert mine["cancelled_at"] and mine["queued"] == 0 and mine["cancelled"] == mine["expanded"]
+        assert mine["eta_s"] == 0.0
+        # a sweep cancelled before its points were queued: an idle worker queues none of them
+        from core.shell.presets import preset
+        from service.store.jobs import submit_sweep
+
+        with Session(app.state.engine) as s:
+            key_one = s.scalar(select(ApiKey.id).where(ApiKey.name == "one"))
+            lazy = submit_sweep(s, preset("study-1-10"), {"wale_stretch": [1.9, 2.3]}, "sobol", 64, 1, 10_000,
+                                key_one).id
+            s.commit()
+        assert c.delete(f"/api/v1/sweeps/{lazy}", headers={"X-API-Key": one}).status_code == 200
+        expand_sweeps(app.state.engine)
+        again = c.get(f"/api/v1/sweeps/{lazy}").json()
+        assert again["expanded"] == 0 and again["queued"] == 0 and again["eta_s"] == 0.0
+        other = c.post("/api/v1/sweeps", json={**sweep, "n": 4}, headers={"X-API-Key": two}).headers["Location"]
+        assert c.delete(other, headers={"X-API-Key": admin}).status_code == 200  # an admin key may
+        assert c.delete("/api/v1/sweeps/999", headers={"X-API-Key": one}).status_code == 404
+        spec = {"preset": "pavilion-2019-linear", "objective": "paper", "budget": 8, "parallelism": 2,
+                "variables": {"row_spacing": [0.45, 0.62]}}
+        r = c.post("/api/v1/campaigns", json=spec, headers={"X-API-Key": one})
+        assert r.status_code == 202, r.text
+        cid = r.json()["id"]
+        with Session(app.state.engine) as s:
+            assert s.get(Campaign, cid).key_id is not None
+        assert c.delete(f"/api/v1/campaigns/{cid}", headers={"X-API-Key": two}).status_code == 403
+        assert c.delete(f"/api/v1/campaigns/{cid}", headers={"X-API-Key": one}).json()["status"] == "cancelled"
+        # a key whose quota is full queues no campaign
+        assert c.post("/api/v1/sweeps", json={**sweep, "n": 399}, headers={"X-API-Key": two}).status_code == 202
+        full = c.post("/api/v1/campaigns", json=spec, headers={"X-API-Key": two})
+        assert full.status_code == 429 and "limit of 400" in full.text, full.text
+        with Session(app.state.engine) as s:
+            assert s.scalar(select(func.count()).select_from(Campaign)) == 1
+            assert s.scalar(select(func.count()).select_from(Job).where(Job.campaign_id.is_not(None))) == 0
+    app.state.engine.dispose()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Request, Response
 
 from core.explore.objective import CampaignSpec
 from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, writing
@@ -18,11 +18,13 @@ router = APIRouter(prefix="/api/v1", tags=["campaigns"])
 @router.post("/campaigns", response_model=CampaignOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_campaign(body: CampaignSpec, session: SessionDep, settings: SettingsDep,
-                    response: Response) -> dict[str, Any]:
+                    response: Response, request: Request) -> dict[str, Any]:
     """A campaign: base design, variables, objective, constraints, budget, seed, parallelism,
-    method. A campaign driver (``knitshell driver``, started by ``knitshell run``) runs it."""
+    method. A campaign driver (``knitshell driver``, started by ``knitshell run``) runs it. It is the key's:
+    its evaluations count against the key's waiting quota, and only the key (or an admin key) may cancel it."""
     with writing(session):
-        row = campaigns.submit_campaign(session, body.model_dump(mode="json"), settings.max_campaign_budget)
+        row = campaigns.submit_campaign(session, body.model_dump(mode="json"), settings.max_campaign_budget,
+                                        request.state.key_id, settings.max_waiting_per_key)
     response.headers["Location"] = f"/api/v1/campaigns/{row.id}"
     return campaigns.campaign_status(session, row.id) or {}
 
@@ -50,10 +52,12 @@ def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
 
 
 @router.delete("/campaigns/{campaign_id}", response_model=CampaignOut, response_model_exclude_unset=True,
-               dependencies=[WriteKey], responses={404: {"description": "unknown"}})
-def delete_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
-    """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled."""
+               dependencies=[WriteKey], responses={403: {"description": "another key's"},
+                                                   404: {"description": "unknown"}})
+def delete_campaign(campaign_id: RowId, session: SessionDep, request: Request) -> dict[str, Any]:
+    """Cancel: the driver stops at its next evaluation; queued evaluations are cancelled. Only the key that
+    queued it, or an admin key (403 otherwise)."""
     with writing(session):
-        if not campaigns.cancel_campaign(session, campaign_id):
+        if not campaigns.cancel_campaign(session, campaign_id, request.state.key_id, request.state.key_scope):
             raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
     return campaigns.campaign_status(session, campaign_id, with_history=False) or {}

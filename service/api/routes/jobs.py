@@ -58,6 +58,17 @@ def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, resp
     return store.sweep_progress(session, sweep.id) or {}
 
 
+@router.delete("/sweeps/{sweep_id}", response_model=SweepOut, dependencies=[WriteKey],
+               responses={403: {"description": "another key's"}, 404: {"description": "unknown sweep"}})
+def delete_sweep(sweep_id: RowId, session: SessionDep, request: Request) -> dict[str, Any]:
+    """Cancel a sweep: no more of its points are queued and its queued designs are cancelled (those running
+    finish and are stored). Only the key that queued it, or an admin key (403 otherwise)."""
+    with writing(session):
+        if not store.cancel_sweep(session, sweep_id, request.state.key_id, request.state.key_scope):
+            raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")
+    return store.sweep_progress(session, sweep_id) or {}
+
+
 @router.get("/sweeps/{sweep_id}", response_model=SweepOut,
             dependencies=[ReadKey], responses={404: {"description": "unknown sweep"}})
 def read_sweep(sweep_id: RowId, session: SessionDep) -> dict[str, Any]:
