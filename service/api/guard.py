@@ -67,11 +67,6 @@ class Guard:
         if body is None:
             await _answer(send_secure, 413, self._too_large(None))
             return
-        if b"\\u0000" in body or b"\x00" in body:
-            await _answer(send_secure, 422, {"detail": [{
-                "loc": ["body"], "type": "value_error",
-                "msg": "must not contain a NUL character (U+0000): no text the catalog stores holds one"}]})
-            return
         problem = _constant_in(body) if b"json" in headers.get(b"content-type", b"") else None
         if problem is not None:
             await _answer(send_secure, 422, {"detail": [{

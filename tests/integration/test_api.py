@@ -387,8 +387,9 @@ def test_each_key_has_a_quota_of_waiting_designs(migrated: str) -> None:
 
 def test_a_nul_character_anywhere_is_a_422_and_a_500_keeps_the_security_headers(client: TestClient,
                                                                                monkeypatch) -> None:
-    """PostgreSQL's text holds no NUL: a NUL in a text filter, a cursor, any query or a body is refused at the door
-    with the parameter named, on every route that filters (here on both databases); a server error still carries
+    """PostgreSQL's text holds no NUL: a NUL in a text filter, a cursor or any query is refused at the door with the
+    parameter named, on every route that filters (here on both databases; a body's are refused by its own
+    fields' validation: test_hostile_inputs_are_422_naming_the_field_never_500); a server error still carries
     the security headers."""
     import base64
     import json
@@ -400,9 +401,6 @@ def test_a_nul_character_anywhere_is_a_422_and_a_500_keeps_the_security_headers(
     cursor = base64.urlsafe_b64encode(json.dumps(["a\x00b", 1]).encode()).decode()
     r = client.get("/api/v1/shells", params={"sort": "stage", "cursor": cursor})
     assert r.status_code == 422 and "cursor" in r.text
-    r = client.post("/api/v1/jobs", content=b'{"preset": "pavilion-2019-linear", "overrides": {"stage": "a\\u0000"}}',
-                    headers={"content-type": "application/json"})
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body"]
     r = client.get("/api/v1/shells", params={"stage": "form"})
     assert r.status_code == 200  # the same filter without it answers
 
