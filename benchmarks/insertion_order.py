@@ -85,6 +85,11 @@ def run(case: tuple[str, str, str, float]) -> dict[str, Any]:
     return row
 
 
+def _plain(value: Any) -> Any:
+    """numpy scalars as Python's, for JSON."""
+    return value.item() if hasattr(value, "item") else str(value)
+
+
 def _direction(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """For each start, face and resolution where both orders converged: does each axis curve more with the
     perpendicular strut first (wale axis: course-first; course axis: wale-first)?"""
@@ -96,10 +101,10 @@ def _direction(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             out.append({"start": start, "face": face, "resolution": res, "both_converged": False})
             continue
         out.append({"start": start, "face": face, "resolution": res, "both_converged": True,
-                    "wale_axis": cf["wale_curvature"] > wf["wale_curvature"],
-                    "course_axis": wf["course_curvature"] > cf["course_curvature"],
-                    "quadric_wale_axis": cf["quadric_wale"] > wf["quadric_wale"],
-                    "quadric_course_axis": wf["quadric_course"] > cf["quadric_course"]})
+                    "wale_axis": bool(cf["wale_curvature"] > wf["wale_curvature"]),
+                    "course_axis": bool(wf["course_curvature"] > cf["course_curvature"]),
+                    "quadric_wale_axis": bool(cf["quadric_wale"] > wf["quadric_wale"]),
+                    "quadric_course_axis": bool(wf["quadric_course"] > cf["quadric_course"])})
     return out
 
 
@@ -144,7 +149,8 @@ def main() -> None:
                                                  else f": {row['message'][:80]}"), flush=True)
     directions = _direction(rows)
     OUT.mkdir(exist_ok=True)
-    (OUT / "insertion_order.json").write_text(json.dumps({"runs": rows, "directions": directions}, indent=1))
+    (OUT / "insertion_order.json").write_text(json.dumps({"runs": rows, "directions": directions}, indent=1,
+                                                         default=_plain))
     _plot(rows)
     body = table(["order", "start", "face", "mesh (mm)", "converged", "wale chord / height (mm)",
                   "wale curvature (1/m)", "course chord / height (mm)", "course curvature (1/m)", "quadric w / c",
