@@ -8,7 +8,8 @@ Both orders (``study-1-20-table-course-first``, ``-wale-first``), each from its 
 bias) and from a lifted and a lowered one, on each face (the knit down, the struts down) and at two membrane
 resolutions (the preset's 5 mm and 6.5 mm). The paper: "along a given axis, the shell curvature is greater when the
 strut perpendicular to the axis is inserted first": along the wale axis, course-first curves more; along the
-course axis, wale-first. Each run says whether it converged; the direction is counted only over pairs that
+course axis, wale-first ("more" by the magnitude of the curvature; its sign says arch or trough and turns over
+with the piece). Each run says whether it converged; the direction is counted only over pairs that
 both did. Beside the side view, the signless quadric measure the earlier study used, for comparison. Writes
 benchmarks/results/insertion_order.json, docs/insertion_order.png and the ``insertion-order`` section.
 """
@@ -101,8 +102,9 @@ def _direction(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             out.append({"start": start, "face": face, "resolution": res, "both_converged": False})
             continue
         out.append({"start": start, "face": face, "resolution": res, "both_converged": True,
-                    "wale_axis": bool(cf["wale_curvature"] > wf["wale_curvature"]),
-                    "course_axis": bool(wf["course_curvature"] > cf["course_curvature"]),
+                    # "curves more": the magnitude (the sign says arch or trough, and turns with the face)
+                    "wale_axis": bool(abs(cf["wale_curvature"]) > abs(wf["wale_curvature"])),
+                    "course_axis": bool(abs(wf["course_curvature"]) > abs(cf["course_curvature"])),
                     "quadric_wale_axis": bool(cf["quadric_wale"] > wf["quadric_wale"]),
                     "quadric_course_axis": bool(wf["quadric_course"] > cf["quadric_course"])})
     return out
