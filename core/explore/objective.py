@@ -35,7 +35,8 @@ from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
     "DEFAULT_VARIABLES", "FABRICATION_METRICS", "FAILED", "PENALTY", "CampaignSpec", "apply_point", "bounds_of",
-    "default_ranges", "default_variables", "invalid_score", "needs_form", "objective_metrics", "point_of", "score",
+    "as_shown", "default_ranges", "default_variables", "invalid_score", "needs_form", "objective_metrics",
+    "point_of", "score",
 ]
 
 PENALTY = 100.0
@@ -293,6 +294,20 @@ def invalid_score(spec: CampaignSpec, point: Mapping[str, Any]) -> float:
         if name in point and name in base and hi > lo:
             distance += ((float(point[name]) - float(base[name])) / (hi - lo)) ** 2
     return FAILED + PENALTY * math.sqrt(distance)
+
+
+def as_shown(objective: Any, value: float | None) -> tuple[str, float] | None:
+    """An objective value as the user asked for it: (label, value). A maximized metric is searched as its
+    negative and shown as itself (``apex_height (maximized)``, 3.169, not -3.169); a value that carries a
+    penalty (a broken constraint, a failed or invalid point) is None."""
+    if value is None or not math.isfinite(value) or value >= PENALTY:
+        return None
+    if isinstance(objective, dict) and set(objective) == {"maximize"}:
+        return f"{objective['maximize']} (maximized)", -value
+    if isinstance(objective, dict) and set(objective) == {"minimize"}:
+        return f"{objective['minimize']} (minimized)", value
+    name = objective if isinstance(objective, str) else next(iter(objective), "objective")
+    return f"{name} objective (minimized)", value
 
 
 def objective_metrics(objective: Any) -> list[str]:

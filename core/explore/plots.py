@@ -10,26 +10,35 @@ __all__ = ["convergence_png"]
 
 
 def convergence_png(series: dict[str, list[float]], title: str = "", ylabel: str = "objective (with penalties)",
-                    target: float | None = None) -> bytes:
-    """Each series' values per evaluation (dots) and its best so far (line)."""
+                    target: float | None = None, penalty: float | None = None, flip: bool = False) -> bytes:
+    """Each series' values per evaluation (dots) and its best so far (line). With ``penalty``, values at or above
+    it (a broken constraint, a failed point) are drawn as crosses along the top of the plot instead of
+    stretching its scale; ``flip`` shows a maximized objective as itself (the search minimizes its negative)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
+    sign = -1.0 if flip else 1.0
+    ok = [x for vals in series.values() for x in vals if np.isfinite(x) and (penalty is None or x < penalty)]
+    top = sign * (max(ok) if not flip else min(ok)) if ok else 1.0
     for k, (name, values) in enumerate(series.items()):
         v = np.asarray(values, dtype=float)
         if v.size == 0:
             continue
         x = np.arange(1, v.size + 1)
         colour = f"C{k}"
-        ax.plot(x, v, ".", color=colour, alpha=0.3, ms=4)
-        ax.step(x, np.minimum.accumulate(v), where="post", color=colour, lw=2, label=f"{name}: best so far")
+        bad = ~np.isfinite(v) | (v >= penalty) if penalty is not None else ~np.isfinite(v)
+        ax.plot(x[~bad], sign * v[~bad], ".", color=colour, alpha=0.3, ms=4)
+        if bad.any():
+            ax.plot(x[bad], np.full(int(bad.sum()), top), "x", color=colour, alpha=0.5, ms=5,
+                    label=f"{name}: penalized or failed ({int(bad.sum())})")
+        best = np.minimum.accumulate(np.where(bad, np.inf, v))
+        ax.step(x, sign * best, where="post", color=colour, lw=2, label=f"{name}: best so far")
     if target is not None:
         ax.axhline(target, color="0.3", ls="--", lw=1, label="target")
-    finite = [x for vals in series.values() for x in vals if np.isfinite(x)]
-    if finite and max(finite) > 50 * max(1e-9, np.median(np.abs(finite))):
+    if penalty is None and ok and max(ok) > 50 * max(1e-9, np.median(np.abs(ok))):
         ax.set_yscale("symlog", linthresh=1.0)
     ax.set_xlabel("evaluation")
     ax.set_ylabel(ylabel)

@@ -110,6 +110,10 @@ class CampaignOut(_Out):
     budget: int | None
     evaluations: int
     best_value: float | None
+    """The searched value of the best evaluation: minimized, with its penalties (a maximized metric's negative)."""
+    best_objective: dict[str, Any] | None = None
+    """The best objective as asked for: {"label": "apex_height (maximized)", "value": 3.169}; None while the best
+    point carries a penalty."""
     best: CampaignBest | None
     message: str | None
     created_at: str | None

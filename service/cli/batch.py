@@ -172,21 +172,26 @@ def _watch_campaign(engine: Engine, cid: int, bar: Progress, task: TaskID, done:
     while not done.wait(0.3):
         with Session(engine) as s:
             st = campaign_status(s, cid, with_history=False) or {}
-        best = st.get("best_value")
-        bar.update(task, completed=st.get("evaluations", 0), best="-" if best is None else f"{best:.4g}")
+        shown = st.get("best_objective")
+        bar.update(task, completed=st.get("evaluations", 0),
+                   best="-" if shown is None else f"{shown['label']} {shown['value']:.4g}")
 
 
 def _report_campaign(cid: int, final: str, st: dict[str, Any], as_json: bool) -> None:
     best = st.get("best") or {}
     payload: dict[str, Any] = {
         "id": cid, "status": final, "evaluations": st.get("evaluations"), "best_value": st.get("best_value"),
-               "best_design": best.get("design"), "best_point": best.get("point"),
-               "best_metrics": best.get("metrics"), "history": st.get("history"), "message": st.get("message")}
+        "best_objective": st.get("best_objective"), "best_design": best.get("design"), "best_point": best.get("point"),
+        "best_metrics": best.get("metrics"), "history": st.get("history"), "message": st.get("message")}
     if as_json:
         sys.stdout.write(json.dumps(payload) + "\n")
         return
     table = Table(title=f"campaign {cid}: {final}, {payload['evaluations']} evaluations", show_header=False)
-    table.add_row("best value", f"{payload['best_value']:.6g}" if payload["best_value"] is not None else "-")
+    shown = st.get("best_objective")
+    if shown:
+        table.add_row(f"best {shown['label']}", f"{shown['value']:.6g}")
+    table.add_row("best value (searched: minimized, with penalties)",
+                  f"{payload['best_value']:.6g}" if payload["best_value"] is not None else "-")
     for k, v in (payload["best_point"] or {}).items():
         table.add_row(k, f"{v:.6g}" if isinstance(v, float) else str(v))
     metrics = payload["best_metrics"] or {}

@@ -121,6 +121,7 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
                 "point": next((h["point"] for h in past if h["design_id"] == row.best_design_id), None)}
     out = {"id": row.id, "status": row.status, "method": spec.get("method"), "objective": spec.get("objective"),
            "budget": spec.get("budget"), "evaluations": row.evaluations, "best_value": row.best_value,
+           "best_objective": _shown(spec.get("objective"), row.best_value),
            "best": best, "message": row.message,
            "created_at": row.created_at.isoformat() if row.created_at else None,
            "finished_at": row.finished_at.isoformat() if row.finished_at else None,
@@ -129,6 +130,13 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
     if with_history:
         out["history"] = [h["value"] for h in past]
     return out
+
+
+def _shown(objective: Any, value: float | None) -> dict[str, Any] | None:
+    from core.explore.objective import as_shown
+
+    shown = as_shown(objective, value)
+    return None if shown is None else {"label": shown[0], "value": shown[1]}
 
 
 def _fabrication_metrics(params: dict[str, Any]) -> dict[str, Any] | None:

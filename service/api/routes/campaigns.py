@@ -41,13 +41,18 @@ def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
 @router.get("/campaigns/{campaign_id}/history.png", dependencies=[ReadKey],
             responses={200: {"content": {"image/png": {}}}, 404: {"description": "unknown campaign"}})
 def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
+    from core.explore.objective import PENALTY, as_shown
     from core.explore.plots import convergence_png
 
     status = campaigns.campaign_status(session, campaign_id)
     if status is None:
         raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
     title = f"campaign {campaign_id} ({status['method']}): {status['evaluations']} of {status['budget']} evaluations"
-    png = convergence_png({status["method"] or "search": status["history"]}, title=title)
+    objective = status["objective"]
+    maximized = isinstance(objective, dict) and set(objective) == {"maximize"}
+    shown = as_shown(objective, -1.0 if maximized else 0.0)
+    png = convergence_png({status["method"] or "search": status["history"]}, title=title, penalty=PENALTY,
+                          flip=maximized, ylabel=shown[0] if shown else "objective")
     return Response(png, media_type="image/png")
 
 

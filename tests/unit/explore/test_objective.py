@@ -249,3 +249,13 @@ def test_an_invalid_point_scores_more_the_farther_it_lies_from_the_base() -> Non
     near = invalid_score(s, {"row_spacing": base + 0.1 * (hi - lo)})
     far = invalid_score(s, {"row_spacing": base + 0.4 * (hi - lo)})
     assert FAILED < near < far
+
+
+def test_a_maximized_objective_is_shown_as_itself_and_penalties_are_not_shown() -> None:
+    from core.explore.objective import as_shown
+
+    assert as_shown({"maximize": "apex_height"}, -3.169) == ("apex_height (maximized)", 3.169)
+    assert as_shown({"minimize": "petal_width"}, 1.2) == ("petal_width (minimized)", 1.2)
+    assert as_shown("paper", 4.0) == ("paper objective (minimized)", 4.0)
+    assert as_shown({"maximize": "apex_height"}, PENALTY + 1.0) is None and as_shown("paper", None) is None
+

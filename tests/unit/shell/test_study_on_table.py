@@ -63,6 +63,15 @@ def test_one_form_from_a_lifted_and_a_lowered_start(runs) -> None:
     assert np.allclose(a[:, 2], b[:, 2], atol=2e-4)
 
 
+def _side(ev) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """The paper's measure: the piece seen from the side along each axis, its chord-and-height curvature
+    (signed: the sign says arch or trough), from the knit's nodes (core.shell.metrics.side_view)."""
+    from core.shell.metrics import side_view
+
+    knit = ev.result.nodes[:ev.cable_net.n_nodes]
+    return side_view(knit, np.array([1.0, 0.0])).curvature, side_view(knit, np.array([0.0, 1.0])).curvature
+
+
 def test_each_axis_curves_more_with_the_perpendicular_strut_first(runs) -> None:
     cf, wf = runs[("course-first", 0.005)], runs[("wale-first", 0.005)]
     n = len(cf.pattern.ends)
@@ -70,6 +79,12 @@ def test_each_axis_curves_more_with_the_perpendicular_strut_first(runs) -> None:
     wf_wale, wf_course = _arcs(wf.result.nodes[:n])
     assert cf_wale > 1.2 * wf_wale  # the wale axis: the course-wise strut is perpendicular to it
     assert wf_course > 1.5 * cf_course  # the course axis: the wale-wise strut
+    # and seen from the side, as the paper measured its models (benchmarks.insertion_order: on this face and
+    # mesh from either start; not on the other face, nor at 6.5 mm)
+    (scf_wale, scf_course), (swf_wale, swf_course) = _side(cf), _side(wf)
+    assert abs(scf_wale) > 2 * abs(swf_wale) and abs(swf_course) > 2 * abs(scf_course)
+    lowered = _side(runs[("course-first", -0.005)])
+    assert np.allclose(lowered, (scf_wale, scf_course), atol=0.2)  # the same from the lowered start
 
 
 def test_the_knit_lies_on_the_table_under_the_first_strut(runs) -> None:
