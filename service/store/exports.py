@@ -166,6 +166,17 @@ def design_of_shell(bind: Engine | Session, shell_id: int) -> dict[str, Any] | N
     return None if params is None else dict(params)
 
 
+def unknittable(session: Session, shell_id: int) -> list[str] | None:
+    """Why a stored shell cannot be knitted, when its row already says so (``fabricable`` false): its fabrication
+    reasons; None when it can, or is not known not to."""
+    row = session.execute(select(Result.fabricable, Result.metrics).where(Result.id == shell_id)).first()
+    if row is None or row[0] is not False:
+        return None
+    reasons = [r for r in (row[1] or {}).get("reasons", []) if isinstance(r, str)]
+    knit = [r for r in reasons if any(w in r for w in ("pocket", "carrier", "bed", "section", "petal_width"))]
+    return knit or reasons or ["its fabrication checks failed"]
+
+
 _STALE = ("(status = 'running' AND (lease_expires < :now OR lease_owner IN "
           "(SELECT owner FROM workers WHERE last_seen < :dead)))")
 _CLAIM = f"""

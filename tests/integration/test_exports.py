@@ -247,3 +247,22 @@ def test_an_export_through_the_real_server_and_a_worker_process(migrated: str, t
     finally:
         stop(worker)
         stop(api)
+
+
+def test_a_shell_the_catalog_knows_cannot_be_knitted_is_refused_at_the_door(client: TestClient) -> None:
+    """Its row says ``fabricable`` false: a knit export is a 409 with the fabrication reasons at once (it used to be
+    queued and fail in a worker); its geometry still exports; nothing is queued."""
+    from sqlalchemy import select
+
+    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
+    why = "max_pockets_per_course 4 exceeds the carrier limit 2"
+    with Session(client.app.state.engine) as s:
+        s.execute(update(Result).where(Result.id == shell).values(fabricable=False, metrics={"reasons": [why]}))
+        s.commit()
+    for r in (client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout"}),
+              client.post(f"/api/v1/shells/{shell}/exports", json={"format": "zip"})):
+        assert r.status_code == 409 and why in r.json()["detail"] and "cannot be knitted" in r.text, r.text
+    assert client.get(f"/api/v1/shells/{shell}/export", params={"format": "obj"}).status_code in (200, 202)
+    with Session(client.app.state.engine) as s:
+        formats = [o["format"] for o in s.scalars(select(Export.options).where(Export.shell_id == shell))]
+    assert formats in ([], ["obj"]), formats  # no knit export was queued

@@ -30,6 +30,10 @@ ERRORS: dict[int | str, dict[str, Any]] = {
     422: {"description": "unknown format or section"}, 503: {"description": "the database is busy (Retry-After)"}}
 
 
+KNIT_FORMATS = frozenset({"zip", "knitout", "stitchmap", "manifest", "dat"})
+"""The formats made from the knit plan: a shell the catalog knows is not fabricable has none."""
+
+
 def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.ExportOptions:
     """The checked options of an export of a stored shell: 404 for an unknown shell, 422 for an
     unknown section (named with the shell's sections)."""
@@ -39,6 +43,10 @@ def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.Expo
     params = exports.design_of_shell(session, shell_id)
     if params is None:
         raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    if body.format in KNIT_FORMATS:
+        why = exports.unknittable(session, shell_id)
+        if why is not None:  # refused at the door, not queued to fail in a worker
+            raise HTTPException(status_code=409, detail=f"shell {shell_id} cannot be knitted: " + "; ".join(why))
     if body.membrane_resolution is not None:
         try:
             store.design_from_request({**params, "membrane_resolution": body.membrane_resolution}, None, None)
