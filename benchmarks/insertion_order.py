@@ -122,7 +122,7 @@ def _plot(rows: list[dict[str, Any]]) -> None:
         for r in rows:
             if not r["converged"]:
                 continue
-            labels.append(f"{r['order'][:1]}{r['start'][:2]} {r['face'][:1]} {r['resolution'] * 1e3:.0f}")
+            labels.append(f"{r['order'][:1]}{r['start'][:2]} {r['face'][:1]} {r['resolution'] * 1e3:g}")
             values.append(r[f"{name}_curvature"])
             colours.append("#1f77b4" if r["order"] == "course-first" else "#d62728")
         ax.bar(range(len(values)), values, color=colours)
@@ -137,15 +137,19 @@ def _plot(rows: list[dict[str, Any]]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--report", action="store_true", help="write the section again from the last run's JSON")
     args = parser.parse_args()
     cases = list(itertools.product(ORDERS, STARTS, FACES, RESOLUTIONS))
     t0 = time.perf_counter()
-    rows = []
+    rows: list[dict[str, Any]] = []
+    if args.report:
+        rows = json.loads((OUT / "insertion_order.json").read_text())["runs"]
+        cases = []
     with ProcessPoolExecutor(args.processes) as pool:
         for k, row in enumerate(pool.map(run, cases), 1):
             rows.append(row)
             print(f"[{k}/{len(cases)}] {row['order']:12s} {row['start']:7s} {row['face']:8s} "
-                  f"{row['resolution'] * 1e3:.0f} mm: {'converged' if row['converged'] else 'NOT converged'} "
+                  f"{row['resolution'] * 1e3:g} mm: {'converged' if row['converged'] else 'NOT converged'} "
                   f"({row['seconds']:.0f} s)" + (f", wale {row['wale_curvature']:+.2f}, course "
                                                  f"{row['course_curvature']:+.2f} 1/m" if "wale_curvature" in row
                                                  else f": {row['message'][:80]}"), flush=True)
@@ -157,7 +161,7 @@ def main() -> None:
     body = table(["order", "start", "face", "mesh (mm)", "converged", "wale chord / height (mm)",
                   "wale curvature (1/m)", "course chord / height (mm)", "course curvature (1/m)", "quadric w / c",
                   "on table", "s"],
-                 [[r["order"], r["start"], r["face"], f"{r['resolution'] * 1e3:.0f}", "yes" if r["converged"] else
+                 [[r["order"], r["start"], r["face"], f"{r['resolution'] * 1e3:g}", "yes" if r["converged"] else
                    f"no ({r['residual_rel']:.2g})" if r["residual_rel"] is not None else "no",
                    f"{r['wale_chord'] * 1e3:.0f} / {r['wale_height'] * 1e3:+.1f}" if "wale_chord" in r else "-",
                    f"{r['wale_curvature']:+.2f}" if "wale_curvature" in r else "-",
@@ -174,7 +178,7 @@ def main() -> None:
              f"axis course-first curves more in {count['wale_axis']} of {len(judged)}, along the course axis "
              f"wale-first curves more in {count['course_axis']} of {len(judged)}; by the quadric measure "
              f"{count['quadric_wale_axis']} and {count['quadric_course_axis']} of {len(judged)}. "
-             f"({time.perf_counter() - t0:.0f} s in all.) ![side views](insertion_order.png)")
+             f"({sum(r['seconds'] for r in rows):.0f} s of solves.) ![side views](insertion_order.png)")
     print(body)
     publish("insertion-order", f"python -m benchmarks.insertion_order --processes {args.processes}", body)
 
