@@ -140,7 +140,6 @@ def main() -> None:
     parser.add_argument("--report", action="store_true", help="write the section again from the last run's JSON")
     args = parser.parse_args()
     cases = list(itertools.product(ORDERS, STARTS, FACES, RESOLUTIONS))
-    t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []
     if args.report:
         rows = json.loads((OUT / "insertion_order.json").read_text())["runs"]
