@@ -50,14 +50,14 @@ def _finish_times(url: str) -> list[float]:
 
 
 def run_once(url: str, workers: int, n: int, log: Path, overrides: dict | None = None,
-             preset: str = "pavilion-2019-linear", deadline_s: float = 600.0) -> dict:
+             preset: str = "pavilion-2019-linear", deadline_s: float = 600.0, **env: str) -> dict:
     upgrade(url)
     engine = create_engine(url)
     with Session(engine) as s:
         key = create_key(s, "bench")
         s.commit()
     engine.dispose()
-    env = env_for(url, KNITSHELL_CLAIM_BATCH="4", KNITSHELL_POLL_SECONDS="0.05")
+    env = env_for(url, **{"KNITSHELL_CLAIM_BATCH": "4", "KNITSHELL_POLL_SECONDS": "0.05", **env})
     api, base = start_api(env, log)
     # within the preset's valid stretches (core/presets.py): every point is a design to compute
     body = {"preset": preset, "vary": {"wale_stretch": [1.9, 2.3], "footprint_contraction": [0.5, 0.7]},
@@ -102,7 +102,10 @@ def physical(n: int, workers: int) -> None:
                                      ("physical", "pavilion-2019", n)):
             with backend_database("sqlite", tmp, preset) as url:
                 row = {"model": model, "preset": preset,
-                       **run_once(url, workers, count, log, preset=preset, deadline_s=3600.0 * max(1, n // 2))}
+                       **run_once(url, workers, count, log, preset=preset, deadline_s=3600.0 * max(1, n // 2),
+                                  # a physical design is minutes: one a claim (each worker its own), no time limit
+                                  **({"KNITSHELL_CLAIM_BATCH": "1", "KNITSHELL_JOB_TIMEOUT_SECONDS": "7200"}
+                                     if preset == "pavilion-2019" else {}))}
             row["designs_per_s_per_core"] = row["overall_designs_per_s"] / cores
             rows.append(row)
             print(f"{model}: {row['n']} designs in {row['total_s']:.1f} s with {workers} workers: "
