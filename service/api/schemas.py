@@ -37,6 +37,12 @@ class JobOut(_Out):
     """The shell's URL once the job is done."""
 
 
+class JobPage(_Out):
+    items: list[JobOut]
+    next_after: int | None
+    """Pass it as ``after`` for the next page (None: this was the last)."""
+
+
 class ExportOut(_Out):
     """A knit export as queued work: its state and progress, then where to download its file."""
 

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
         submit_design,
         submit_sweep,
         sweep_count,
+        sweep_jobs,
         sweep_progress,
     )
     from service.store.requests import CatalogError, design_from_request
@@ -37,14 +38,14 @@ __all__ = [
     "catalog_rows",
     "fields_info",
     "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto", "sample_shells", "submit_campaign",
-    "submit_design", "submit_sweep", "sweep_count", "sweep_progress",
+    "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_progress",
 ]
 _HOMES = {
     "campaign_status": "campaigns", "cancel_campaign": "campaigns", "submit_campaign": "campaigns",
     "cancel_sweep": "jobs", "check_quota": "jobs", "expand_sweeps": "jobs", "job_status": "jobs",
     "submit_design": "jobs",
     "submit_sweep": "jobs",
-    "sweep_count": "jobs",
+    "sweep_count": "jobs", "sweep_jobs": "jobs",
     "sweep_progress": "jobs", "CatalogError": "requests", "design_from_request": "requests",
     "catalog_rows": "shells", "fields_info": "shells", "get_shell": "shells", "list_shells": "shells",
     "pareto": "shells", "sample_shells": "shells", "health": "status", "list_runs": "status",

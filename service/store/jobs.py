@@ -17,7 +17,7 @@ from service.store.queue import enqueue, enqueue_invalid
 from service.store.requests import INTEGER_FIELDS, CatalogError, check_owner, sweep_errors
 
 __all__ = ["QuotaExceeded", "cancel_sweep", "check_quota", "expand_sweeps", "iso", "job_status", "submit_design",
-           "submit_sweep", "sweep_count", "sweep_failures", "sweep_progress", "waiting"]
+           "submit_sweep", "sweep_count", "sweep_jobs", "sweep_failures", "sweep_progress", "waiting"]
 
 
 class QuotaExceeded(CatalogError):
@@ -141,6 +141,20 @@ def job_status(session: Session, job_id: int) -> dict[str, Any] | None:
             "attempts": job.attempts, "error": job.error, "created_at": iso(job.created_at),
             "started_at": iso(job.started_at), "finished_at": iso(job.finished_at),
             "result": f"/api/v1/shells/{result_id}" if result_id is not None and job.status == JobStatus.DONE else None}
+
+
+def sweep_jobs(session: Session, sweep_id: int, status: str | None, after: int, limit: int) -> dict[str, Any] | None:
+    """A page of a sweep's jobs in id order (those of ``status`` when given) after the job id ``after``, with
+    their reasons, and the cursor of the next page; None when there is no such sweep."""
+    if session.get(Sweep, sweep_id) is None:
+        return None
+    q = select(Job).where(Job.sweep_id == sweep_id, Job.id > after)
+    if status is not None:
+        q = q.where(Job.status == status)
+    jobs = list(session.scalars(q.order_by(Job.id).limit(limit + 1)))
+    more = len(jobs) > limit
+    items = [job_status(session, j.id) for j in jobs[:limit]]
+    return {"items": items, "next_after": jobs[limit - 1].id if more else None}
 
 
 def sweep_progress(session: Session, sweep_id: int) -> dict[str, Any] | None:

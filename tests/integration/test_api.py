@@ -62,6 +62,23 @@ def test_inconsistent_points_are_failed_jobs_with_reasons(client: TestClient) ->
     with Session(client.app.state.engine) as s:
         errors = s.scalars(select(Job.error).where(Job.status == "failed")).all()
     assert errors and all(e.startswith("invalid design: ") and "wale strut" in e for e in errors)
+    # the API lists them with their reasons, a page at a time
+    where = r.headers["Location"] + "/jobs"
+    first = client.get(where, params={"status": "failed", "limit": 1}).json()
+    assert len(first["items"]) == 1 and first["items"][0]["error"].startswith("invalid design: ")
+    seen, after = [], 0
+    while True:
+        page = client.get(where, params={"status": "failed", "limit": 1, "after": after}).json()
+        seen += page["items"]
+        if page["next_after"] is None:
+            break
+        after = page["next_after"]
+    assert len(seen) == p["failed"] and [j["id"] for j in seen] == sorted(j["id"] for j in seen)
+    assert sorted(j["error"] for j in seen) == sorted(errors)
+    every = client.get(where, params={"limit": 1000}).json()["items"]
+    assert len(every) == 8 and {j["status"] for j in every} == {"failed", "queued"}
+    assert client.get("/api/v1/sweeps/999/jobs").status_code == 404
+    assert client.get(where, params={"status": "lost"}).status_code == 422
 
 
 def test_sweep_is_reproducible_and_deduplicated(client: TestClient) -> None:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, BackgroundTasks, HTTPException, Request, Response
+from fastapi import APIRouter, BackgroundTasks, HTTPException, Query, Request, Response
 
 from service import store
 from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, writing
-from service.api.schemas import JobIn, JobOut, SweepIn, SweepOut
+from service.api.schemas import JobIn, JobOut, JobPage, SweepIn, SweepOut
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
 
@@ -67,6 +67,22 @@ def delete_sweep(sweep_id: RowId, session: SessionDep, request: Request) -> dict
         if not store.cancel_sweep(session, sweep_id, request.state.key_id, request.state.key_scope):
             raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")
     return store.sweep_progress(session, sweep_id) or {}
+
+
+@router.get("/sweeps/{sweep_id}/jobs", response_model=JobPage, dependencies=[ReadKey],
+            responses={404: {"description": "unknown sweep"}})
+def list_sweep_jobs(sweep_id: RowId, session: SessionDep,
+                    status: Annotated[Literal["queued", "running", "done", "failed", "cancelled"] | None,
+                                      Query(description="only the jobs of this status")] = None,
+                    after: Annotated[int, Query(ge=0, le=2**31 - 1, description="the last job id of the page before")]
+                    = 0,
+                    limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> dict[str, Any]:
+    """A sweep's jobs, a page at a time in id order, with each one's status and, for a failed design, why
+    (``?status=failed``: the designs that were not computed, and the reason each)."""
+    page = store.sweep_jobs(session, sweep_id, status, after, limit)
+    if page is None:
+        raise HTTPException(status_code=404, detail=f"no sweep {sweep_id}")
+    return page
 
 
 @router.get("/sweeps/{sweep_id}", response_model=SweepOut,
