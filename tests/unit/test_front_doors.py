@@ -16,12 +16,12 @@ FRONT_DOORS = {
     "core.knit": ["FORMATS", "NEEDS_FORM", "KnitPlan", "KnitPlanError", "export_files", "knit_plan",
                   "knitout_for_bed", "section_names"],
     "core.explore": ["CampaignSpec", "SearchResult", "convergence_png", "pareto_front", "sample", "score", "search"],
-    "service.store": ["CatalogError", "campaign_status", "cancel_campaign", "check_quota", "design_from_request",
-                      "expand_sweeps",
+    "service.store": ["CatalogError", "campaign_status", "cancel_campaign", "cancel_sweep", "check_quota",
+                      "design_from_request", "expand_sweeps",
                       "catalog_rows",
                       "fields_info", "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto",
                       "sample_shells", "submit_campaign", "submit_design", "submit_sweep", "sweep_count",
-                      "sweep_progress"],
+                      "sweep_jobs", "sweep_progress"],
 }
 
 
