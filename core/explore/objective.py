@@ -296,12 +296,13 @@ def invalid_score(spec: CampaignSpec, point: Mapping[str, Any]) -> float:
     return FAILED + PENALTY * math.sqrt(distance)
 
 
-def as_shown(objective: Any, value: float | None) -> tuple[str, float] | None:
-    """An objective value as the user asked for it: (label, value). A maximized metric is searched as its
-    negative and shown as itself (``apex_height (maximized)``, 3.169, not -3.169); a value that carries a
-    penalty (a broken constraint, a failed or invalid point) is None."""
-    if value is None or not math.isfinite(value) or value >= PENALTY:
+def as_shown(objective: Any, raw: float | None) -> tuple[str, float] | None:
+    """An evaluation's raw objective (without penalties: :func:`score`'s second value) as the user asked for it:
+    (label, value). A maximized metric is searched as its negative and shown as itself (``apex_height
+    (maximized)``, 3.169, not -3.169). None when the evaluation gave no value."""
+    if raw is None or not math.isfinite(raw):
         return None
+    value = raw
     if isinstance(objective, dict) and set(objective) == {"maximize"}:
         return f"{objective['maximize']} (maximized)", -value
     if isinstance(objective, dict) and set(objective) == {"minimize"}:

@@ -127,6 +127,8 @@ class CampaignOut(_Out):
     links: CampaignLinks
     history: list[float] | None = None
     """The value of every evaluation in order (absent where the route leaves it out)."""
+    history_penalized: list[bool] | None = None
+    """Per evaluation: its value carries a penalty (a broken constraint, a failed or invalid point)."""
 
 
 def _describe(metric: Metric) -> str:

@@ -172,9 +172,10 @@ def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON
         bounds = {b.name: getattr(m, b.name) for m in f.metadata if dataclasses.is_dataclass(m)
                   for b in dataclasses.fields(m)}
         default = f.get_default(call_default_factory=True)
-        rows.append({"name": name, "default": default.model_dump(mode="json") if hasattr(default, "model_fields")
-                     else default, "unit": _unit(f.description or ""), "bounds": bounds,
-                     "description": f.description or ""})
+        nested = hasattr(default, "model_fields")  # a part of the design (the strut section, the knit...)
+        rows.append({"name": name, "default": default.model_dump(mode="json") if nested else default,
+                     "unit": _unit(f.description or ""), "bounds": bounds, "description": f.description or "",
+                     **({"type": type(default).__name__} if nested else {})})
     if as_json:
         sys.stdout.write(json.dumps(rows, default=str) + "\n")
         return
@@ -182,7 +183,7 @@ def params(schema: Annotated[bool, typer.Option("--schema", help="print the JSON
     for col in ("name", "default", "unit", "bounds", "description"):
         table.add_column(col, overflow="fold")
     for r in rows:
-        shown = "(see knitshell params --schema)" if isinstance(r["default"], dict) else str(r["default"])
+        shown = f"{r['type']} (knitshell params --schema)" if "type" in r else str(r["default"])
         table.add_row(r["name"], shown, r["unit"], " ".join(f"{k} {v}" for k, v in r["bounds"].items()),
                       r["description"])
     out.print(table)

@@ -121,7 +121,7 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
                 "point": next((h["point"] for h in past if h["design_id"] == row.best_design_id), None)}
     out = {"id": row.id, "status": row.status, "method": spec.get("method"), "objective": spec.get("objective"),
            "budget": spec.get("budget"), "evaluations": row.evaluations, "best_value": row.best_value,
-           "best_objective": _shown(spec.get("objective"), row.best_value),
+           "best_objective": _shown(spec.get("objective"), past, row.best_design_id, row.best_value),
            "best": best, "message": row.message,
            "created_at": row.created_at.isoformat() if row.created_at else None,
            "finished_at": row.finished_at.isoformat() if row.finished_at else None,
@@ -129,14 +129,21 @@ def campaign_status(session: Session, campaign_id: int, *, with_history: bool = 
                      "best_shell": f"/api/v1/shells/{best['shell_id']}" if best and best["shell_id"] else None}}
     if with_history:
         out["history"] = [h["value"] for h in past]
+        out["history_penalized"] = [h["objective"] is None or h["value"] != h["objective"] for h in past]
     return out
 
 
-def _shown(objective: Any, value: float | None) -> dict[str, Any] | None:
+def _shown(objective: Any, past: list[dict[str, Any]], design_id: int | None,
+           value: float | None) -> dict[str, Any] | None:
+    """The best evaluation's objective as asked for (its raw value, without penalties), and whether its searched
+    value carries a penalty (a broken constraint)."""
     from core.explore.objective import as_shown
 
-    shown = as_shown(objective, value)
-    return None if shown is None else {"label": shown[0], "value": shown[1]}
+    best = next((h for h in past if h["design_id"] == design_id and h["value"] == value), None)
+    shown = as_shown(objective, best["objective"] if best else None)
+    if shown is None or best is None:
+        return None
+    return {"label": shown[0], "value": shown[1], "penalized": best["value"] != best["objective"]}
 
 
 def _fabrication_metrics(params: dict[str, Any]) -> dict[str, Any] | None:

@@ -204,7 +204,8 @@ def test_optimize_json_and_bad_specs(tmp_path: Path) -> None:
     metrics = result["best_metrics"]
     assert result["best_value"] == min(result["history"])
     assert result["best_value"] == metrics["pocket_intersections"] + 100 * max(0.0, metrics["petal_width"] - 1.25)
-    assert result["best_objective"] == {"label": "paper objective (minimized)", "value": result["best_value"]}
+    assert result["best_objective"] == {"label": "paper objective (minimized)", "value": result["best_value"],
+                                        "penalized": False}
     spec.write_text(json.dumps({"preset": "pavilion-2019-linear", "variables": {"colour": [0, 1]}, "budget": 0}))
     bad = subprocess.run([sys.executable, "-m", "service.cli", "optimize", str(spec)], capture_output=True,
                          text=True, cwd=ROOT, timeout=120, env=env)

@@ -41,7 +41,7 @@ def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
 @router.get("/campaigns/{campaign_id}/history.png", dependencies=[ReadKey],
             responses={200: {"content": {"image/png": {}}}, 404: {"description": "unknown campaign"}})
 def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
-    from core.explore.objective import PENALTY, as_shown
+    from core.explore.objective import as_shown
     from core.explore.plots import convergence_png
 
     status = campaigns.campaign_status(session, campaign_id)
@@ -50,8 +50,9 @@ def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
     title = f"campaign {campaign_id} ({status['method']}): {status['evaluations']} of {status['budget']} evaluations"
     objective = status["objective"]
     maximized = isinstance(objective, dict) and set(objective) == {"maximize"}
-    shown = as_shown(objective, -1.0 if maximized else 0.0)
-    png = convergence_png({status["method"] or "search": status["history"]}, title=title, penalty=PENALTY,
+    shown = as_shown(objective, 0.0)
+    name = status["method"] or "search"
+    png = convergence_png({name: status["history"]}, title=title, penalized={name: status["history_penalized"]},
                           flip=maximized, ylabel=shown[0] if shown else "objective")
     return Response(png, media_type="image/png")
 

@@ -257,5 +257,6 @@ def test_a_maximized_objective_is_shown_as_itself_and_penalties_are_not_shown() 
     assert as_shown({"maximize": "apex_height"}, -3.169) == ("apex_height (maximized)", 3.169)
     assert as_shown({"minimize": "petal_width"}, 1.2) == ("petal_width (minimized)", 1.2)
     assert as_shown("paper", 4.0) == ("paper objective (minimized)", 4.0)
-    assert as_shown({"maximize": "apex_height"}, PENALTY + 1.0) is None and as_shown("paper", None) is None
+    assert as_shown("paper", 120.0) == ("paper objective (minimized)", 120.0)  # a raw value, however large
+    assert as_shown("paper", None) is None and as_shown({"maximize": "apex_height"}, float("nan")) is None
 
