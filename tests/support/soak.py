@@ -134,7 +134,9 @@ def abuse(base: str, key: str, api_pid: int) -> dict[str, Any]:
     """40 concurrent anonymous export requests (bulk downloads and knit exports), then 40 with a
     key for one shell's whole bundle (one queued export: each gets its 202), /health timed
     throughout; then a 200 MB chunked body."""
-    shell = httpx.get(base + "/api/v1/shells", params={"limit": 1}, timeout=30).json()["items"][0]["id"]
+    # a shell that can be knitted (a knit export of one the catalog knows cannot is a 409 at the door)
+    shell = httpx.get(base + "/api/v1/shells", params={"limit": 1, "fabricable": "true"},
+                      timeout=30).json()["items"][0]["id"]
     anonymous = ["/api/v1/shells/export.csv", "/api/v1/shells/export.parquet", f"/api/v1/shells/{shell}/export",
                  f"/api/v1/shells/{shell}/export?format=knitout&validate=true"] * 10
     crowd = _crowd(base, anonymous, None, api_pid)
