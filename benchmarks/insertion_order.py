@@ -27,25 +27,13 @@ from typing import Any
 import numpy as np
 
 from benchmarks.report import PAGE, publish, table
+from tests.support.arcs import quadric_arcs
 
 OUT = Path(__file__).resolve().parent / "results"
 ORDERS = ("course-first", "wale-first")
 STARTS = {"own": None, "lifted": 0.005, "lowered": -0.005}
 FACES = ("membrane", "struts")
 RESOLUTIONS = (0.005, 0.0065)  # the preset's mesh and a coarser one (the schema's finest is 5 mm)
-
-
-def _quadric(ends: np.ndarray) -> tuple[float, float]:
-    """The earlier study's signless measure: a quadric fitted to the strut ends, its sagitta over the ends' extent
-    along each axis, then the circle through chord and height."""
-    x, y, z = ends.T
-    a = np.c_[np.ones_like(x), x, y, x * x / 2, y * y / 2, x * y]
-    k = np.linalg.lstsq(a, z, rcond=None)[0]
-    out = []
-    for kk, c in ((k[3], np.ptp(x)), (k[4], np.ptp(y))):
-        h = abs(kk) * c * c / 8
-        out.append(8 * h / (c * c + 4 * h * h))
-    return out[0], out[1]
 
 
 def run(case: tuple[str, str, str, float]) -> dict[str, Any]:
@@ -79,7 +67,7 @@ def run(case: tuple[str, str, str, float]) -> dict[str, Any]:
         view = side_view(knit, np.array(axis))
         row[f"{name}_chord"], row[f"{name}_height"], row[f"{name}_curvature"] = view.chord, view.height, \
             view.curvature
-    row["quadric_wale"], row["quadric_course"] = _quadric(res.nodes[:n])
+    row["quadric_wale"], row["quadric_course"] = quadric_arcs(res.nodes[:n])
     row["max_height"] = float(knit[:, 2].max())
     row["on_table"] = int(np.sum(knit[:, 2] <= 1e-6))
     row["knit_nodes"] = int(len(knit))

@@ -35,8 +35,8 @@ from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
     "DEFAULT_VARIABLES", "FABRICATION_METRICS", "FAILED", "PENALTY", "CampaignSpec", "apply_point", "bounds_of",
-    "as_shown", "default_ranges", "default_variables", "invalid_score", "needs_form", "objective_metrics",
-    "point_of", "score",
+    "as_shown", "default_ranges", "default_variables", "invalid_score", "needs_form", "objective_label",
+    "objective_metrics", "point_of", "score",
 ]
 
 PENALTY = 100.0
@@ -296,19 +296,24 @@ def invalid_score(spec: CampaignSpec, point: Mapping[str, Any]) -> float:
     return FAILED + PENALTY * math.sqrt(distance)
 
 
+def objective_label(objective: Any) -> tuple[str, bool]:
+    """(label, maximized) of an objective as the user asked for it: ``apex_height (maximized)``, True."""
+    if isinstance(objective, dict) and set(objective) == {"maximize"}:
+        return f"{objective['maximize']} (maximized)", True
+    if isinstance(objective, dict) and set(objective) == {"minimize"}:
+        return f"{objective['minimize']} (minimized)", False
+    name = objective if isinstance(objective, str) else next(iter(objective), "objective")
+    return f"{name} objective (minimized)", False
+
+
 def as_shown(objective: Any, raw: float | None) -> tuple[str, float] | None:
     """An evaluation's raw objective (without penalties: :func:`score`'s second value) as the user asked for it:
     (label, value). A maximized metric is searched as its negative and shown as itself (``apex_height
     (maximized)``, 3.169, not -3.169). None when the evaluation gave no value."""
     if raw is None or not math.isfinite(raw):
         return None
-    value = raw
-    if isinstance(objective, dict) and set(objective) == {"maximize"}:
-        return f"{objective['maximize']} (maximized)", -value
-    if isinstance(objective, dict) and set(objective) == {"minimize"}:
-        return f"{objective['minimize']} (minimized)", value
-    name = objective if isinstance(objective, str) else next(iter(objective), "objective")
-    return f"{name} objective (minimized)", value
+    label, maximized = objective_label(objective)
+    return label, -raw if maximized else raw
 
 
 def objective_metrics(objective: Any) -> list[str]:

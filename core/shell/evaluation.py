@@ -184,9 +184,9 @@ def _timed_out(design: Design, compute: Compute, pattern: StrutPattern, fab: Fab
     stopped in depends on the host's speed), not feasible."""
     for name in form_metric_names():
         metrics.pop(name, None)  # type: ignore[misc]
-    metrics.update(Metrics(converged=False, status=Status.TIMEOUT.value, solve_ms=stop.result.solve_ms,
-                           verdict="infeasible", feasible=False))
+    metrics.update(Metrics(converged=False, status=Status.TIMEOUT.value, solve_ms=stop.result.solve_ms))
     reasons = [f"timeout: {stop}", *fab.reasons]
+    metrics.update(_verdict(design, compute, metrics, reasons))
     return Evaluation(design, compute, pattern, fabrication=fab, cable_net=net, model=model, result=stop.result,
                       metrics=metrics, reasons=reasons)
 

@@ -118,8 +118,9 @@ class CampaignOut(_Out):
     best_value: float | None
     """The searched value of the best evaluation: minimized, with its penalties (a maximized metric's negative)."""
     best_objective: dict[str, Any] | None = None
-    """The best objective as asked for: {"label": "apex_height (maximized)", "value": 3.169}; None while the best
-    point carries a penalty."""
+    """The best evaluation's objective as asked for, without its penalties: {"label": "apex_height (maximized)",
+    "value": 3.169, "penalized": false} (``penalized``: its searched value carries a broken constraint's penalty);
+    None until an evaluation gave a value."""
     best: CampaignBest | None
     message: str | None
     created_at: str | None

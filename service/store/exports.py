@@ -167,14 +167,21 @@ def design_of_shell(bind: Engine | Session, shell_id: int) -> dict[str, Any] | N
 
 
 def unknittable(session: Session, shell_id: int) -> list[str] | None:
-    """Why a stored shell cannot be knitted, when its row already says so (``fabricable`` false): its fabrication
-    reasons; None when it can, or is not known not to."""
-    row = session.execute(select(Result.fabricable, Result.metrics).where(Result.id == shell_id)).first()
+    """Why a stored shell cannot be knitted, when its row already says so (``fabricable`` false): the reasons of
+    its design's fabrication checks (no form-finding: milliseconds); None when it can, or is not known not to."""
+    from core.shell.design import Design as DesignModel
+    from core.shell.fabrication import fabrication
+    from core.shell.pattern import strut_pattern
+
+    row = session.execute(select(Result.fabricable, Design.params).join(Design, Design.id == Result.design_id)
+                          .where(Result.id == shell_id)).first()
     if row is None or row[0] is not False:
         return None
-    reasons = [r for r in (row[1] or {}).get("reasons", []) if isinstance(r, str)]
-    knit = [r for r in reasons if any(w in r for w in ("pocket", "carrier", "bed", "section", "petal_width"))]
-    return knit or reasons or ["its fabrication checks failed"]
+    try:
+        design = DesignModel.model_validate(row[1])
+    except ValueError:
+        return ["its fabrication checks failed"]
+    return list(fabrication(strut_pattern(design), design).reasons) or ["its fabrication checks failed"]
 
 
 _STALE = ("(status = 'running' AND (lease_expires < :now OR lease_owner IN "

@@ -254,10 +254,21 @@ def test_a_shell_the_catalog_knows_cannot_be_knitted_is_refused_at_the_door(clie
     queued and fail in a worker); its geometry still exports; nothing is queued."""
     from sqlalchemy import select
 
-    shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
-    why = "max_pockets_per_course 4 exceeds the carrier limit 2"
+    from core.shell.design import Design
+    from core.shell.fabrication import fabrication
+    from core.shell.pattern import strut_pattern
+
+    # two columns of units 0.5 m apart: four pockets a course, past the machine's two carriers
+    wide = Design(n_petals=2, rows=1, columns=2, petal_length=1.0, row_spacing=0.5, column_spacing=0.5,
+                  hub_radius=0.8, petal_base_width=1.2, petal_tip_width=1.2, course_strut_length=0.8,
+                  wale_strut_lengths=(0.8,), course_stretch=2.0, wale_stretch=2.0, cross_angle=0.0, stagger=0.0,
+                  column_offset=0.0)
+    reasons = fabrication(strut_pattern(wide), wide).reasons
+    assert reasons
+    why = reasons[0]
+    shell = _stored_shell(client, wide.model_dump(mode="json"))
     with Session(client.app.state.engine) as s:
-        s.execute(update(Result).where(Result.id == shell).values(fabricable=False, metrics={"reasons": [why]}))
+        s.execute(update(Result).where(Result.id == shell).values(fabricable=False))
         s.commit()
     for r in (client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout"}),
               client.post(f"/api/v1/shells/{shell}/exports", json={"format": "zip"})):

@@ -15,8 +15,6 @@ router = APIRouter(include_in_schema=False)
 MODULES = PAGE / "node_modules"
 SWAGGER = {"swagger-ui.css": "text/css", "swagger-ui-bundle.js": "text/javascript"}
 REDOC = "redoc/bundles/redoc.standalone.js"
-INIT = {"docs-init.js": "text/javascript"}
-"""Our own start-up script of the Swagger UI page (no inline script under the policy)."""
 
 _MISSING = ("<p>The documentation pages' scripts are npm packages that are not installed here: run "
             "<code>make dashboard</code>. The schema itself is at <a href=\"/openapi.json\">/openapi.json</a>.</p>")

@@ -41,19 +41,17 @@ def read_campaign(campaign_id: RowId, session: SessionDep) -> dict[str, Any]:
 @router.get("/campaigns/{campaign_id}/history.png", dependencies=[ReadKey],
             responses={200: {"content": {"image/png": {}}}, 404: {"description": "unknown campaign"}})
 def campaign_history_png(campaign_id: RowId, session: SessionDep) -> Response:
-    from core.explore.objective import as_shown
+    from core.explore.objective import objective_label
     from core.explore.plots import convergence_png
 
     status = campaigns.campaign_status(session, campaign_id)
     if status is None:
         raise HTTPException(status_code=404, detail=f"no campaign {campaign_id}")
     title = f"campaign {campaign_id} ({status['method']}): {status['evaluations']} of {status['budget']} evaluations"
-    objective = status["objective"]
-    maximized = isinstance(objective, dict) and set(objective) == {"maximize"}
-    shown = as_shown(objective, 0.0)
+    label, maximized = objective_label(status["objective"])
     name = status["method"] or "search"
     png = convergence_png({name: status["history"]}, title=title, penalized={name: status["history_penalized"]},
-                          flip=maximized, ylabel=shown[0] if shown else "objective")
+                          flip=maximized, ylabel=label)
     return Response(png, media_type="image/png")
 
 

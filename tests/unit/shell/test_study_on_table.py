@@ -22,22 +22,9 @@ import pytest
 from core.shell.design import Design
 from core.shell.evaluation import evaluate
 from core.shell.presets import preset
+from tests.support.arcs import quadric_arcs
 
 pytestmark = pytest.mark.slow  # three form-findings of a 5 mm membrane: minutes
-
-
-def _arcs(ends: np.ndarray) -> tuple[float, float]:
-    """Arc curvatures (1/m) along x (wale-wise) and y (course-wise), written here: a quadric fitted
-    to the strut ends, its sagitta h over the ends' extent c along the axis, then the paper's circle
-    through chord and height, 8 h / (c^2 + 4 h^2)."""
-    x, y, z = ends.T
-    a = np.c_[np.ones_like(x), x, y, x * x / 2, y * y / 2, x * y]
-    k = np.linalg.lstsq(a, z, rcond=None)[0]
-    out = []
-    for kk, c in ((k[3], np.ptp(x)), (k[4], np.ptp(y))):
-        h = abs(kk) * c * c / 8
-        out.append(8 * h / (c * c + 4 * h * h))
-    return out[0], out[1]
 
 
 def _on_table(order: str, bias: float):
@@ -57,7 +44,7 @@ def runs():
 def test_one_form_from_a_lifted_and_a_lowered_start(runs) -> None:
     up, down = runs[("course-first", 0.005)], runs[("course-first", -0.005)]
     n = len(up.pattern.ends)
-    assert np.allclose(_arcs(up.result.nodes[:n]), _arcs(down.result.nodes[:n]), atol=0.02)
+    assert np.allclose(quadric_arcs(up.result.nodes[:n]), quadric_arcs(down.result.nodes[:n]), atol=0.02)
     # the same form up to a slide on the table (the floor holds no horizontal motion)
     a, b = up.result.nodes, down.result.nodes
     assert np.allclose(a[:, 2], b[:, 2], atol=2e-4)
@@ -75,8 +62,8 @@ def _side(ev) -> tuple[float, float]:  # type: ignore[no-untyped-def]
 def test_each_axis_curves_more_with_the_perpendicular_strut_first(runs) -> None:
     cf, wf = runs[("course-first", 0.005)], runs[("wale-first", 0.005)]
     n = len(cf.pattern.ends)
-    cf_wale, cf_course = _arcs(cf.result.nodes[:n])
-    wf_wale, wf_course = _arcs(wf.result.nodes[:n])
+    cf_wale, cf_course = quadric_arcs(cf.result.nodes[:n])
+    wf_wale, wf_course = quadric_arcs(wf.result.nodes[:n])
     assert cf_wale > 1.2 * wf_wale  # the wale axis: the course-wise strut is perpendicular to it
     assert wf_course > 1.5 * cf_course  # the course axis: the wale-wise strut
     # and seen from the side, as the paper measured its models (benchmarks.insertion_order: on this face and
