@@ -1,9 +1,11 @@
 """A worker's knit export: compute the files of a claimed export, report progress, store the file.
 
-The export runs in the worker's main thread under ``export_timeout_seconds``; its progress goes to
-the row about once a second (the heartbeat thread renews the lease meanwhile). Each report reads
-back when a client last asked for the export: after ``export_abandon_seconds`` without one the
-export stops, its knitout-interpreter processes killed, and is stored as cancelled.
+The export runs in the worker's main thread under ``export_timeout_seconds``, its knitout check on
+one interpreter process (a worker is one core's work: the check does not take the cores of the
+workers beside it); its progress goes to the row about once a second (the heartbeat thread renews
+the lease meanwhile). Each report reads back when a client last asked for the export: after
+``export_abandon_seconds`` without one the export stops, its knitout-interpreter processes killed,
+and is stored as cancelled.
 """
 
 from __future__ import annotations
@@ -35,15 +37,24 @@ class ExportAbandoned(Exception):  # noqa: N818 - named for what happened
     """Nobody waits for the export any more (or another worker holds it now)."""
 
 
+class WorkerStopped(Exception):  # noqa: N818 - named for what happened
+    """The worker was asked to stop while it computed the export: it goes back to the queue."""
+
+
 class _Reporter:
     """The export's ``progress``: at most once a second, renew the lease and record the progress;
-    raise ExportAbandoned when no client asked for the export lately or the lease is lost."""
+    raise ExportAbandoned when no client asked for the export lately or the lease is lost, and
+    WorkerStopped once the worker is asked to stop (the knitout check's processes are killed)."""
 
-    def __init__(self, engine: Engine, owner: str, export_id: int, settings: Settings) -> None:
+    def __init__(self, engine: Engine, owner: str, export_id: int, settings: Settings,
+                 stop: threading.Event | None = None) -> None:
         self.engine, self.owner, self.export_id, self.settings = engine, owner, export_id, settings
+        self.stop = stop or threading.Event()
         self.last = 0.0
 
     def __call__(self, fraction: float, stage: str) -> None:
+        if self.stop.is_set():
+            raise WorkerStopped("the worker is stopping")
         now = time.monotonic()
         if now - self.last < REPORT_SECONDS and fraction < 1.0:
             return
@@ -74,7 +85,7 @@ def work_export(engine: Engine, owner: str, settings: Settings, claimed: tuple[i
         retrying(lambda: exports.fail_export(engine, owner, export_id, f"shell {shell_id} has no design"), stop,
                  f"export {export_id}: store failure")
         return False
-    progress = _Reporter(engine, owner, export_id, settings)
+    progress = _Reporter(engine, owner, export_id, settings, stop)
     name = f"shell-{shell_id}"
     status, error = ExportStatus.FAILED, ""
     try:
@@ -83,8 +94,13 @@ def work_export(engine: Engine, owner: str, settings: Settings, claimed: tuple[i
             result = export_shell(design, formats_for(options.format, options.dat),
                                   sections={options.section} if options.section else None,
                                   validate={"auto": None, "true": True, "false": False}[options.validate],
-                                  name=name, progress=progress)
+                                  name=name, progress=progress, processes=1)
             pkg = package(result, options.format, name)
+    except WorkerStopped:
+        log.info("export %s given back to the queue: the worker is stopping", export_id)
+        retrying(lambda: exports.release_export(engine, owner, export_id), threading.Event(),
+                 f"export {export_id}: give back")
+        return False
     except ExportAbandoned as exc:
         status, error = ExportStatus.CANCELLED, str(exc)
     except KnitPlanError as exc:
@@ -102,7 +118,7 @@ def work_export(engine: Engine, owner: str, settings: Settings, claimed: tuple[i
         else:
             return bool(retrying(lambda: exports.complete_export(
                 engine, owner, export_id, filename=pkg.filename, media_type=pkg.media_type, content=pkg.content,
-                check=pkg.check), stop, f"export {export_id}: store file"))
+                check=pkg.check, cap_bytes=settings.export_cache_bytes), stop, f"export {export_id}: store file"))
     log.info("export %s %s: %s", export_id, status.value, error.splitlines()[0] if error else "")
     retrying(lambda: exports.fail_export(engine, owner, export_id, error, status=status), stop,
              f"export {export_id}: store {status.value}")

@@ -1,10 +1,12 @@
 """The worker: claim a batch under a lease, heartbeat, evaluate, store; stop cleanly on SIGTERM.
 
 ``run_worker`` is one process; ``run_workers`` starts N of them, respawns any that dies and waits.
-SIGTERM (or SIGINT) lets the current job finish, gives the rest of the batch back to the queue and
-exits 0. A database that goes away (a PostgreSQL restart, a SQLite write lock held past the busy
-timeout) does not stop a worker: every database call is retried with jittered exponential backoff,
-and a result computed meanwhile is stored when the database answers again, not computed twice.
+SIGTERM (or SIGINT) lets the current job finish (an export is given back at its next progress
+report), gives the rest of the batch back to the queue and exits 0; a second signal while a job
+runs stops it at once and gives it back too (its attempt not counted). A database that goes away
+(a PostgreSQL restart, a SQLite write lock held past the busy timeout) does not stop a worker:
+every database call is retried with jittered exponential backoff, and a result computed meanwhile
+is stored when the database answers again, not computed twice.
 """
 
 from __future__ import annotations
@@ -27,12 +29,13 @@ from sqlalchemy.engine import Engine
 
 from service.store import exports, queue
 from service.store.db import make_engine
-from service.store.jobs import expand_sweeps
+from service.store.jobs import EXPAND_BACKLOG, expand_sweeps
 from service.store.settings import Settings
 from workers.exports import work_export
 from workers.resilience import (
     Backoff,
     JobTimeout,
+    WorkerStopping,
     attempt,
     is_transient,
     limit_memory,
@@ -110,8 +113,16 @@ def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: 
 def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, owner: str | None = None) -> int:
     """Work until stopped (or idle for ``max_idle_seconds``); returns the number of jobs done."""
     stop = threading.Event()
+
+    def on_signal(*_: object) -> None:
+        if stop.is_set():  # the second: stop now (a third is ignored while the jobs are given back)
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, signal.SIG_IGN)
+            raise WorkerStopping("a second stop signal")
+        stop.set()
+
     for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, on_signal)
     limit_memory(settings.worker_memory_mb)
     engine = make_engine(settings.database_url, pool_size=WORKER_POOL)
     owner = owner or owner_id()
@@ -137,10 +148,28 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
         from core.engine.warm import warm_up
 
         warm_up()  # before the first claim: a cold compiled cache must not hold a leased batch
-    done = _work(engine, owner, settings, stop, held, lock, max_idle_seconds)
+    try:
+        done = _work(engine, owner, settings, stop, held, lock, max_idle_seconds)
+    except WorkerStopping:
+        with lock:
+            ids = list(held)
+        _give_back(engine, owner, ids)
+        done = 0
     stop.set()
     engine.dispose()
     return done
+
+
+def _give_back(engine: Engine, owner: str, held: list[int]) -> None:
+    """Jobs (positive ids) and an export (a negative id) in hand when the worker was stopped at once: back to the
+    queue, their attempts not counted."""
+    try:
+        queue.release(engine, owner, [i for i in held if i > 0])
+        for export_id in (-i for i in held if i < 0):
+            exports.release_export(engine, owner, export_id)
+        log.info("stopped at once: %d jobs and exports given back to the queue", len(held))
+    except Exception as exc:  # noqa: BLE001 - once the heartbeat stops they are reclaimed anyway
+        log.warning("giving back on stop failed (%s): they return when this worker is seen dead", exc)
 
 
 def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event, held: list[int],
@@ -151,22 +180,26 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
     backoff = Backoff()
     mean: float | None = None  # seconds a job of this worker takes, for the claim size
     exports_checked = 0.0
+    exported = False  # the last thing done was an export: a design batch comes next, if one waits
     while not stop.is_set():
-        if time.monotonic() - exports_checked >= settings.poll_seconds:
-            # exports first (a person waits for each), checked at most once a poll period
+        if not exported and time.monotonic() - exports_checked >= settings.poll_seconds:
+            # an export between design batches (a person waits for each), checked at most once a poll period
             exports_checked = time.monotonic()
             ok, worked = attempt(lambda: work_next_export(engine, owner, settings, stop, held, lock), stop,
                                  backoff, "claim an export")
             if ok and worked:
                 idle_since = time.monotonic()
+                exported = True
                 continue
+        exported = False
         size = claim_size(settings, mean)
         ok, batch = attempt(partial(queue.claim, engine, owner, size, settings.lease_seconds,
                                     settings.dead_after_seconds, settings.max_attempts), stop, backoff, "claim")
         if not ok:
             continue
         if not batch:
-            ok, queued = attempt(lambda: expand_sweeps(engine, chunks=1), stop, backoff, "expand a sweep")
+            ok, queued = attempt(lambda: expand_sweeps(engine, chunks=1, backlog=EXPAND_BACKLOG), stop, backoff,
+                                 "expand a sweep")
             if ok and queued:
                 continue  # an idle worker queues the next chunk of a sweep, then claims from it
             if max_idle_seconds is not None and time.monotonic() - idle_since > max_idle_seconds:
@@ -180,6 +213,9 @@ def _work(engine: Engine, owner: str, settings: Settings, stop: threading.Event,
         done += _work_batch(engine, owner, settings, stop, held, lock, batch)
         per_job = (time.monotonic() - t0) / len(batch)
         mean = per_job if mean is None else 0.7 * mean + 0.3 * per_job
+        # between batches, the next chunk of a sweep whose owner has few designs queued (a big sweep is
+        # expanded as it is worked, and in turn with other owners')
+        attempt(lambda: expand_sweeps(engine, chunks=1, backlog=EXPAND_BACKLOG), stop, backoff, "expand a sweep")
     return done
 
 
@@ -229,7 +265,7 @@ def work_next_export(engine: Engine, owner: str, settings: Settings, stop: threa
     claimed = exports.claim_export(engine, owner, lease_seconds=settings.lease_seconds,
                                    dead_after_seconds=settings.dead_after_seconds, cap=settings.max_concurrent_exports,
                                    abandon_seconds=settings.export_abandon_seconds,
-                                   max_attempts=settings.max_attempts)
+                                   max_attempts=settings.max_attempts, share=settings.export_share)
     if claimed is None:
         return False
     held, lock = (held if held is not None else []), lock or threading.Lock()

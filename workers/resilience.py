@@ -16,7 +16,8 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from service.store.db import error_text
 
-__all__ = ["Backoff", "JobTimeout", "attempt", "is_transient", "limit_memory", "retrying", "time_limit"]
+__all__ = ["Backoff", "JobTimeout", "WorkerStopping", "attempt", "is_transient", "limit_memory", "retrying",
+           "time_limit"]
 
 log = logging.getLogger("knitshell.worker")
 T = TypeVar("T")
@@ -74,6 +75,11 @@ def attempt(fn: Callable[[], T], stop: threading.Event, backoff: Backoff, what: 
 class JobTimeout(BaseException):  # noqa: N818 - named for what happened
     """A job ran past ``job_timeout_seconds``. A BaseException, like KeyboardInterrupt: the engine's
     own ``except Exception`` (a solve never raises) must not swallow it."""
+
+
+class WorkerStopping(BaseException):  # noqa: N818 - named for what happens
+    """A second stop signal while a job runs: the job is given back to the queue (its attempt not counted) and
+    the worker exits now. A BaseException, so that no ``except Exception`` stores it as the job's failure."""
 
 
 @contextmanager

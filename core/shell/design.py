@@ -17,12 +17,24 @@ from core.shell.materials import POCKET_YARN, Footing, KnitMaterial, Loads, Safe
 from core.shell.pattern import outline_violations
 from core.versions import DESIGN_VERSION
 
-__all__ = ["DESIGN_VERSION", "Design", "MachineProfile"]
+__all__ = ["DESIGN_VERSION", "Design", "MachineProfile", "resolution_level"]
 
 MIN_RESOLUTION = 0.005
 """Finest membrane_resolution, m."""
+PREFERRED_R10 = (1.0, 1.25, 1.6, 2.0, 2.5, 3.15, 4.0, 5.0, 6.3, 8.0)
+"""The R10 series of preferred numbers (ISO 3:1973, ten a decade, 26 % apart, its rounded values): the levels
+:func:`resolution_level` snaps to. Halving one gives another (0.2, 0.1, 0.05, 0.025, 0.0125; 0.063, 0.0315), as
+the coarser levels a resolution is found through are."""
 MAX_MEMBRANE_NODES = 60_000
 """Most membrane nodes a resolution level may ask for (about 3 s of form-finding a level here)."""
+
+
+def resolution_level(h: float) -> float:
+    """The membrane resolution level nearest ``h`` (m, in the logarithm) among the R10 preferred numbers
+    (:data:`PREFERRED_R10`), at least :data:`MIN_RESOLUTION`: resolutions a few per cent apart (finer than the
+    mesher's own scatter of edge lengths) name one level, and one cached export."""
+    decade, step = divmod(round(10 * math.log10(max(h, MIN_RESOLUTION))), 10)
+    return max(MIN_RESOLUTION, float(f"{PREFERRED_R10[step] * 10.0 ** decade:.6g}"))
 
 
 class _Strict(BaseModel):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Annotated
@@ -87,6 +89,7 @@ def exporter(request: Request, session: SessionDep, settings: SettingsDep,
     key (any scope) by default (``exports_need_key``). The key's id lands in ``request.state``."""
     info = _key(session, x_api_key)
     request.state.key_id = None if info is None else info[0]
+    request.state.key_scope = None if info is None else info[1]
     if (settings.exports_need_key or settings.reads_need_key) and info is None:
         raise HTTPException(status_code=401, detail="exports need a valid X-API-Key header")
 
@@ -105,8 +108,107 @@ def export_slot(request: Request) -> Iterator[None]:
         slots.release()
 
 
+class Downloads:
+    """The server's download slots: at most ``total`` streams at once, ``per_key`` of them one key's."""
+
+    def __init__(self, total: int, per_key: int) -> None:
+        self.total, self.per_key = total, per_key
+        self.held: dict[int | None, int] = {}
+        self.lock = threading.Lock()
+
+    def take(self, key_id: int | None) -> Slot:
+        """A slot for this key, or an HTTPException at once: 429 past the key's share (its own limit), 503
+        past the server's (everyone's)."""
+        with self.lock:
+            mine, everyone = self.held.get(key_id, 0), sum(self.held.values())
+            if mine >= self.per_key:
+                raise HTTPException(status_code=429, detail=f"this key has {mine} downloads streaming, the most one "
+                                                            "key may (KNITSHELL_MAX_DOWNLOADS_PER_KEY): try again "
+                                                            "when one ends", headers={"Retry-After": "5"})
+            if everyone >= self.total:
+                raise HTTPException(status_code=503, detail="every download slot is busy: try again shortly "
+                                                            "(KNITSHELL_MAX_CONCURRENT_DOWNLOADS)",
+                                    headers={"Retry-After": "5"})
+            self.held[key_id] = mine + 1
+        return Slot(self, key_id)
+
+    def give_back(self, key_id: int | None) -> None:
+        with self.lock:
+            self.held[key_id] -= 1
+            if not self.held[key_id]:
+                del self.held[key_id]
+
+
+class Slot:
+    """One download slot, held until the stream ends (released once, by the stream's end or by the
+    response's background task when the client left first)."""
+
+    def __init__(self, downloads: Downloads, key_id: int | None) -> None:
+        self._downloads, self._key, self._held = downloads, key_id, True
+        self._lock = threading.Lock()
+
+    def release(self) -> None:
+        with self._lock:
+            if self._held:
+                self._held = False
+                self._downloads.give_back(self._key)
+
+
+def download_slot(request: Request) -> Slot:
+    """A download slot of the asking key (``request.state.key_id``): at most ``max_concurrent_downloads``
+    streams per server process, ``max_downloads_per_key`` of them one key's, each holding one piece of its
+    file in memory."""
+    downloads: Downloads = request.app.state.downloads
+    return downloads.take(getattr(request.state, "key_id", None))
+
+
+class Buckets:
+    """Token buckets of costly requests, one per API key (per client address without one): ``rate`` a second
+    on average, ``burst`` at once. A CSV catalog decodes every design's parameters and a knit export's
+    options are checked against the shell's pattern: tens of milliseconds of the server's CPU each, which
+    a client could otherwise ask for as fast as it likes."""
+
+    def __init__(self, rate: float, burst: int) -> None:
+        self.rate, self.burst = rate, float(burst)
+        self.tokens: dict[object, tuple[float, float]] = {}
+        self.lock = threading.Lock()
+
+    def take(self, who: object) -> float:
+        """0 when the request may go, else the seconds until a token is back."""
+        now = time.monotonic()
+        with self.lock:
+            tokens, then = self.tokens.get(who, (self.burst, now))
+            tokens = min(self.burst, tokens + (now - then) * self.rate)
+            if tokens < 1.0:
+                self.tokens[who] = (tokens, now)
+                return (1.0 - tokens) / self.rate
+            self.tokens[who] = (tokens - 1.0, now)
+            if len(self.tokens) > 10_000:  # forget full buckets (a client gone quiet)
+                self.tokens = {k: v for k, v in self.tokens.items() if v[0] < self.burst}
+            return 0.0
+
+
+def costly(request: Request, _: Annotated[None, Depends(exporter)]) -> None:
+    """A costly request (a knit export, a download, a CSV or Parquet catalog) takes a token of its key's bucket
+    (its address's without a key): 429 with Retry-After when it is empty."""
+    key = getattr(request.state, "key_id", None)
+    charge(request, key)
+
+
+def charge(request: Request, key: int | None) -> None:
+    """Take a token for a costly request of ``key`` (None: the client's address), or raise the 429."""
+    who: object = key if key is not None else ("address", request.client.host if request.client else "")
+    wait = request.app.state.costly.take(who)
+    if wait:
+        raise HTTPException(status_code=429, detail=f"too many costly requests (exports, downloads, catalogs) "
+                                                    f"from this {'key' if key is not None else 'address'}: at most "
+                                                    "KNITSHELL_COSTLY_PER_SECOND a second on average",
+                            headers={"Retry-After": str(max(1, math.ceil(wait)))})
+
+
 WriteKey = Depends(require_key)
 ReadKey = Depends(reader)
 ExportKey = Depends(exporter)
+CostlyKey = Depends(costly)
 
 

@@ -67,7 +67,7 @@ class Guard:
         if body is None:
             await _answer(send_secure, 413, self._too_large(None))
             return
-        problem = _constant_in(body) if b"json" in headers.get(b"content-type", b"") else None
+        problem = _constant_in(body) if b"json" in headers.get(b"content-type", b"").lower() else None
         if problem is not None:
             await _answer(send_secure, 422, {"detail": [{
                 "loc": ["body"], "type": "value_error",

@@ -12,8 +12,10 @@ import anyio
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from service.api import errors
+from service.api.deps import Buckets, Downloads
 from service.api.guard import SECURITY_HEADERS, Guard
 from service.api.routes import apidocs, campaigns, dashboard, exports, jobs, shells
 from service.store.db import error_text, make_engine, make_sessionmaker
@@ -28,8 +30,9 @@ HEALTH_THREADS = 2
 
 
 async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
-    """The database did not answer (locked past the busy timeout, restarting, out of connections):
-    503 with Retry-After in JSON, the connection kept; nothing was written (the transaction rolled back)."""
+    """The database did not answer (locked past the busy timeout, restarting, out of connections), or every
+    connection of the server's pool was taken past its timeout: 503 with Retry-After in JSON, the connection
+    kept; nothing was written (the transaction rolled back)."""
     why = error_text(exc)
     log.warning("%s %s: database unavailable: %s", request.method, request.url.path, why)
     return JSONResponse(status_code=503, content={"detail": f"database unavailable, try again: {why}"},
@@ -57,15 +60,21 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # /docs and /redoc are the project's own pages (routes/apidocs.py): FastAPI's load a CDN and inline code
     app = FastAPI(title="knitshell", version=version("knitshell"), lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Batch design-space exploration of knit membrane tensegrity shells.")
-    engine = make_engine(settings.database_url)
+    engine = make_engine(settings.database_url, pool_timeout=settings.pool_timeout_seconds)
     app.state.settings = settings
     app.state.engine = engine
     app.state.sessions = make_sessionmaker(engine)
+    # /health's own connections (and threads, below): requests holding all of the pool cannot starve it
+    app.state.health_engine = make_engine(settings.database_url, pool_size=HEALTH_THREADS)
+    app.state.health_sessions = make_sessionmaker(app.state.health_engine)
     app.state.export_slots = threading.BoundedSemaphore(settings.max_concurrent_exports)
+    app.state.costly = Buckets(settings.costly_per_second, settings.costly_burst)
+    app.state.downloads = Downloads(settings.max_concurrent_downloads, settings.max_downloads_per_key)
     app.state.health_threads = anyio.CapacityLimiter(HEALTH_THREADS)
 
     app.add_middleware(Guard, max_body_bytes=settings.max_body_bytes, exports_need_key=settings.exports_need_key)
     app.add_exception_handler(OperationalError, _database_unavailable)
+    app.add_exception_handler(PoolTimeout, _database_unavailable)
     errors.install(app)
     app.add_exception_handler(Exception, _server_error)
     app.include_router(jobs.router)

@@ -231,6 +231,8 @@ class HealthOut(_Out):
     jobs_finished_last_minute: int
     exports_queued: int = Field(description="knit exports waiting for a worker")
     exports_running: int
+    disk_free_mb: float | None = Field(default=None, description="free space of the embedded catalog's disk, MB "
+                                                                 "(None on PostgreSQL)")
 
 
 # ---------------------------------------------------------------- inputs

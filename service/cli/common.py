@@ -53,6 +53,8 @@ def load_json(path: Path) -> object:
         fail(f"{path} is not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}")
     except RecursionError:
         fail(f"{path}: JSON nested too deeply")
+    except ValueError as exc:  # an integer of more than 4,300 digits (Python's conversion limit)
+        fail(f"{path} holds a number too long to read: {str(exc).split(';')[0]}")
     except UnicodeDecodeError as exc:
         fail(f"{path} is not UTF-8 text: {exc.reason}")
 

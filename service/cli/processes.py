@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -32,7 +33,30 @@ def serve(host: str = "127.0.0.1", port: int = 8000,
     from service.api.main import create_app
 
     _port_free(host, port)
-    uvicorn.run(create_app(), host=host, port=port, log_level="info", access_log=access_log)
+    _fixed_mmap_threshold()
+    # a stop waits this long for open connections (a slow download) before it closes them
+    uvicorn.run(create_app(), host=host, port=port, log_level="info", access_log=access_log,
+                timeout_graceful_shutdown=int(GRACE_SECONDS / 3))
+
+
+MMAP_THRESHOLD = 128 * 2**10
+"""glibc's default threshold above which an allocation is its own mapping, returned to the system when freed."""
+
+
+def _fixed_mmap_threshold() -> None:
+    """Keep glibc's mmap threshold at its default instead of letting it grow (it rises to the size of each large
+    block freed, after which a download's 256 KiB pieces come from the threads' heaps and stay there: 16 slow
+    downloads of a 19 MB export on SQLite held +187 MB; with the threshold fixed, +65 MB at peak, +36 MB
+    after). Not glibc: nothing to do."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name or "libc.so.6")
+        libc.mallopt(-3, MMAP_THRESHOLD)  # M_MMAP_THRESHOLD (malloc.h): setting it ends the dynamic threshold
+    except (OSError, AttributeError):
+        pass
 
 
 def _port_free(host: str, port: int) -> None:
@@ -122,9 +146,9 @@ def run(host: str = "127.0.0.1", port: int = 8000, workers: int = 2, demo: int =
         session.commit()
     exe = [sys.executable, "-m", "service.cli"]
     serve_args = [*exe, "serve", "--host", host, "--port", str(port), *(["--access-log"] if access_log else [])]
-    procs = [subprocess.Popen(serve_args)]
+    procs = [_spawn(serve_args)]
     _listening(host, port, procs[0])
-    procs += [subprocess.Popen([*exe, "worker", "--processes", str(workers)]), subprocess.Popen([*exe, "driver"])]
+    procs += [_spawn([*exe, "worker", "--processes", str(workers)]), _spawn([*exe, "driver"])]
     url = f"http://{host}:{port}"
     out.print(f"[bold]Dashboard  {url}/[/bold]\nAPI docs   {url}/docs  (ReDoc {url}/redoc)\n"
               f"Catalog    {url}/api/v1/shells   health {url}/health\n"
@@ -158,38 +182,87 @@ def _local_key(session: Session, data_dir: Path) -> tuple[str, bool]:
     return key, False
 
 
+GRACE_SECONDS = 30.0
+"""How long ``run`` gives its children to stop: a SIGTERM (the current job finishes, an export goes back to the
+queue), at half of it a second (the job is given back too), at the end SIGKILL to each child's whole process
+group (the knitout interpreter's processes, anything left)."""
+
+
+def _spawn(args: list[str]) -> subprocess.Popen[bytes]:
+    """A child in a process group of its own: the terminal's Ctrl-C reaches only the supervisor, which stops
+    the children in order, and a stop can reach every process a child started."""
+    return subprocess.Popen(args, start_new_session=True)
+
+
+def _name(proc: subprocess.Popen[bytes]) -> str:
+    args = proc.args
+    return " ".join(map(str, args[3:5])) if isinstance(args, list) else str(args)
+
+
 def _supervise(procs: list[subprocess.Popen[bytes]]) -> None:
-    """Wait until SIGINT/SIGTERM, respawning a worker or driver process that dies (with a growing
-    pause when it dies young); the API server's exit stops everything. Then stop them all."""
-    stopping = False
+    """Wait until SIGINT/SIGTERM, respawning any child that dies, the API server included (with a growing
+    pause when it dies young). Then stop them all within :data:`GRACE_SECONDS`."""
+    signals = 0
 
     def stop(*_: object) -> None:
-        nonlocal stopping
-        stopping = True
+        nonlocal signals
+        signals += 1
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     born = [time.monotonic()] * len(procs)
     pause = [1.0] * len(procs)
-    while not stopping and procs[0].poll() is None:
-        for k in range(1, len(procs)):
-            code = procs[k].poll()
-            if code is None or stopping:
+    while not signals:
+        for k, proc in enumerate(procs):
+            code = proc.poll()
+            if code is None or signals:
                 continue
             young = time.monotonic() - born[k] < 10.0
-            args = procs[k].args
-            name = " ".join(map(str, args[3:])) if isinstance(args, list) else str(args)
-            out.print(f"[yellow]knitshell {name} exited with {code}; restarting[/yellow]")
+            out.print(f"[yellow]knitshell {_name(proc)} exited with {code}; restarting[/yellow]", highlight=False)
             if young:
                 time.sleep(pause[k])
                 pause[k] = min(30.0, 2 * pause[k])
             else:
                 pause[k] = 1.0
-            procs[k] = subprocess.Popen(procs[k].args)
+            procs[k] = _spawn(list(map(str, proc.args)) if isinstance(proc.args, list) else [str(proc.args)])
             born[k] = time.monotonic()
         time.sleep(0.5)
+    out.print("stopping: the API, the workers and the driver (a job in hand finishes or goes back to the queue)")
+    _stop_all(procs, lambda: signals)
+
+
+def _stop_all(procs: list[subprocess.Popen[bytes]], count: Callable[[], int]) -> None:
+    """SIGTERM to each child; a second at half the grace period (or a second Ctrl-C); SIGKILL to every process
+    of their groups at its end (or a third Ctrl-C). Never raises: the supervisor exits cleanly."""
+    start = time.monotonic()
     for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
+        _send(p, signal.SIGTERM)
+    second = False
+    while any(p.poll() is None for p in procs):
+        elapsed = time.monotonic() - start
+        if elapsed > GRACE_SECONDS or count() >= 3:
+            break
+        if not second and (elapsed > GRACE_SECONDS / 2 or count() >= 2):
+            second = True
+            for p in procs:
+                _send(p, signal.SIGTERM)
+        time.sleep(0.1)
+    left = [p for p in procs if p.poll() is None]
+    for p in procs:  # the leaders, and whatever they started that outlived them
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
     for p in procs:
-        p.wait(timeout=60)
+        p.wait()
+    if left:
+        out.print(f"[yellow]killed after {GRACE_SECONDS:g} s: {', '.join(_name(p) for p in left)}[/yellow]",
+                  highlight=False)
+
+
+def _send(proc: subprocess.Popen[bytes], sig: int) -> None:
+    if proc.poll() is None:
+        try:
+            proc.send_signal(sig)
+        except ProcessLookupError:
+            pass

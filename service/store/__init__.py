@@ -22,6 +22,7 @@ if TYPE_CHECKING:
         check_quota,
         expand_sweeps,
         job_status,
+        retry_job,
         submit_design,
         submit_sweep,
         sweep_count,
@@ -37,12 +38,13 @@ __all__ = [
     "expand_sweeps",
     "catalog_rows",
     "fields_info",
-    "get_shell", "health", "job_status", "list_runs", "list_shells", "pareto", "sample_shells", "submit_campaign",
+    "get_shell", "health", "job_status", "list_runs", "retry_job", "list_shells", "pareto", "sample_shells",
+    "submit_campaign",
     "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_progress",
 ]
 _HOMES = {
     "campaign_status": "campaigns", "cancel_campaign": "campaigns", "submit_campaign": "campaigns",
-    "cancel_sweep": "jobs", "check_quota": "jobs", "expand_sweeps": "jobs", "job_status": "jobs",
+    "cancel_sweep": "jobs", "check_quota": "jobs", "expand_sweeps": "jobs", "job_status": "jobs", "retry_job": "jobs",
     "submit_design": "jobs",
     "submit_sweep": "jobs",
     "sweep_count": "jobs", "sweep_jobs": "jobs",

@@ -26,17 +26,22 @@ def is_sqlite(engine: Engine) -> bool:
     return engine.dialect.name == "sqlite"
 
 
-def make_engine(url: str, pool_size: int = 5) -> Engine:
+def make_engine(url: str, pool_size: int = 5, pool_timeout: float = 30.0) -> Engine:
     """``pool_size``: PostgreSQL connections kept open (as many again may open under load). A worker
     process needs two (its loop and its heartbeat): ``workers/loop.py`` asks for that, so a hundred
-    hosts' workers stay within the server's ``max_connections`` (docs/operations/scale-out.md)."""
+    hosts' workers stay within the server's ``max_connections`` (docs/operations/scale-out.md).
+    ``pool_timeout``: how long a caller waits for a connection when all are taken (then
+    ``sqlalchemy.exc.TimeoutError``: the API's 503)."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite":
-        return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=pool_size)
+        return create_engine(url, pool_pre_ping=True, pool_size=pool_size, max_overflow=pool_size,
+                             pool_timeout=pool_timeout)
     if parsed.database and parsed.database != ":memory:":
         Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
     busy_ms = int(os.environ.get("KNITSHELL_SQLITE_BUSY_MS", SQLITE_BUSY_MS))
-    engine = create_engine(url, connect_args={"timeout": busy_ms / 1000, "check_same_thread": False})
+    engine = create_engine(url, connect_args={"timeout": busy_ms / 1000, "check_same_thread": False},
+                           **({} if parsed.database in (None, "", ":memory:") else
+                              {"pool_size": pool_size, "max_overflow": 2 * pool_size, "pool_timeout": pool_timeout}))
 
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_conn, _record):  # type: ignore[no-untyped-def]

@@ -14,14 +14,11 @@ from core.shell.design import Design
 from core.versions import SOLVER_VERSION
 from service.store.models import ApiKey, Job, JobStatus, Result, Sweep
 from service.store.queue import enqueue, enqueue_invalid
-from service.store.requests import INTEGER_FIELDS, CatalogError, check_owner, sweep_errors
+from service.store.requests import INTEGER_FIELDS, CatalogError, QuotaExceeded, check_owner, sweep_errors
 
-__all__ = ["QuotaExceeded", "cancel_sweep", "check_quota", "expand_sweeps", "iso", "job_status", "submit_design",
-           "submit_sweep", "sweep_count", "sweep_jobs", "sweep_failures", "sweep_progress", "waiting"]
-
-
-class QuotaExceeded(CatalogError):
-    """A key would have more work waiting than ``max_waiting_per_key``."""
+__all__ = ["EXPAND_BACKLOG", "QuotaExceeded", "cancel_sweep", "check_quota", "expand_sweeps", "iso", "job_status",
+           "retry_job", "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_failures",
+           "sweep_progress", "waiting"]
 
 
 def waiting(session: Session, key_id: int) -> int:
@@ -58,9 +55,10 @@ SWEEP_CHUNK = 250
 def submit_sweep(session: Session, base: Design, vary: dict[str, list[float]], method: str, n: int,
                  seed: int, max_points: int, key_id: int | None = None) -> Sweep:
     """Store a sweep's request (checked, not expanded: a request returns at once whatever its size).
-    Its points are queued in chunks by :func:`expand_sweeps` (the API after answering, workers
-    while idle, the CLI), each chunk its own short transaction; the sampling is seeded, so every
-    expander draws the same points and a half-expanded sweep resumes where it stopped."""
+    Its points are queued in chunks by :func:`expand_sweeps` (the API its first chunk after answering,
+    workers the rest between their batches while its owner has few designs queued, the CLI all), each
+    chunk its own short transaction; the sampling is seeded, so every expander draws the same points
+    and a half-expanded sweep resumes where it stopped."""
     errors = sweep_errors(vary, n, max_points)
     if errors:
         raise CatalogError(errors)
@@ -90,19 +88,32 @@ def _validated(base: dict[str, Any], points: list[dict[str, Any]]) -> list[tuple
     return out
 
 
-def expand_sweeps(engine: Engine, *, chunks: int | None = None, sweep_id: int | None = None) -> int:
+EXPAND_BACKLOG = 2 * SWEEP_CHUNK
+"""A worker queues a sweep's next chunk only while its owner has fewer designs queued than this: the rest of a big
+sweep waits as a count (the quota counts it), not as rows, and owners' sweeps are expanded in turn."""
+
+
+def expand_sweeps(engine: Engine, *, chunks: int | None = None, sweep_id: int | None = None,
+                  backlog: int | None = None) -> int:
     """Queue the next chunks of sweeps not yet expanded (at most ``chunks``, or all); the number
-    of points queued. Two expanders never queue a chunk twice: the chunk's transaction moves the
-    sweep's ``expanded`` count from the value it was drawn at, or writes nothing."""
+    of points queued. The sweep of the owner with the fewest designs queued goes first, then the oldest;
+    with ``backlog``, only sweeps whose owner has fewer than that queued. Two expanders never queue a
+    chunk twice: the chunk's transaction moves the sweep's ``expanded`` count from the value it was
+    drawn at, or writes nothing."""
     queued = 0
     done_chunks = 0
+    owners_queued = (select(func.count()).select_from(Job).where(
+        Job.status == JobStatus.QUEUED, func.coalesce(Job.key_id, 0) == func.coalesce(Sweep.key_id, 0))
+        .correlate(Sweep).scalar_subquery())
     while chunks is None or done_chunks < chunks:
         with Session(engine) as s:
             q = select(Sweep.id, Sweep.expanded, Sweep.n, Sweep.key_id).where(Sweep.expanded < Sweep.n,
                                                                              Sweep.cancelled_at.is_(None))
             if sweep_id is not None:
                 q = q.where(Sweep.id == sweep_id)
-            row = s.execute(q.order_by(Sweep.id).limit(1)).first()
+            if backlog is not None:
+                q = q.where(owners_queued < backlog)
+            row = s.execute(q.order_by(owners_queued, Sweep.id).limit(1)).first()
             if row is None:
                 return queued
             ident, start, n, key_id = int(row[0]), int(row[1]), int(row[2]), row[3]
@@ -199,6 +210,23 @@ def cancel_sweep(session: Session, sweep_id: int, key_id: int | None = None, sco
         session.execute(update(Job).where(Job.sweep_id == sweep_id, Job.status == JobStatus.QUEUED)
                         .values(status=JobStatus.CANCELLED, finished_at=now))
     return True
+
+
+def retry_job(session: Session, job_id: int, key_id: int | None = None, scope: str = "admin",
+              limit: int | None = None) -> Job | None:
+    """Queue a failed or cancelled job again, its attempts from zero (a job lost to dying workers, a timeout
+    since raised); None for an unknown job. NotOwner unless ``key_id`` owns it or is an admin key; it counts
+    against the owner's quota (``limit``) like a new job."""
+    job = session.get(Job, job_id)
+    if job is None:
+        return None
+    check_owner("job", job_id, job.key_id, key_id, scope, "retry")
+    if job.status in (JobStatus.FAILED, JobStatus.CANCELLED):
+        if limit is not None:
+            check_quota(session, job.key_id, 1, limit)
+        job.status, job.attempts, job.error, job.finished_at = JobStatus.QUEUED, 0, None, None
+        job.lease_owner = job.lease_expires = None
+    return job
 
 
 def sweep_failures(session: Session, sweep_id: int, top: int = 5) -> list[dict[str, Any]]:

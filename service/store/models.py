@@ -24,7 +24,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, deferred, mapped_column
 from core.shell.scorecard import COLUMNS
 
 __all__ = [
-    "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "CampaignEvaluation", "CampaignStatus", "Design",
+    "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "ClaimTurn", "CampaignEvaluation", "CampaignStatus", "Design",
     "EvaluationStatus", "Export", "ExportStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
 ]
 
@@ -169,6 +169,7 @@ class Job(Base):
         Index("ix_jobs_claim", "status", "priority", "id"),
         Index("ix_jobs_sweep", "sweep_id", "status"),
         Index("ix_jobs_key", "key_id", "status"),
+        Index("ix_jobs_owner_claim", "status", "key_id", "priority", "id"),  # migration 0014
     )
 
 
@@ -253,6 +254,15 @@ class Worker(Base):
     __table_args__ = (Index("ix_workers_last_seen", "last_seen"),)
 
 
+class ClaimTurn(Base):
+    """When an owner's waiting jobs were last claimed (key 0: work queued without a key): the queue serves the
+    owners with waiting work in turn, the one served longest ago first (migration 0014)."""
+
+    __tablename__ = "claim_turns"
+    key_id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    last_claim: Mapped[float] = mapped_column(Float)
+
+
 class ApiKey(Base):
     __tablename__ = "api_keys"
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -294,4 +304,6 @@ class Export(Base):
     """The knitout check's verdict: passed, failed, skipped or not run."""
     size: Mapped[int | None] = mapped_column(Integer, nullable=True)
     content: Mapped[bytes | None] = deferred(mapped_column(LargeBinary, nullable=True))
-    __table_args__ = (Index("ix_exports_claim", "status", "id"),)
+    used_at: Mapped[float | None] = mapped_column(Float, nullable=True)  # migration 0014
+    """When the file was last served or asked for: the cache evicts the least recently used first."""
+    __table_args__ = (Index("ix_exports_claim", "status", "id"), Index("ix_exports_used", "status", "used_at"))

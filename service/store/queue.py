@@ -21,7 +21,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from core.versions import SOLVER_VERSION
-from service.store.models import Design, Job, JobStatus, Result, Worker, WorkerRole
+from service.store.models import ClaimTurn, Design, Job, JobStatus, Result, Worker, WorkerRole
 
 __all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "complete_many",
            "fail", "params_of", "release"]
@@ -79,20 +79,6 @@ def enqueue_invalid(session: Session, params: dict[str, Any], error: str, *, swe
     return job
 
 
-_CLAIM = """
-UPDATE jobs SET status = 'running', lease_owner = :owner, lease_expires = :expires,
-       attempts = attempts + 1, started_at = :now_dt
-WHERE id IN (
-    SELECT id FROM jobs
-    WHERE status = 'queued' OR (status = 'running' AND (lease_expires < :now OR lease_owner IN (
-        SELECT owner FROM workers WHERE last_seen < :dead)))
-    ORDER BY priority DESC, id
-    LIMIT :n {lock}
-)
-RETURNING id, design_id
-"""
-
-
 _STALE = ("status = 'running' AND (lease_expires < :now OR lease_owner IN (SELECT owner FROM workers "
           "WHERE last_seen < :dead))")
 _FIRST_STALE = f"SELECT MIN(id) FROM jobs WHERE {_STALE} GROUP BY lease_owner"
@@ -104,32 +90,68 @@ _RECLAIM = (
     # the first keeps the attempt, and fails once it has killed max_attempts workers
     text(f"UPDATE jobs SET status = 'failed', finished_at = :now_dt, lease_owner = NULL, lease_expires = NULL, "
          f"error = :why WHERE {_STALE} AND attempts >= :max AND id IN ({_FIRST_STALE})"),
-    text(f"UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires = NULL WHERE {_STALE}"),
 )
+_REQUEUE = text(f"UPDATE jobs SET status = 'queued', lease_owner = NULL, lease_expires = NULL WHERE {_STALE}")
+_OWNERS = text("SELECT DISTINCT COALESCE(key_id, 0) FROM jobs WHERE status = 'queued'")
+_OWNER_JOBS = ("SELECT id FROM jobs WHERE status = 'queued' AND {owner} ORDER BY priority DESC, id "
+               "LIMIT :n {lock}")
 DIED = ("its worker died while computing it, as many times as max_attempts allows (the process was killed: a "
         "crash in compiled code, the out-of-memory killer, or a signal); the design is not retried")
 
 
 def claim(engine: Engine, owner: str, n: int, lease_seconds: float,
           dead_after_seconds: float | None = None, max_attempts: int | None = None) -> list[tuple[int, int]]:
-    """Claim up to ``n`` jobs for ``owner``, lowest id first within a priority: queued ones, and running ones
-    whose lease expired or whose worker has not been seen for ``dead_after_seconds`` (it was killed: its jobs
-    need not wait for the lease). With ``max_attempts``, those dead workers' jobs are first put back in the
-    queue, each dead batch's first unfinished job charged the attempt and failed (:data:`DIED`) once it has
-    had ``max_attempts`` (a design that kills its worker is not retried forever), the rest not charged.
+    """Claim up to ``n`` jobs for ``owner``, fairly across the keys that queued them: the owners with waiting work
+    take turns (round-robin, the owner served longest ago first, ``claim_turns``), and within an owner its
+    higher priorities first (a campaign's evaluations before its sweeps), then the oldest. Queued jobs are
+    claimable, and running ones whose lease expired or whose worker has not been seen for
+    ``dead_after_seconds`` (it was killed: its jobs need not wait for the lease). With ``max_attempts``,
+    each dead batch's first unfinished job is charged the attempt and failed (:data:`DIED`) once it has had
+    ``max_attempts`` (a design that kills its worker is not retried forever), the rest not charged.
     Returns (job id, design id) pairs, in id order (the order a worker works them)."""
     now = time.time()
     dead = now - (dead_after_seconds if dead_after_seconds is not None else lease_seconds)
     postgres = engine.dialect.name == "postgresql"
-    sql = text(_CLAIM.format(lock="FOR UPDATE SKIP LOCKED" if postgres else ""))
+    lock = "FOR UPDATE SKIP LOCKED" if postgres else ""
     params = {"owner": owner, "expires": now + lease_seconds, "now": now, "n": n, "dead": dead,
               "now_dt": datetime.now(UTC)}
     with engine.connect().execution_options(immediate=True) as conn, conn.begin():
         if max_attempts is not None:
             for statement in _RECLAIM:
                 conn.execute(statement, {**params, "max": max_attempts, "why": DIED})
-        rows = conn.execute(sql, params).all()
+        conn.execute(_REQUEUE, params)
+        owners: list[int] = list(map(int, conn.execute(_OWNERS).scalars().all()))
+        if not owners:
+            return []
+        turns = {int(k): float(t) for k, t in conn.execute(select(ClaimTurn.key_id, ClaimTurn.last_claim)
+                                                           .where(ClaimTurn.key_id.in_(owners))).all()}
+        owners.sort(key=lambda k: (turns.get(k, 0.0), k))
+        queues: list[list[int]] = []
+        for k in owners:
+            who = "key_id IS NULL" if k == 0 else "key_id = :k"
+            found = conn.execute(text(_OWNER_JOBS.format(owner=who, lock=lock)), {"k": k, "n": n})
+            queues.append(list(map(int, found.scalars().all())))
+        chosen = [q[rank] for rank in range(n) for q in queues if rank < len(q)][:n]
+        served = [k for k, q in zip(owners, queues, strict=True) if q and q[0] in chosen]
+        rows = conn.execute(
+            update(Job).where(Job.id.in_(chosen), Job.status == JobStatus.QUEUED)
+            .values(status=JobStatus.RUNNING, lease_owner=owner, lease_expires=params["expires"],
+                    attempts=Job.attempts + 1, started_at=params["now_dt"])
+            .returning(Job.id, Job.design_id)).all()
+        _served(conn, served, now)
     return sorted((int(r[0]), int(r[1])) for r in rows)
+
+
+def _served(conn: Any, owners: list[int], now: float) -> None:
+    """Record that these owners were just served (their turn goes to the back)."""
+    if not owners:
+        return
+    if conn.dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as upsert
+    else:
+        from sqlalchemy.dialects.sqlite import insert as upsert  # type: ignore[assignment]
+    statement = upsert(ClaimTurn).values([{"key_id": k, "last_claim": now} for k in owners])
+    conn.execute(statement.on_conflict_do_update(index_elements=["key_id"], set_={"last_claim": now}))
 
 
 def heartbeat(engine: Engine, owner: str, job_ids: list[int], lease_seconds: float) -> None:

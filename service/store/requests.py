@@ -10,8 +10,8 @@ from pydantic import ValidationError
 from core.shell.design import Design
 from core.shell.presets import PRESETS
 
-__all__ = ["INTEGER_FIELDS", "NUMERIC_FIELDS", "CatalogError", "design_from_request", "field_bound_violation",
-           "sweep_errors"]
+__all__ = ["INTEGER_FIELDS", "NUMERIC_FIELDS", "CatalogError", "QuotaExceeded", "check_owner", "design_from_request",
+           "field_bound_violation", "sweep_errors"]
 
 
 class CatalogError(ValueError):
@@ -26,13 +26,19 @@ class NotOwner(CatalogError):
     """A key asked to change work another key owns (and is not an admin key)."""
 
 
-def check_owner(what: str, ident: int, owner: int | None, key_id: int | None, scope: str) -> None:
+class QuotaExceeded(CatalogError):
+    """A key would have more work waiting than ``max_waiting_per_key`` (or more exports than
+    ``max_exports_per_key``): a 429 with Retry-After."""
+
+
+def check_owner(what: str, ident: int, owner: int | None, key_id: int | None, scope: str,
+                action: str = "cancel") -> None:
     """NotOwner unless ``key_id`` owns the work (its ``owner``) or is an admin key: no key cancels another's; work
     queued from the command line (no owner) only an admin key may touch."""
     if scope == "admin" or (owner is not None and owner == key_id):
         return
     whose = "another key's" if owner is not None else "queued from the command line (no key owns it)"
-    raise NotOwner([(what, f"{what} {ident} is {whose}: only its owner or an admin key may cancel it")])
+    raise NotOwner([(what, f"{what} {ident} is {whose}: only its owner or an admin key may {action} it")])
 
 
 def design_from_request(design: dict[str, Any] | None, preset: str | None,

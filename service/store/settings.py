@@ -67,6 +67,12 @@ class Settings(BaseSettings):
         description="threads of one API server process for its routes (a request waiting for SQLite's write "
                     "lock holds one: with 8, reads queued behind waiting writes, read p50 60 -> 236 ms in the "
                     "soak); /health has two of its own")
+    pool_timeout_seconds: float = Field(
+        default=10.0, gt=0, le=300,
+        description="a request waiting longer than this for one of the API server's database connections is "
+                    "answered 503 with Retry-After, s")
+    min_free_disk_mb: float = Field(default=200.0, ge=0,
+                                    description="/health warns when the embedded catalog's disk has less free, MB")
     max_body_bytes: int = Field(default=1_000_000, ge=1024, description="largest request body, bytes")
     reads_need_key: bool = Field(default=False, description="close reads to holders of an API key")
     exports_need_key: bool = Field(default=True, description="knit exports and bulk catalog downloads (the "
@@ -83,6 +89,26 @@ class Settings(BaseSettings):
         description="a running export that no client has asked about (request, status poll) for this long is "
                     "cancelled, its knitout check stopped, s")
     max_export_bytes: int = Field(default=256 * 2**20, ge=2**20, description="largest export file cached, bytes")
+    export_cache_bytes: int = Field(
+        default=2 * 2**30, ge=2**20,
+        description="bytes of export files the cache keeps: past it the least recently used files are deleted "
+                    "(and computed again when asked for)")
+    max_exports_per_key: int = Field(default=4, ge=1, le=1000,
+                                     description="exports one API key may have queued or running (429 past it)")
+    export_share: float = Field(
+        default=0.5, gt=0, le=1,
+        description="while design jobs wait, exports run on at most this share of the live workers (at least "
+                    "one): exports cannot starve the design work, and take every worker when it is idle")
+    max_concurrent_downloads: int = Field(
+        default=16, ge=1, le=1000,
+        description="export files and CSV catalogs one API server process streams at once (503 with "
+                    "Retry-After past it); each holds one 256 KiB piece in memory")
+    costly_per_second: float = Field(
+        default=5.0, gt=0, description="costly requests (knit exports, downloads, CSV and Parquet catalogs) one key, "
+                                       "or one address without a key, may make a second on average (429 past it)")
+    costly_burst: int = Field(default=30, ge=1, description="of those, how many may come at once")
+    max_downloads_per_key: int = Field(default=4, ge=1, le=1000,
+                                       description="of those, streams one API key may hold at once (429 past it)")
 
 
     @model_validator(mode="after")

@@ -163,8 +163,10 @@ def test_a_physical_design_is_stored_with_its_structural_verdict(client: TestCli
     fallen = run_design(Design(**small).model_dump(mode="json"))
     assert fallen["stage"] == "structure" and fallen["structurally_sound"] is False
     assert fallen["load_factor"] == 0.0 and fallen["max_strut_utilization"] is None
-    # a knit stiff enough to stand under its weight: its load cases run, demands from those that stand
-    knit = KnitMaterial(wale=j_curve(3000.0), course=j_curve(1500.0))
+    # a knit stiff enough to stand under its weight: its load cases run, demands from those that stand (at
+    # 3000 N/m the self-weight case sits on a limit point: it stood with one set of numpy, scipy and MKL
+    # builds and fell with another; at 6000 three of the four cases stand)
+    knit = KnitMaterial(wale=j_curve(6000.0), course=j_curve(3000.0))
     params = Design(**small, knit=knit).model_dump(mode="json")
     engine = client.app.state.engine
     with Session(engine) as s:

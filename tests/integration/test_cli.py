@@ -97,6 +97,10 @@ def test_unreadable_file_is_a_clear_error(tmp_path: Path) -> None:
     path.write_text('{"network": ' + "[" * 100_000 + "]" * 100_000 + "}")
     out = run("formfind", str(path))
     assert out.returncode == 2 and "nested too deeply" in out.stderr and "Traceback" not in out.stderr
+    path.write_text('{"rows": ' + "9" * 5001 + "}")  # past Python's 4,300-digit integer conversion
+    out = run("formfind", str(path))
+    assert out.returncode == 2 and "too long" in out.stderr and "5001 digits" in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
 
 
 def test_mechanism_is_a_result_not_a_crash(tmp_path: Path) -> None:

@@ -147,7 +147,8 @@ def test_exports_need_a_key_and_the_stitch_map_picture_is_cached(client: TestCli
     finally:
         client.headers["X-API-Key"] = key
     with Session(client.app.state.engine) as s:
-        row = exports.find_export(s, shell, exports.ExportOptions(format="stitchmap", section="petal-2"))
+        row = exports.find_export(s, shell, exports.ExportOptions(format="stitchmap", section="petal-2",
+                                                                    validate="false"))
         assert row is not None and row.status == "done" and row.size == len(png.content), first
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.support.processes import ROOT, free_port
+from tests.support.processes import ROOT, descendants, free_port
 
 pytestmark = [pytest.mark.slow, pytest.mark.serial]  # a CPU hog, ports and timings: run alone
 
@@ -90,6 +90,45 @@ def test_run_names_the_dashboard_once_listening_refuses_a_taken_port_and_keeps_o
         assert line.split()[2] == key and "(kept in" in line  # the same key, not another one a start
     finally:
         assert _stop(again) == 0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_run_restarts_a_dead_api_and_a_stop_ends_every_process_without_a_traceback(tmp_path: Path) -> None:
+    data, port, log = tmp_path / "data", free_port(), tmp_path / "run.log"
+    proc = _start_run(data, port, log)
+    try:
+        url = _banner(proc)["url"]
+        below = descendants(proc.pid)
+        api = next(p for p in below if "serve" in Path(f"/proc/{p}/cmdline").read_text())
+        os.kill(api, signal.SIGKILL)  # the API dies: the supervisor starts it again
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(url + "health", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.5)
+        else:
+            raise AssertionError(f"the API did not come back: {log.read_text()[-2000:]}")
+        below = descendants(proc.pid)
+        assert len(below) >= 3, below  # the API again, the workers, the driver
+    finally:
+        t0 = time.monotonic()
+        code = _stop(proc)
+    from service.cli.processes import GRACE_SECONDS
+
+    assert code == 0 and time.monotonic() - t0 < GRACE_SECONDS + 10
+    assert not [p for p in below if _alive(p)], "children left running"
+    text = log.read_text()
+    assert "Traceback" not in text and "TimeoutExpired" not in text, text[-3000:]
 
 
 def test_a_command_from_another_folder_says_in_one_line_there_is_no_catalog(tmp_path: Path) -> None:

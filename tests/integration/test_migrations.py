@@ -7,7 +7,8 @@ from sqlalchemy import create_engine, inspect
 from service.store.migrate import downgrade, upgrade
 from service.store.models import Base
 
-TABLES = {"designs", "sweeps", "campaigns", "campaign_evaluations", "jobs", "results", "api_keys", "workers", "exports"}
+TABLES = {"designs", "sweeps", "campaigns", "campaign_evaluations", "jobs", "results", "api_keys", "workers", "exports",
+          "claim_turns"}
 
 
 def _tables(url: str) -> set[str]:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.soak import export_memory, soak
+from tests.support.soak import download_memory, export_memory, soak
 
 
 @pytest.mark.serial  # latency bounds: run alone, after the parallel part (Makefile)
@@ -17,9 +17,29 @@ def test_a_soak_of_mixed_traffic_makes_no_server_error_and_loses_nothing(databas
     assert r["sweeps_accepted"] > 0 and r["sweeps_unfinished"] == 0 and r["jobs_left"] == 0, r
     assert r["results_duplicated"] == 0, r
     assert r["anonymous_exports"] == {401: 40} and r["health_ms_p50"] < 100 and r["health_ms_max"] < 1000, r
-    assert set(r["keyed_exports"]) <= {200, 202} and sum(r["keyed_exports"].values()) == 40, r
+    keyed = r["keyed_exports"]  # one key's burst of costly requests (30) answered, the rest told to wait
+    assert set(keyed) <= {200, 202, 429} and sum(keyed.values()) == 40, r
+    assert keyed.get(200, 0) + keyed.get(202, 0) >= 30 and keyed.get(429, 0) <= 10, r
     assert r["anonymous_rss_growth_mb"] < 100 and r["keyed_rss_growth_mb"] < 100, r
     assert r["chunked_200mb_status"] in (413, -1) and r["chunked_bytes_sent_mb"] < 50, r
+
+
+@pytest.mark.serial  # latency bounds, a CPU hog
+def test_a_hostile_tenant_starves_no_one_and_bounds_hold(database_url: str, tmp_path: Path) -> None:
+    """Beside 6 well-behaved clients, a read key floods knit exports of every format with the check forced
+    and holds 20 slow CSV downloads, and a write key floods sweeps of 5,000 designs and campaigns of 2,000:
+    no server error; the flood meets 429s (exports in flight, downloads a key, costly requests a second,
+    the quota); the well-behaved sweeps all finish and their designs keep being computed; memory and the
+    database stay bounded. (The latency beside a run without the hostile tenant: ``python -m
+    benchmarks.soak``.)"""
+    r = soak(database_url, seconds=20, clients=6, workers=2, log=tmp_path / "soak.log", hostile=True, downloads=20)
+    assert r["server_errors"] == 0 and r["hostile_server_errors"] == 0 and r["resets"] == 0, r
+    codes = r["hostile_codes"]
+    assert codes.get("429", 0) > 0 and set(codes) <= {"200", "202", "429", "503"}, codes
+    assert r["sweeps_accepted"] > 0 and r["sweeps_unfinished"] == 0 and r["jobs_left"] == 0, r
+    assert r["designs_per_s"] > 0.5, r
+    assert r["read_p50_ms"] < 500, r
+    assert r["server_rss_peak_mb"] - r["server_rss_before_mb"] < 300 and r["database_growth_mb"] < 300, r
 
 
 def test_a_csv_export_streams_in_bounded_memory(sqlite_url: str, tmp_path: Path) -> None:
@@ -28,3 +48,12 @@ def test_a_csv_export_streams_in_bounded_memory(sqlite_url: str, tmp_path: Path)
     5,000 to 90,000 rows: the first export's fixed cost; the whole table used to be loaded)."""
     r = export_memory(sqlite_url, 30_000, tmp_path / "export.log")
     assert r["csv_lines"] == 30_001 and r["growth_mb"] < 200, r
+
+
+def test_slow_downloads_of_a_large_export_stream_in_bounded_memory(database_url: str, tmp_path: Path) -> None:
+    """40 slow downloads at once of a 19 MB export (the finding: 80 raised the server to 1.96 GB, 1.5 GB held
+    after): 16 stream (the cap), each a piece at a time, the rest are 503s; the server grows by tens of MB."""
+    r = download_memory(database_url, 19, 40, tmp_path / "download.log")
+    assert set(r["codes"]) <= {200, 503} and r["codes"].get(200, 0) >= 16, r
+    assert r["complete"] == r["codes"][200], r  # every streamed download got the whole file
+    assert r["rss_peak_mb"] - r["rss_before_mb"] < 150 and r["rss_after_mb"] - r["rss_before_mb"] < 100, r

@@ -3,17 +3,22 @@ file, cached per shell, options and solver version. Workers compute them (``work
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, Response, StreamingResponse
+from starlette.background import BackgroundTask
 
 from service import store
 from service.api.deps import (
+    CostlyKey,
     ExportKey,
     RowId,
     SessionDep,
     SettingsDep,
+    charge,
+    download_slot,
     export_slot,
     exporter,
     writing,
@@ -27,7 +32,9 @@ router = APIRouter(prefix="/api/v1", tags=["exports"])
 ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"description": "no key"}, 404: {"description": "unknown shell or export"},
     409: {"description": "the export failed (the shell cannot be knitted on its machine profile, ...)"},
-    422: {"description": "unknown format or section"}, 503: {"description": "the database is busy (Retry-After)"}}
+    422: {"description": "unknown format or section"},
+    429: {"description": "the key has max_exports_per_key exports queued or running (Retry-After)"},
+    503: {"description": "the database is busy, or every download slot (Retry-After)"}}
 
 
 KNIT_FORMATS = frozenset({"zip", "knitout", "stitchmap", "manifest", "dat"})
@@ -60,8 +67,7 @@ def _options(session: SessionDep, shell_id: int, body: ExportIn) -> exports.Expo
             raise unprocessable(store.CatalogError([("section", f"no section {body.section!r}; this shell's "
                                                                 f"sections: {', '.join(names)}")]), "query")
     return exports.ExportOptions(format=body.format, section=body.section, validate=body.validate_knitout,
-                                 dat=body.dat if body.format == "zip" else False,
-                                 membrane_resolution=body.membrane_resolution)
+                                 dat=body.dat, membrane_resolution=body.membrane_resolution).canonical(params)
 
 
 def _queued(row: Any) -> JSONResponse:
@@ -72,42 +78,88 @@ def _queued(row: Any) -> JSONResponse:
                         headers={"Location": f"/api/v1/exports/{row.id}", "Retry-After": "2"})
 
 
-@router.post("/shells/{shell_id}/exports", response_model=ExportOut, status_code=202, dependencies=[ExportKey],
+@router.post("/shells/{shell_id}/exports", response_model=ExportOut, status_code=202, dependencies=[CostlyKey],
              responses={200: {"description": "already done (or failed): the cached export"}, **ERRORS})
-def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request: Request) -> JSONResponse:
+def request_export(shell_id: RowId, body: ExportIn, session: SessionDep, request: Request,
+                   settings: SettingsDep) -> JSONResponse:
     """Queue a knit export of a stored shell (or find the same one cached or under way): 202 with
-    its status and Location; poll that, then download the file."""
+    its status and Location; poll that, then download the file. Options are canonicalized (the
+    resolution snapped to the model's levels, options a format ignores dropped): the answer's
+    ``options`` are what is computed. A key may have ``max_exports_per_key`` exports queued or
+    running (429 with Retry-After past it)."""
     options = _options(session, shell_id, body)
+    cached = exports.find_export(session, shell_id, options)
+    if cached is not None and cached.status in (ExportStatus.DONE, ExportStatus.FAILED):
+        return _queued(cached)  # a read: the cached outcome (downloading it marks it used)
     with writing(session):
-        row = exports.request_export(session, shell_id, options, request.state.key_id)
+        row = exports.request_export(session, shell_id, options, request.state.key_id, settings.max_exports_per_key)
+    return _queued(row)
+
+
+@router.post("/exports/{export_id}/retry", response_model=ExportOut, status_code=202, dependencies=[ExportKey],
+             responses={403: {"description": "another key's export"}, **ERRORS})
+def retry_export(export_id: RowId, session: SessionDep, request: Request) -> JSONResponse:
+    """Queue a failed or cancelled export again from its first attempt (an export lost to dying workers, or
+    one whose cause was mended): its owner or an admin key only. Another state is answered as it is."""
+    from service.store.requests import check_owner
+
+    with writing(session):
+        row = exports.get_export(session, export_id)
+        if row is None:
+            raise HTTPException(status_code=404, detail=f"no export {export_id}")
+        check_owner("export", export_id, row.key_id, request.state.key_id, request.state.key_scope or "read",
+                    "retry")
+        row = exports.retry_export(session, export_id)
     return _queued(row)
 
 
 @router.get("/exports/{export_id}", response_model=ExportOut, dependencies=[ExportKey], responses=ERRORS)
-def export_status(export_id: RowId, session: SessionDep) -> dict[str, Any]:
+def export_status(export_id: RowId, session: SessionDep, settings: SettingsDep) -> dict[str, Any]:
     """An export's state, progress and stage; asking keeps it wanted (one not asked about for
     ``export_abandon_seconds`` is cancelled)."""
-    with writing(session):  # the poll is a write: it keeps the export wanted
-        row = exports.get_export(session, export_id, touch=True)
+    # a write every few seconds: it keeps the export wanted
+    row = exports.get_export(session, export_id, touch=True, abandon_seconds=settings.export_abandon_seconds)
+    session.commit()
     if row is None:
         raise HTTPException(status_code=404, detail=f"no export {export_id}")
     return exports.export_view(row)
 
 
-@router.get("/exports/{export_id}/download", dependencies=[ExportKey],
+@router.get("/exports/{export_id}/download", dependencies=[CostlyKey],
             responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
                                          "application/json": {}, "model/gltf-binary": {}}}, **ERRORS})
-def download_export(export_id: RowId, session: SessionDep) -> Response:
-    """A done export's file; 409 with its status while it is not done."""
-    found = exports.read_export_file(session, export_id)
-    if found is None:
-        row = exports.get_export(session, export_id)
-        if row is None:
+def download_export(export_id: RowId, session: SessionDep, request: Request) -> Response:
+    """A done export's file, streamed from the catalog a piece at a time; 409 with its status while it is
+    not done; 503 with Retry-After when every download slot is busy."""
+    with writing(session):
+        row = exports.open_export(session, export_id)
+    if row is None:
+        found = exports.get_export(session, export_id)
+        if found is None:
             raise HTTPException(status_code=404, detail=f"no export {export_id}")
-        raise HTTPException(status_code=409, detail=f"export {export_id} is {row.status}, not done"
-                                                    + (f": {row.error}" if row.error else ""))
-    row, content = found
-    return _file(row.filename or "export", row.media_type or "application/octet-stream", content, row.check)
+        raise HTTPException(status_code=409, detail=f"export {export_id} is {found.status}, not done"
+                                                    + (f": {found.error}" if found.error else ""))
+    return _stream(request, session, row)
+
+
+def _stream(request: Request, session: SessionDep, row: Any) -> Response:
+    """A done export's file as a stream (one download slot held until it ends, no connection held between its
+    pieces, one piece in memory)."""
+    slot = download_slot(request)
+    ident, size = int(row.id), int(row.size or 0)
+    headers = {"Content-Disposition": f'attachment; filename="{row.filename or "export"}"',
+               "X-Knitout-Check": row.check or "not run", "Content-Length": str(size)}
+    media = row.media_type or "application/octet-stream"
+    session.close()
+    engine = request.app.state.engine
+
+    def pieces() -> Iterator[bytes]:
+        try:
+            yield from exports.export_chunks(engine, ident, size)
+        finally:
+            slot.release()
+
+    return StreamingResponse(pieces(), media_type=media, headers=headers, background=BackgroundTask(slot.release))
 
 
 def _file(filename: str, media_type: str, content: bytes, check: str | None) -> Response:
@@ -138,23 +190,28 @@ def export_shell(
     picture = format == "stitchmap" and section is not None
     if not picture:
         exporter(request, session, settings, request.headers.get("x-api-key"))
+    charge(request, getattr(request.state, "key_id", None))
     options = _options(session, shell_id, ExportIn(format=format, section=section, validate=validate, dat=dat))
     row = exports.find_export(session, shell_id, options)
     if row is not None and row.status == ExportStatus.DONE:
-        found = exports.read_export_file(session, row.id)
-        if found is not None:
-            return _file(row.filename or "export", row.media_type or "", found[1], row.check)
+        with writing(session):
+            opened = exports.open_export(session, row.id)
+        if opened is not None:
+            return _stream(request, session, opened)
     if row is not None and row.status == ExportStatus.FAILED:
         raise HTTPException(status_code=409, detail=row.error or "the export failed")
     if picture:
-        return _picture(session, request, shell_id, options)
+        return _picture(session, request, settings, shell_id, options)
     with writing(session):
-        row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None))
+        row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None),
+                                     settings.max_exports_per_key)
     return _queued(row)
 
 
-def _picture(session: SessionDep, request: Request, shell_id: int, options: exports.ExportOptions) -> Response:
-    """One section's stitch map, computed here (about 0.2 to 1.5 s) and cached."""
+def _picture(session: SessionDep, request: Request, settings: SettingsDep, shell_id: int,
+             options: exports.ExportOptions) -> Response:
+    """One section's stitch map, computed here (about 0.2 to 1.5 s) and cached, a failure too (asked again it
+    is a 409 from the row, not the same CPU)."""
     from core.knit.plan import KnitPlanError
     from service.export.bundle import export_shell as run_export
     from service.export.bundle import package
@@ -168,7 +225,10 @@ def _picture(session: SessionDep, request: Request, shell_id: int, options: expo
             pkg = package(run_export(design, {"stitchmap"}, sections={options.section} if options.section else None,
                                      validate=False, name=f"shell-{shell_id}"), "stitchmap", f"shell-{shell_id}")
     except KnitPlanError as exc:
+        with writing(session):
+            exports.store_failure(session, shell_id, options, str(exc))
         raise HTTPException(status_code=409, detail=str(exc)) from None
-    exports.store_export(session, shell_id, options, pkg.filename, pkg.media_type, pkg.content, pkg.check)
-    session.commit()
+    with writing(session):
+        exports.store_export(session, shell_id, options, pkg.filename, pkg.media_type, pkg.content, pkg.check,
+                             settings.export_cache_bytes)
     return _file(pkg.filename, pkg.media_type, pkg.content, pkg.check)

@@ -9,6 +9,7 @@ from fastapi import APIRouter, BackgroundTasks, HTTPException, Query, Request, R
 from service import store
 from service.api.deps import ReadKey, RowId, SessionDep, SettingsDep, WriteKey, writing
 from service.api.schemas import JobIn, JobOut, JobPage, SweepIn, SweepOut
+from service.store.jobs import SWEEP_CHUNK
 
 router = APIRouter(prefix="/api/v1", tags=["jobs"])
 
@@ -42,18 +43,35 @@ def read_job(job_id: RowId, session: SessionDep) -> dict[str, Any]:
     return status
 
 
+@router.post("/jobs/{job_id}/retry", response_model=JobOut, status_code=202, dependencies=[WriteKey],
+             responses={403: {"description": "another key's job"}, 404: {"description": "unknown job"}, **ERRORS})
+def retry_job(job_id: RowId, session: SessionDep, settings: SettingsDep, request: Request) -> dict[str, Any]:
+    """Queue a failed or cancelled job again, its attempts from zero (a design lost to dying workers, or a
+    failure since mended): its owner or an admin key only; it counts against the owner's quota. A job in
+    another state is answered as it is."""
+    with writing(session):
+        job = store.retry_job(session, job_id, request.state.key_id, request.state.key_scope,
+                              settings.max_waiting_per_key)
+        if job is None:
+            raise HTTPException(status_code=404, detail=f"no job {job_id}")
+    return store.job_status(session, job_id) or {}
+
+
 @router.post("/sweeps", response_model=SweepOut, status_code=202, dependencies=[WriteKey],
              responses={202: {"headers": LOCATION}, **ERRORS})
 def create_sweep(body: SweepIn, session: SessionDep, settings: SettingsDep, response: Response,
                  request: Request, background: BackgroundTasks) -> dict[str, Any]:
     """A sweep: the request is stored and answered at once; its points are queued in chunks after
-    the answer (``expanded`` counts them), by this server and by idle workers."""
+    the answer (``expanded`` counts them): a sweep of one chunk (250 points) by this server, a
+    bigger one by the workers, in turn with other owners' sweeps (a big sweep's points are not
+    validated on the server's CPU, where every other request waits behind them)."""
     base = store.design_from_request(body.design, body.preset, body.overrides)
     with writing(session):
         store.check_quota(session, request.state.key_id, body.n, settings.max_waiting_per_key)
         sweep = store.submit_sweep(session, base, body.vary, body.method, body.n, body.seed,
                                    settings.max_sweep_points, request.state.key_id)
-    background.add_task(store.expand_sweeps, request.app.state.engine, sweep_id=sweep.id)
+    if body.n <= SWEEP_CHUNK:
+        background.add_task(store.expand_sweeps, request.app.state.engine, sweep_id=sweep.id)
     response.headers["Location"] = f"/api/v1/sweeps/{sweep.id}"
     return store.sweep_progress(session, sweep.id) or {}
 

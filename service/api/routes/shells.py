@@ -6,19 +6,21 @@ import csv
 import io
 import tempfile
 from collections.abc import Iterator
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, Header, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from sqlalchemy import text
 from sqlalchemy.exc import OperationalError
+from starlette.background import BackgroundTask
 
 from service import store
 from service.api.deps import (
-    ExportKey,
+    CostlyKey,
     ReadKey,
     RowId,
     SessionDep,
+    download_slot,
     export_slot,
 )
 from service.api.schemas import FieldsOut, GeometryOut, HealthOut, ParetoOut, RunsOut, SampleOut, ShellOut, ShellPage
@@ -57,31 +59,36 @@ def pareto(request: Request, session: SessionDep,
     return store.pareto(session, objectives, _filters(request, {"objectives"}))
 
 
-@router.get("/api/v1/shells/export.csv", dependencies=[ExportKey], response_class=StreamingResponse,
+@router.get("/api/v1/shells/export.csv", dependencies=[CostlyKey], response_class=StreamingResponse,
             responses={200: {"content": {"text/csv": {}}}, 401: {"description": "no key"},
                        422: {"description": "unknown filter"}})
 def export_csv(request: Request, session: SessionDep) -> StreamingResponse:
     """The (filtered) catalog in Design Explorer's CSV format (``in:`` and ``out:`` columns),
-    streamed in batches: constant memory whatever the catalog's size."""
+    streamed in batches: constant memory whatever the catalog's size. It holds one of the server's
+    download slots while it streams (503 with Retry-After when all are busy)."""
     header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()))
     session.close()
+    slot = download_slot(request)
 
     def lines() -> Iterator[str]:
-        buf = io.StringIO()
-        writer = csv.writer(buf)
-        writer.writerow(header)
-        for rows in batches:
-            writer.writerows(rows)
+        try:
+            buf = io.StringIO()
+            writer = csv.writer(buf)
+            writer.writerow(header)
+            for rows in batches:
+                writer.writerows(rows)
+                yield buf.getvalue()
+                buf.seek(0)
+                buf.truncate()
             yield buf.getvalue()
-            buf.seek(0)
-            buf.truncate()
-        yield buf.getvalue()
+        finally:
+            slot.release()
 
-    return StreamingResponse(lines(), media_type="text/csv",
+    return StreamingResponse(lines(), media_type="text/csv", background=BackgroundTask(slot.release),
                              headers={"Content-Disposition": 'attachment; filename="catalog.csv"'})
 
 
-@router.get("/api/v1/shells/export.parquet", dependencies=[ExportKey],
+@router.get("/api/v1/shells/export.parquet", dependencies=[CostlyKey],
             responses={200: {"content": {"application/vnd.apache.parquet": {}}}, 401: {"description": "no key"},
                        422: {"description": "unknown filter"}, 503: {"description": "every export slot busy"}})
 def export_parquet(request: Request, session: SessionDep) -> Response:
@@ -134,10 +141,21 @@ def sample_shells(request: Request, session: SessionDep,
                                [f for f in fields.split(",") if f], limit)
 
 
-@router.get("/api/v1/runs", response_model=RunsOut, response_model_exclude_unset=True, dependencies=[ReadKey])
-def runs(session: SessionDep) -> dict[str, Any]:
-    """The latest sweeps and campaigns with their progress."""
-    return store.list_runs(session)
+@router.get("/api/v1/runs", response_model=RunsOut, response_model_exclude_unset=True, dependencies=[ReadKey],
+            responses={401: {"description": "owner=me without a valid key"}})
+def runs(session: SessionDep,
+         owner: Annotated[Literal["me"] | None, Query(description="me: only the runs of the asking key")] = None,
+         x_api_key: Annotated[str | None, Header()] = None) -> dict[str, Any]:
+    """The latest sweeps and campaigns with their progress (``owner=me``: the asking key's alone)."""
+    mine = None
+    if owner == "me":
+        from service.store.auth import key_info
+
+        info = key_info(session, x_api_key)
+        if info is None:
+            raise HTTPException(status_code=401, detail="owner=me needs a valid X-API-Key header")
+        mine = info[0]
+    return store.list_runs(session, owner=mine)
 
 
 @router.get("/api/v1/fields", response_model=FieldsOut)
@@ -179,15 +197,16 @@ def read_shell(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
             responses={503: {"description": "the database does not answer"}})
 async def health(request: Request) -> dict[str, Any]:
     """Queue and worker counts; 503 (not a plain 500) while the database is unreachable. It runs on
-    threads of its own (``HEALTH_THREADS``): a crowd of requests holding every thread of the
-    server's pool cannot keep a load balancer's probe waiting."""
+    threads and database connections of its own (``HEALTH_THREADS``): a crowd of requests holding
+    every thread or connection of the server's pools cannot keep a load balancer's probe waiting."""
     import anyio
 
     def probe() -> dict[str, Any]:
-        with request.app.state.sessions() as session:
+        with request.app.state.health_sessions() as session:
             try:
                 session.execute(text("SELECT 1"))
-                return store.health(session)
+                settings = request.app.state.settings
+                return store.health(session, settings.sqlite_path, settings.min_free_disk_mb)
             except OperationalError as exc:
                 raise HTTPException(status_code=503, detail=f"database unavailable: {error_text(exc)}") from None
 

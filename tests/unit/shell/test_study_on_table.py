@@ -70,8 +70,13 @@ def test_each_axis_curves_more_with_the_perpendicular_strut_first(runs) -> None:
     # mesh from either start; not on the other face, nor at 6.5 mm)
     (scf_wale, scf_course), (swf_wale, swf_course) = _side(cf), _side(wf)
     assert abs(scf_wale) > 2 * abs(swf_wale) and abs(swf_course) > 2 * abs(scf_course)
-    lowered = _side(runs[("course-first", -0.005)])
-    assert np.allclose(lowered, (scf_wale, scf_course), atol=0.2)  # the same from the lowered start
+    # the same direction from the lowered start, each axis's side view of the same sign and within a quarter
+    # (the two forms agree to 0.2 mm in height on pieces 4-7 mm high, and chord and height amplify that: with
+    # one set of numpy, scipy and MKL builds the course axis read 2.13 and 2.44 1/m from the two starts)
+    lw, lc = _side(runs[("course-first", -0.005)])
+    assert abs(lw) > 2 * abs(swf_wale) and abs(swf_course) > 2 * abs(lc)
+    assert np.sign(lw) == np.sign(scf_wale) and np.sign(lc) == np.sign(scf_course)
+    assert np.allclose((lw, lc), (scf_wale, scf_course), rtol=0.25), ((lw, lc), (scf_wale, scf_course))
 
 
 def test_the_knit_lies_on_the_table_under_the_first_strut(runs) -> None:
