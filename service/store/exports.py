@@ -29,7 +29,7 @@ from typing import Any
 
 from sqlalchemy import Engine, delete, func, select, text, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, undefer
+from sqlalchemy.orm import Session
 
 from core.versions import SOLVER_VERSION
 from service.store.models import ApiKey, Design, Export, ExportStatus, Result
@@ -37,7 +37,7 @@ from service.store.requests import QuotaExceeded
 
 __all__ = ["ExportGone", "ExportLimit", "ExportOptions", "active_exports", "cache_key", "claim_export",
            "complete_export", "design_of_shell", "evict", "export_chunks", "export_view", "fail_export", "find_export",
-           "get_export", "open_export", "read_export_file", "release_export", "renew_export", "request_export",
+           "get_export", "open_export", "release_export", "renew_export", "request_export",
            "retry_export",
            "store_export", "store_failure"]
 
@@ -206,16 +206,6 @@ def export_view(row: Export) -> dict[str, Any]:
 
 def _iso(value: datetime | None) -> str | None:
     return None if value is None else value.isoformat()
-
-
-def read_export_file(session: Session, export_id: int) -> tuple[Export, bytes] | None:
-    """A done export's row and whole file, or None (small files and tests; a download streams
-    :func:`export_chunks` instead)."""
-    row = session.scalar(select(Export).options(undefer(Export.content)).where(
-        Export.id == export_id, Export.status == ExportStatus.DONE))
-    if row is None or row.content is None:
-        return None
-    return row, row.content
 
 
 def open_export(session: Session, export_id: int) -> Export | None:

@@ -182,17 +182,17 @@ def test_downloads_stream_in_pieces_under_a_cap(client: TestClient) -> None:
     pieces = list(exports.export_chunks(engine, ident, size))
     assert [len(p) for p in pieces] == [exports.CHUNK_BYTES] * 3 + [1234]
     with Session(engine) as s:
-        whole = exports.read_export_file(s, ident)
-    assert whole is not None and b"".join(pieces) == whole[1]
+        stored = s.scalar(select(Export.content).where(Export.id == ident))
+    assert stored is not None and b"".join(pieces) == stored
     with client.stream("GET", f"/api/v1/exports/{ident}/download") as held:  # the one slot (the cap is 1)
         assert held.status_code == 200 and held.headers["content-length"] == str(size)
         busy = client.get(f"/api/v1/exports/{ident}/download")
         assert busy.status_code == 503 and busy.headers["Retry-After"], busy.text
         assert client.get("/api/v1/shells/export.csv").status_code == 503  # CSV downloads share the cap
         got = b"".join(held.iter_bytes())
-    assert got == whole[1]
+    assert got == stored
     again = client.get(f"/api/v1/exports/{ident}/download")  # the slot came back when the stream ended
-    assert again.status_code == 200 and again.content == whole[1]
+    assert again.status_code == 200 and again.content == stored
 
 
 def test_a_full_connection_pool_is_a_503_and_health_keeps_its_own(client: TestClient) -> None:

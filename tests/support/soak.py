@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from sqlalchemy import create_engine, func, select, text
+from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
 from service.store.auth import create_key
@@ -307,8 +307,7 @@ def _cancel_all(engine: Any, key_id: int) -> None:
     from service.store.models import Campaign, Sweep
 
     with Session(engine) as s:
-        if engine.dialect.name == "sqlite":
-            s.execute(text("BEGIN IMMEDIATE"))  # the write lock first: a read that upgrades later can be refused
+        s.connection(execution_options={"immediate": True})  # SQLite's write lock first (db.py's BEGIN IMMEDIATE)
         for sweep in s.scalars(select(Sweep.id).where(Sweep.key_id == key_id)).all():
             cancel_sweep(s, sweep, key_id, "write")
         for campaign in s.scalars(select(Campaign.id).where(Campaign.key_id == key_id)).all():
