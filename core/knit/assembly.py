@@ -22,7 +22,8 @@ import numpy as np
 from core.shell.pattern import COURSE, StrutPattern
 from core.types import FloatArray
 
-__all__ = ["AssemblyOptions", "assembly_png", "footings_csv", "insertion_order", "insertion_order_csv", "struts_csv"]
+__all__ = ["AssemblyOptions", "CutLength", "assembly_png", "cut_list", "footings_csv", "insertion_order",
+           "insertion_order_csv", "strut_letters", "strut_records", "struts_csv"]
 
 
 @dataclass(frozen=True)
@@ -40,19 +41,74 @@ def _csv(rows: list[list[object]]) -> str:
     return buf.getvalue()
 
 
+@dataclass(frozen=True)
+class CutLength:
+    """One line of the cut list: the struts of one kind and length, under one letter."""
+
+    letter: str
+    kind: str
+    length: float
+    struts: tuple[int, ...]
+
+
+def cut_list(pattern: StrutPattern) -> list[CutLength]:
+    """The struts grouped by kind and length (to 0.1 mm), lettered A, B, ... in order of kind then length."""
+    keys = sorted({(int(k), round(float(length), 4)) for k, length in zip(pattern.kind, pattern.physical_length,
+                                                                         strict=True)})
+    out = []
+    for n, (kind, length) in enumerate(keys):
+        members = tuple(s for s in range(pattern.n_struts)
+                        if pattern.kind[s] == kind and round(float(pattern.physical_length[s]), 4) == length)
+        out.append(CutLength(chr(ord("A") + n) if n < 26 else f"L{n}", "course" if kind == COURSE else "wale",
+                             length, members))
+    return out
+
+
+def strut_letters(pattern: StrutPattern) -> list[str]:
+    """Each strut's cut-list letter."""
+    letters = [""] * pattern.n_struts
+    for line in cut_list(pattern):
+        for s in line.struts:
+            letters[s] = line.letter
+    return letters
+
+
+def strut_records(pattern: StrutPattern, forces: FloatArray | None = None, utilization: FloatArray | None = None,
+                  pocket_sections: list[tuple[int, str]] | None = None, sketch: bool = False
+                  ) -> list[dict[str, str | int | float | None]]:
+    """Each strut as a designer's tools label it: its id, kind, unit (petal, row, column), cut-list letter and
+    length, the knit sections its pockets are in (``pocket_sections``: (strut, section) per pocket), its axial
+    force in the form (``force_N``, compression negative; ``force_sketch`` for the linear sketch model, whose
+    stiffnesses are abstract: the forces compare struts, they are not newtons) and its largest utilization
+    over the load cases that stand (None: not computed, or no case stands)."""
+    force_key = "force_sketch" if sketch else "force_N"
+    letters = strut_letters(pattern)
+    where: dict[int, list[str]] = {}
+    for strut, section in pocket_sections or []:
+        if section and section not in where.setdefault(strut, []):
+            where[strut].append(section)
+    out: list[dict[str, str | int | float | None]] = []
+    for k in range(pattern.n_struts):
+        p, r, c = int(pattern.petal[k]) + 1, int(pattern.row[k]) + 1, int(pattern.column[k]) + 1
+        out.append({"strut": k, "kind": "course" if pattern.kind[k] == COURSE else "wale",
+                    "unit": f"P{p}-R{r}-C{c}", "petal": p, "row": r, "column": c, "cut": letters[k],
+                    "length_m": round(float(pattern.physical_length[k]), 4),
+                    "section": " ".join(where.get(k, [])) or None,
+                    force_key: None if forces is None else round(float(forces[k]), 3),
+                    "utilization": None if utilization is None else round(float(utilization[k]), 4)})
+    return out
+
+
 def struts_csv(pattern: StrutPattern, options: AssemblyOptions = AssemblyOptions()) -> str:
     rows: list[list[object]] = [["id", "kind", "length_m", "count", "segments", "segment_length_m",
                                  "sleeves", "sleeve_length_m", "end_caps", "struts"]]
-    keys = sorted({(int(k), round(float(length), 4)) for k, length in zip(pattern.kind, pattern.physical_length,
-                                                                         strict=True)})
-    for n, (kind, length) in enumerate(keys):
-        members = [s for s in range(pattern.n_struts)
-                   if pattern.kind[s] == kind and round(float(pattern.physical_length[s]), 4) == length]
+    for line in cut_list(pattern):
+        length, members = line.length, line.struts
         split = length > options.transport_length
-        rows.append([chr(ord("A") + n) if n < 26 else f"L{n}", "course" if kind == COURSE else "wale",
-                     f"{length:.4f}", len(members), 2 if split else 1, f"{length / (2 if split else 1):.4f}",
-                     len(members) if split else 0, f"{options.sleeve_length:.3f}" if split else "",
-                     options.end_caps * len(members), " ".join(str(s) for s in members)])
+        rows.append([line.letter, line.kind, f"{length:.4f}", len(members), 2 if split else 1,
+                     f"{length / (2 if split else 1):.4f}", len(members) if split else 0,
+                     f"{options.sleeve_length:.3f}" if split else "", options.end_caps * len(members),
+                     " ".join(str(s) for s in members)])
     return _csv(rows)
 
 

@@ -5,7 +5,7 @@ cut list need the flat pattern alone; footings, the plan's feet heights and geom
 form-found shell (``evaluation`` is computed when not given and one of those is asked for).
 Files are named ``<section>.k``, ``<section>-stitchmap.png``, ``manifest.json``, ``struts.csv``,
 ``footings.csv``, ``insertion-order.csv``, ``assembly.png``, ``shell.obj``, ``shell.glb``,
-``shell.3dm``.
+``shell.3dm``, ``shell.compas.json`` (COMPAS data) and ``shell.speckle.json`` (a serialized Speckle object).
 """
 
 from __future__ import annotations
@@ -16,20 +16,30 @@ from typing import Any
 
 import numpy as np
 
-from core.knit.assembly import AssemblyOptions, assembly_png, footings_csv, insertion_order_csv, struts_csv
+from core.knit.assembly import (
+    AssemblyOptions,
+    assembly_png,
+    footings_csv,
+    insertion_order_csv,
+    strut_records,
+    struts_csv,
+)
+from core.knit.bridges import compas_json, speckle_collection
 from core.knit.geometry import glb_bytes, obj_text, rhino_3dm_bytes
 from core.knit.knitout import YARNS, KnitoutProgram, knitout
-from core.knit.plan import LEGEND, KnitPlan, knit_plan
+from core.knit.plan import LEGEND, KnitPlan, KnitPlanError, knit_plan
 from core.knit.stitchmap import stitchmap_png
 from core.shell.design import Design
 from core.shell.evaluation import Compute, Evaluation, evaluate
 from core.shell.pattern import StrutPattern, strut_pattern
 from core.versions import SOLVER_VERSION
 
-__all__ = ["FORMATS", "NEEDS_FORM", "export_files", "knitout_for_bed", "manifest"]
+__all__ = ["FORMATS", "GEOMETRY", "NEEDS_FORM", "export_files", "knitout_for_bed", "manifest", "strut_table"]
 
-FORMATS = ("knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm")
-NEEDS_FORM = {"assembly", "obj", "glb", "3dm"}
+FORMATS = ("knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "compas", "speckle")
+GEOMETRY = frozenset({"obj", "glb", "3dm", "compas", "speckle"})
+"""The formats of the form-found shell for designers' tools (``geometry``, ``bridges``)."""
+NEEDS_FORM = {"assembly", *GEOMETRY}
 
 
 def manifest(design: Design, plan: KnitPlan, programs: dict[str, KnitoutProgram] | None = None,
@@ -90,6 +100,7 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
         step("form-found the shell")
     files: dict[str, bytes] = {}
     info: dict[str, Any] = {}
+    plan: KnitPlan | None = None
     if formats & {"knitout", "stitchmap", "manifest"}:
         plan = knit_plan(pattern, design)
         step("planned the knit")
@@ -102,9 +113,9 @@ def export_files(design: Design, formats: set[str] | None = None, *, evaluation:
         files["insertion-order.csv"] = insertion_order_csv(pattern, design.first_kind).encode()
         files["assembly.png"] = assembly_png(pattern, title=f"{name}: insertion order", first_kind=design.first_kind)
         step("wrote the assembly documents")
-    if formats & {"obj", "glb", "3dm"}:
+    if formats & GEOMETRY:
         assert evaluation is not None
-        files.update(_geometry_files(evaluation, formats, name))
+        files.update(_geometry_files(evaluation, formats, name, plan))
         step("wrote the geometry")
     if info:
         info["form"] = form_summary(evaluation)
@@ -149,8 +160,25 @@ def _knit_files(plan: KnitPlan, design: Design, formats: set[str], sections: set
     return programs
 
 
-def _geometry_files(evaluation: Evaluation, formats: set[str], name: str) -> dict[str, bytes]:
-    """The form-found shell as OBJ, glb and 3dm, as asked for."""
+def strut_table(evaluation: Evaluation, plan: KnitPlan | None = None) -> list[dict[str, Any]]:
+    """Each strut's record (``core.knit.assembly.strut_records``) from an evaluation: its force in the form when
+    one was found, its utilization over the load cases that stand, its sections from ``plan`` when given."""
+    forces = utilization = None
+    if evaluation.result is not None and evaluation.model is not None:
+        forces = evaluation.model.strut_forces(evaluation.result.forces)
+    structure = evaluation.structure
+    standing = [c.strut_utilization for c in structure.cases if c.stands] if structure is not None else []
+    if standing:
+        utilization = np.max(standing, axis=0)
+    sections = [(p.strut, p.section) for p in plan.pockets] if plan is not None else None
+    return strut_records(evaluation.pattern, forces, utilization, sections,
+                         sketch=evaluation.design.membrane_model == "linear")
+
+
+def _geometry_files(evaluation: Evaluation, formats: set[str], name: str,
+                    plan: KnitPlan | None = None) -> dict[str, bytes]:
+    """The form-found shell as OBJ, glb and 3dm, as asked for (the 3dm's struts named and labelled: their
+    knit sections from ``plan``, else from a plan made here when the shell can be knitted)."""
     assert evaluation.result is not None and evaluation.cable_net is not None and evaluation.model is not None
     x = evaluation.result.nodes[:evaluation.model.n_body]
     n_struts = evaluation.pattern.n_struts
@@ -161,8 +189,35 @@ def _geometry_files(evaluation: Evaluation, formats: set[str], name: str) -> dic
         files["shell.obj"] = obj_text(x, struts, cables, tri, name=name).encode()
     if "glb" in formats:
         files["shell.glb"] = glb_bytes(x, struts, cables, tri)
-    if "3dm" in formats:
-        files["shell.3dm"] = rhino_3dm_bytes(x, struts, cables, tri)
+    if formats & {"3dm", "compas", "speckle"}:
+        if plan is None:
+            try:
+                plan = knit_plan(evaluation.pattern, evaluation.design)
+            except KnitPlanError:
+                plan = None  # the struts are labelled without their sections
+        table = strut_table(evaluation, plan)
+        header = {"name": name, "solver_version": SOLVER_VERSION, "verdict": evaluation.verdict_text(),
+                  "apex_height_m": evaluation.metrics.get("apex_height"),
+                  "design": evaluation.design.model_dump_json()}
+        if "3dm" in formats:
+            document = {f"knitshell.{k}": str(v) for k, v in header.items()}
+            files["shell.3dm"] = rhino_3dm_bytes(x, struts, cables, tri, table, document)
+        if "compas" in formats:
+            edges, member_forces, rest = evaluation.model.drawn_members(evaluation.result.forces)
+            files["shell.compas.json"] = compas_json(x, edges[:n_struts], edges[n_struts:], tri,
+                                                     evaluation.pattern.feet, table, member_forces, rest,
+                                                     header).encode()
+        if "speckle" in formats:
+            import warnings
+
+            from specklepy.api import operations
+
+            collection = speckle_collection(name, x, struts, cables, tri, table, header)
+            with warnings.catch_warnings():
+                # specklepy 2026.9 deprecates its JSON objects for a server-side Parquet bundle pipeline; the
+                # JSON objects are what a file, a local transport and today's servers take
+                warnings.simplefilter("ignore", DeprecationWarning)
+                files["shell.speckle.json"] = operations.serialize(collection).encode()
     return files
 
 

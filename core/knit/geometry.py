@@ -2,7 +2,8 @@
 
 Struts are line segments (layer/group ``struts``), the membrane a triangle mesh over the strut
 ends (the cable net's triangles, group ``membrane``), cables line segments (``cables``). Metres,
-z up. ``rhino3dm`` writes only to a path, so the 3dm goes through a temporary file.
+z up. In the 3dm every object is named and each strut carries its record (unit, cut-list letter,
+section, force, utilization) as user text. ``rhino3dm`` writes only to a path, so the 3dm goes through a temporary file.
 """
 
 from __future__ import annotations
@@ -68,12 +69,11 @@ def glb_bytes(nodes: FloatArray, struts: IntArray, cables: IntArray, triangles: 
     return data
 
 
-def rhino_3dm_bytes(nodes: FloatArray, struts: IntArray, cables: IntArray, triangles: IntArray) -> bytes:
+def _layers(model: Any) -> dict[str, int]:
+    """The 3dm's layers membrane, struts and cables, by name."""
     import rhino3dm
 
-    r: Any = rhino3dm  # its stubs mark settable properties read-only
-    model = r.File3dm()
-    model.Settings.ModelUnitSystem = r.UnitSystem.Meters
+    r: Any = rhino3dm
     layers = {}
     for name, colour in (("membrane", (240, 230, 210, 255)), ("struts", (20, 20, 20, 255)),
                          ("cables", (150, 150, 150, 255))):
@@ -81,11 +81,33 @@ def rhino_3dm_bytes(nodes: FloatArray, struts: IntArray, cables: IntArray, trian
         layer.Name = name
         layer.Color = colour
         layers[name] = model.Layers.Add(layer)
+    return layers
 
-    def attrs(layer: str) -> Any:
+
+def rhino_3dm_bytes(nodes: FloatArray, struts: IntArray, cables: IntArray, triangles: IntArray,
+                    strut_info: list[dict[str, Any]] | None = None, document: dict[str, str] | None = None) -> bytes:
+    """The shell as a Rhino 3dm: layers membrane, struts and cables. Each strut line is named
+    ``strut {id} ({cut letter})`` and carries its ``strut_info`` record as user text (Rhino's Attribute User
+    Text: id, unit, cut, kind, length, section, force, utilization; a value not computed is left out);
+    ``document`` becomes the document's user text (the design, the verdict, the solver version)."""
+    import rhino3dm
+
+    r: Any = rhino3dm  # its stubs mark settable properties read-only
+    model = r.File3dm()
+    model.Settings.ModelUnitSystem = r.UnitSystem.Meters
+    layers = _layers(model)
+
+    def attrs(layer: str, name: str = "", text: dict[str, Any] | None = None) -> Any:
         a = r.ObjectAttributes()
         a.LayerIndex = layers[layer]
+        a.Name = name
+        for k, v in (text or {}).items():
+            if v is not None:
+                a.SetUserString(k, str(v))
         return a
+
+    for key, value in (document or {}).items():
+        model.Strings[key] = value
 
     mesh = r.Mesh()
     for x, y, z in nodes:
@@ -94,11 +116,17 @@ def rhino_3dm_bytes(nodes: FloatArray, struts: IntArray, cables: IntArray, trian
         mesh.Faces.AddFace(int(a), int(b), int(c))
     mesh.Normals.ComputeNormals()
     if len(triangles):
-        model.Objects.AddMesh(mesh, attrs("membrane"))
-    for layer, members in (("struts", struts), ("cables", cables)):
-        for a, b in members:
-            line = r.LineCurve(r.Point3d(*map(float, nodes[a])), r.Point3d(*map(float, nodes[b])))
-            model.Objects.AddCurve(line, attrs(layer))
+        model.Objects.AddMesh(mesh, attrs("membrane", "membrane"))
+
+    def line(a: int, b: int) -> Any:
+        return r.LineCurve(r.Point3d(*map(float, nodes[a])), r.Point3d(*map(float, nodes[b])))
+
+    for k, (a, b) in enumerate(struts):
+        info = strut_info[k] if strut_info is not None else {"strut": k}
+        name = f"strut {k}" + (f" ({info['cut']})" if info.get("cut") else "")
+        model.Objects.AddCurve(line(a, b), attrs("struts", name, info))
+    for k, (a, b) in enumerate(cables):
+        model.Objects.AddCurve(line(a, b), attrs("cables", f"cable {k}"))
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "shell.3dm")
         if not model.Write(path, 7):

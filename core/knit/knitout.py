@@ -33,9 +33,26 @@ from core.knit.carriers import BODY_CARRIER, WASTE_LEFT, WASTE_RIGHT
 from core.knit.plan import BODY, FABRIC, WASTE, Section
 from core.shell.design import MachineProfile
 
-__all__ = ["YARNS", "KnitoutProgram", "knitout"]
+__all__ = ["BED_COMMENT", "YARNS", "KnitoutProgram", "bed_of", "knitout"]
 
 YARNS = {"body": "550D spandex-polyester", "pocket": "540D UHMWPE-spandex", "waste": "water-soluble waste yarn"}
+BED_COMMENT = ";knitshell bed:"
+"""The comment line that names the bed a program is laid on: ``;knitshell bed: N needles a bed ...``."""
+
+
+def bed_of(text: str) -> int | None:
+    """The needles a bed of the program's ``;knitshell bed:`` comment, if it has one."""
+    import re
+
+    for line in text.splitlines()[:40]:
+        if line.startswith(BED_COMMENT):
+            found = re.match(r"\s*(\d+) needles", line[len(BED_COMMENT):])
+            return int(found.group(1)) if found else None
+        if line and not line.startswith(";"):
+            break
+    return None
+
+
 # the header's yarn field is "size-plies colour" (knitout spec); the colour names the role
 YARN_HEADER = {"body": "550-1 body", "pocket": "540-1 pocket", "waste": "300-1 waste"}
 
@@ -74,8 +91,8 @@ class _Carriers:
 class _Knitter:
     """Writes one section's program course by course; one method per phase of a course."""
 
-    def __init__(self, section: Section, machine: MachineProfile, offset: int) -> None:
-        self.section, self.machine, self.off = section, machine, offset
+    def __init__(self, section: Section, machine: MachineProfile, offset: int, bed: int) -> None:
+        self.section, self.machine, self.off, self.bed = section, machine, offset, bed
         self.height, self.width = section.map.shape
         self.fab = np.isin(section.map, FABRIC)
         self.lines: list[str] = []
@@ -306,9 +323,12 @@ class _Knitter:
         head += [f";;Yarn-{c}: {YARN_HEADER[yarn]}" for c, yarn in sorted(s.carriers.items())]
         head += [f";carrier {c}: {YARNS[yarn]}" for c, yarn in sorted(s.carriers.items())]
         last = self.off + self.width - 1
+        # knitout has no header for the bed's width (knitout-interpreter refuses a ";;Width:" line): it is said in
+        # a comment line of its own, which `knitshell knitcheck` reads
         return head + [f";knitshell section {s.name}" + (f" of {title}" if title else ""),
-                       f";{self.width} needles x {self.height} courses, bed needles {self.off}..{last}; "
-                       f"machine: Shima Seiki MACH2XS {m.gauge}G ({m.needle_count} needles)"]
+                       f"{BED_COMMENT} {self.bed} needles a bed (Shima Seiki MACH2XS {m.gauge}G); this program uses "
+                       f"needles {self.off}..{last}; check it on a bed that wide: knitshell knitcheck FILE.k",
+                       f";{self.width} needles x {self.height} courses, bed needles {self.off}..{last}"]
 
 
 def knitout(section: Section, machine: MachineProfile, *, title: str = "", bed: int | None = None) -> KnitoutProgram:
@@ -319,7 +339,7 @@ def knitout(section: Section, machine: MachineProfile, *, title: str = "", bed: 
     bed = m.needle_count if bed is None else bed
     if width > bed - 2 * m.edge_needles:
         raise ValueError(f"{section.name}: {width} needles exceed the bed ({bed} - 2 x {m.edge_needles} edge needles)")
-    k = _Knitter(section, m, max(m.edge_needles, (bed - width) // 2))
+    k = _Knitter(section, m, max(m.edge_needles, (bed - width) // 2), bed)
     for r in range(k.height):
         k.course(r)
     k.finish()

@@ -21,11 +21,26 @@ LEGEND_WIDTH = 340
 _TEXT = 5  # palette index of the legend's text
 
 
+def _wrap(text: str, width: float, draw: object) -> list[str]:
+    """``text`` in lines no wider than ``width`` pixels (words kept whole)."""
+    lines: list[str] = []
+    for word in text.split():
+        trial = f"{lines[-1]} {word}" if lines else word
+        if lines and draw.textlength(trial) <= width:  # type: ignore[attr-defined]
+            lines[-1] = trial
+        else:
+            lines.append(word)
+    return lines or [""]
+
+
 def stitchmap_png(section: Section) -> bytes:
     from PIL import Image, ImageDraw, PngImagePlugin
 
     h, w = section.map.shape
-    panel_h = max(h, 24 * len(LEGEND) + 40)
+    measure = ImageDraw.Draw(Image.new("P", (1, 1)))
+    labels = {code: _wrap(label, LEGEND_WIDTH - 46, measure) for code, label in LEGEND.items()}
+    rows = [max(24, 12 * len(lines) + 10) for lines in labels.values()]
+    panel_h = max(h, sum(rows) + 40)
     canvas = np.zeros((panel_h, w + LEGEND_WIDTH), dtype=np.uint8)
     canvas[:, w:] = 0
     canvas[panel_h - h:, :w] = section.map[::-1]
@@ -38,10 +53,12 @@ def stitchmap_png(section: Section) -> bytes:
     draw = ImageDraw.Draw(img)
     x0 = w + 16
     draw.text((x0, 8), f"{section.name}: {w} needles x {h} courses", fill=_TEXT)
-    for k, (code, label) in enumerate(LEGEND.items()):
-        y = 32 + 24 * k
+    y = 32
+    for (code, lines), row in zip(labels.items(), rows, strict=True):
         draw.rectangle([x0, y, x0 + 14, y + 14], fill=code, outline=_TEXT)
-        draw.text((x0 + 22, y + 2), label[:48], fill=_TEXT)
+        for k, line in enumerate(lines):  # each label whole, wrapped to the panel
+            draw.text((x0 + 22, y + 2 + 12 * k), line, fill=_TEXT)
+        y += row
     info = PngImagePlugin.PngInfo()
     info.add_text("knitshell:map", f"x 0..{w - 1}, y {panel_h - h}..{panel_h - 1}; course 0 at the bottom")
     for code, label in LEGEND.items():

@@ -1,6 +1,7 @@
 """Pictures of a shell: perspective and plan of the form (struts coloured by force, or by
 utilization when the structure stage ran, with each load case's deflected form in the plan) and
-the flat pattern with its pockets. Returns PNG bytes; the caller writes them."""
+the flat pattern with its pockets. Returns PNG bytes; the caller writes them. And a thumbnail: the form
+in a small axonometric SVG (a catalog row's picture, Design Explorer's ``img``), drawn in a millisecond."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ from core.engine.solver import SolveResult
 from core.shell.cable_net import CableNet
 from core.shell.pattern import StrutPattern
 from core.shell.structure import Structure
+from core.types import FloatArray, IntArray
 
-__all__ = ["preview_png"]
+__all__ = ["preview_png", "thumbnail_svg"]
 
 
 def preview_png(pattern: StrutPattern, net: CableNet, result: SolveResult, title: str = "",
@@ -86,3 +88,43 @@ def _load_cases(ax: object, structure: Structure, struts: np.ndarray) -> None:
             ax.plot(*case.nodes[[i, j], :2].T, color=colour, lw=0.8, alpha=0.6,  # type: ignore[attr-defined]
                     label=case.name if k == 0 else None)
     ax.legend(fontsize=6, loc="upper right")  # type: ignore[attr-defined]
+
+
+THUMBNAIL_VIEW = (np.radians(35.0), np.radians(22.0))
+"""The thumbnail's view: azimuth and elevation (an axonometric, no perspective)."""
+THUMBNAIL_CABLES = 1500
+"""At most this many cable (or membrane) edges drawn, evenly thinned: a fine mesh is a grey haze at this size."""
+
+
+def thumbnail_svg(nodes: FloatArray, struts: IntArray, cables: IntArray, feet: IntArray, width: int = 160,
+                  height: int = 120, title: str = "") -> str:
+    """The form as an axonometric SVG line drawing: cables grey, struts dark, feet red, the ground a line."""
+    from html import escape
+
+    az, el = THUMBNAIL_VIEW
+    x = np.asarray(nodes, dtype=float)
+    if x.size == 0:
+        x = np.zeros((1, 3))
+    u = np.cos(az) * x[:, 0] - np.sin(az) * x[:, 1]
+    depth = np.sin(az) * x[:, 0] + np.cos(az) * x[:, 1]
+    v = np.cos(el) * x[:, 2] - np.sin(el) * depth
+    pad = 4.0
+    span = max(float(np.ptp(u)), float(np.ptp(v)) * width / height, 1e-9)
+    scale = (width - 2 * pad) / span
+    cu, cv = (u.max() + u.min()) / 2, (v.max() + v.min()) / 2
+    px = width / 2 + scale * (u - cu)
+    py = height / 2 - scale * (v - cv)
+
+    def path(edges: IntArray) -> str:
+        return "".join(f"M{px[i]:.1f} {py[i]:.1f}L{px[j]:.1f} {py[j]:.1f}" for i, j in np.asarray(edges, dtype=int))
+
+    cables = np.asarray(cables, dtype=int).reshape(-1, 2)
+    if len(cables) > THUMBNAIL_CABLES:
+        cables = cables[np.linspace(0, len(cables) - 1, THUMBNAIL_CABLES).astype(int)]
+    dots = "".join(f'<circle cx="{px[k]:.1f}" cy="{py[k]:.1f}" r="1.8"/>' for k in np.asarray(feet, dtype=int))
+    label = f"<title>{escape(title)}</title>" if title else ""
+    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" '
+            f'viewBox="0 0 {width} {height}" role="img">{label}'
+            f'<path d="{path(cables)}" stroke="#9e9e9e" stroke-width="0.5" fill="none"/>'
+            f'<path d="{path(struts)}" stroke="#263238" stroke-width="1.4" fill="none" stroke-linecap="round"/>'
+            f'<g fill="#d32f2f">{dots}</g></svg>')

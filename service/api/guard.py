@@ -8,6 +8,7 @@
   the buffered body.
 - A JSON body with ``NaN`` or ``Infinity`` (Python's JSON reader accepts them, JSON does not, and a
   database's JSON column refuses them later) is a 422 naming the token.
+- Its refusals are problem details (:mod:`service.api.errors`) like every other error.
 - Every response carries security headers (no framing, no sniffing, a same-origin content policy).
 """
 
@@ -58,20 +59,19 @@ class Guard:
         method = scope["method"]
         refused = self._refusal(scope, headers, method)
         if refused is not None:
-            await _answer(send_secure, *refused)
+            await _answer(send_secure, scope, *refused)
             return
         if method not in WRITE_METHODS:
             await self.app(scope, receive, send_secure)
             return
         body = await self._read(receive)
         if body is None:
-            await _answer(send_secure, 413, self._too_large(None))
+            await _answer(send_secure, scope, 413, self._too_large(None))
             return
         problem = _constant_in(body) if b"json" in headers.get(b"content-type", b"").lower() else None
         if problem is not None:
-            await _answer(send_secure, 422, {"detail": [{
-                "loc": ["body"], "type": "value_error",
-                "msg": f"{problem} is not a number JSON allows: give finite numbers"}]})
+            await _answer(send_secure, scope, 422, _invalid(
+                ["body"], f"{problem} is not a number JSON allows: give finite numbers"))
             return
         replayed = False
 
@@ -84,15 +84,15 @@ class Guard:
 
         await self.app(scope, replay, send_secure)
 
-    def _refusal(self, scope: Scope, headers: dict[bytes, bytes], method: str) -> tuple[int, dict[str, Any]] | None:
+    def _refusal(self, scope: Scope, headers: dict[bytes, bytes], method: str) -> tuple[int, _Problem] | None:
         """The answer to a request refused before it is read: a NUL character, no key, a body declared too large."""
         nul = _nul_in(scope)
         if nul is not None:
-            return 422, {"detail": [{"loc": nul, "type": "value_error", "msg": "must not contain a NUL character "
-                                     "(U+0000): no text the catalog stores or compares holds one"}]}
+            return 422, _invalid(nul, "must not contain a NUL character (U+0000): no text the catalog stores or "
+                                      "compares holds one")
         if not headers.get(b"x-api-key") and scope["path"].startswith("/api/") and (
                 method in WRITE_METHODS or (self.exports_need_key and _is_export(scope))):
-            return 401, {"detail": "an X-API-Key header is required"}
+            return 401, ("an X-API-Key header is required", None)
         declared = headers.get(b"content-length", b"")
         if declared.isdigit() and int(declared) > self.limit:
             return 413, self._too_large(int(declared))
@@ -111,9 +111,9 @@ class Guard:
             if not message.get("more_body", False):
                 return bytes(body)
 
-    def _too_large(self, declared: int | None) -> dict[str, str]:
+    def _too_large(self, declared: int | None) -> _Problem:
         size = f"of {declared} bytes " if declared is not None else ""
-        return {"detail": f"request body {size}exceeds the limit of {self.limit} bytes"}
+        return f"request body {size}exceeds the limit of {self.limit} bytes", None
 
 
 def _nul_in(scope: Scope) -> list[str] | None:
@@ -153,9 +153,22 @@ def _constant_in(body: bytes) -> str | None:
     return None
 
 
-async def _answer(send: Send, status: int, content: dict[str, Any]) -> None:
+_Problem = tuple[str, list[dict[str, Any]] | None]
+"""A refusal's detail and, for invalid fields, their list."""
+
+
+def _invalid(loc: list[str], msg: str) -> _Problem:
+    return f"{'.'.join(loc)}: {msg}", [{"loc": loc, "type": "value_error", "msg": msg}]
+
+
+async def _answer(send: Send, scope: Scope, status: int, refusal: _Problem) -> None:
+    from service.api.errors import MEDIA_TYPE, problem
+
+    detail, errors = refusal
+    content = problem(status, detail, kind="invalid-input" if errors else None, instance=scope["path"],
+                      errors=errors)
     payload = json.dumps(content).encode()
     await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode()),
+                "headers": [(b"content-type", MEDIA_TYPE.encode()), (b"content-length", str(len(payload)).encode()),
                             (b"connection", b"close")]})
     await send({"type": "http.response.body", "body": payload})

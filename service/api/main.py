@@ -2,49 +2,25 @@
 
 from __future__ import annotations
 
-import logging
 import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from importlib.metadata import version
 
 import anyio
-from fastapi import FastAPI, Request
-from fastapi.responses import JSONResponse
-from sqlalchemy.exc import OperationalError
-from sqlalchemy.exc import TimeoutError as PoolTimeout
+from fastapi import FastAPI
 
 from service.api import errors
 from service.api.deps import Buckets, Downloads
-from service.api.guard import SECURITY_HEADERS, Guard
-from service.api.routes import apidocs, campaigns, dashboard, exports, jobs, shells
-from service.store.db import error_text, make_engine, make_sessionmaker
+from service.api.guard import Guard
+from service.api.routes import apidocs, campaigns, dashboard, exports, hops, jobs, shells
+from service.store.db import make_engine, make_sessionmaker
 from service.store.settings import Settings, get_settings
 
 __all__ = ["create_app"]
 
-log = logging.getLogger("knitshell.api")
-
 HEALTH_THREADS = 2
 """Threads of /health's own: a crowd holding every thread of the server's pool cannot starve it."""
-
-
-async def _database_unavailable(request: Request, exc: Exception) -> JSONResponse:
-    """The database did not answer (locked past the busy timeout, restarting, out of connections), or every
-    connection of the server's pool was taken past its timeout: 503 with Retry-After in JSON, the connection
-    kept; nothing was written (the transaction rolled back)."""
-    why = error_text(exc)
-    log.warning("%s %s: database unavailable: %s", request.method, request.url.path, why)
-    return JSONResponse(status_code=503, content={"detail": f"database unavailable, try again: {why}"},
-                        headers={"Retry-After": "2"})
-
-
-async def _server_error(request: Request, exc: Exception) -> JSONResponse:
-    """Any other failure: a JSON 500 naming the error's type (the trace goes to the log)."""
-    log.exception("%s %s failed", request.method, request.url.path, exc_info=exc)
-    # this handler answers outside the Guard middleware: the security headers are added here
-    return JSONResponse(status_code=500, content={"detail": f"internal error ({type(exc).__name__})"},
-                        headers={k.decode(): v.decode() for k, v in SECURITY_HEADERS})
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -73,14 +49,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.health_threads = anyio.CapacityLimiter(HEALTH_THREADS)
 
     app.add_middleware(Guard, max_body_bytes=settings.max_body_bytes, exports_need_key=settings.exports_need_key)
-    app.add_exception_handler(OperationalError, _database_unavailable)
-    app.add_exception_handler(PoolTimeout, _database_unavailable)
-    errors.install(app)
-    app.add_exception_handler(Exception, _server_error)
+    errors.install(app)  # every error a problem details object (RFC 9457)
     app.include_router(jobs.router)
     app.include_router(shells.router)
     app.include_router(exports.router)
     app.include_router(campaigns.router)
     app.include_router(dashboard.router)
     app.include_router(apidocs.router)
+    app.include_router(hops.router)  # Grasshopper's Hops components
     return app

@@ -12,7 +12,8 @@ from core.shell.scorecard import Metric, by_name
 from service.store.models import METRIC_COLUMNS
 
 __all__ = [
-    "CampaignOut", "ExportOut", "FieldsOut", "GeometryOut", "HealthOut", "JobOut", "ParetoOut", "RunsOut", "SampleOut",
+    "CampaignOut", "FieldError", "Problem",
+    "ExportOut", "FieldsOut", "GeometryOut", "HealthOut", "JobOut", "ParetoOut", "RunsOut", "SampleOut",
     "ShellOut", "ShellPage", "SweepOut",
 ]
 
@@ -21,6 +22,32 @@ Json = dict[str, Any]
 
 class _Out(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class FieldError(BaseModel):
+    """One offending field of a request: where it is (query, path or body, then the field's path), what is
+    wrong with it and its limit, and the kind of error."""
+
+    loc: list[str | int]
+    msg: str
+    type: str
+
+
+class Problem(BaseModel):
+    """An error, as RFC 9457 problem details (``application/problem+json``)."""
+
+    model_config = ConfigDict(extra="allow")  # RFC 9457 3.2: extension members
+
+    type: str = "about:blank"
+    """A URI naming the problem (``/problems/{name}`` documents it), or about:blank: the status says it all."""
+    title: str
+    status: int
+    detail: str
+    """What went wrong with this request, in one sentence."""
+    instance: str | None = None
+    """The path the request asked for."""
+    errors: list[FieldError] | None = None
+    """Each invalid field (422), or the limit a quota (429) or an ownership check (403) refused."""
 
 
 class JobOut(_Out):
@@ -194,6 +221,8 @@ class FieldsOut(_Out):
     parameters: list[str]
     about: dict[str, MetricInfo]
     """Metric column -> its unit, meaning, stage and which way is better (the score card)."""
+    varying: dict[str, list[str]] | None = None
+    """With ``varying=true``: the ``parameters`` and ``metrics`` that differ between the selected shells."""
 
 
 class ShellOut(_Out):
@@ -251,7 +280,7 @@ class SweepIn(JobIn):
     seed: int = Field(default=0, ge=0, le=2**32 - 1, strict=True)
 
 
-Format = Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "dat"]
+Format = Literal["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "compas", "speckle", "dat"]
 Validate = Literal["auto", "true", "false"]
 class ExportIn(BaseModel):
     model_config = ConfigDict(extra="forbid")

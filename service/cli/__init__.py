@@ -50,6 +50,7 @@ def _plain(command: Callable[..., None]) -> Callable[..., None]:
 
 
 for _command in (design.formfind, design.params, design.preset, design.presets, design.preview, design.export,
+                 design.knitcheck,
                  processes.serve, processes.worker, processes.run, batch.sweep, processes.driver, batch.optimize,
                  processes.warm):
     app.command()(_plain(_command))

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import re
 import sys
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -20,7 +21,7 @@ from service.cli.common import database, design_from, err, fail, out, read_input
 if TYPE_CHECKING:
     from core.shell.design import Design
 
-__all__ = ["export", "formfind", "params", "preset", "preview"]
+__all__ = ["export", "formfind", "knitcheck", "params", "preset", "preview"]
 
 FileArg = Annotated[Path | None, typer.Argument(help="design JSON")]
 PresetOpt = Annotated[str | None, typer.Option("--preset", help="a named design")]
@@ -246,14 +247,20 @@ def export(
     shell: Annotated[int | None, typer.Option("--shell", help="a catalog shell id (KNITSHELL_DATABASE_URL)")] = None,
     out_dir: Annotated[Path, typer.Option("--out", help="directory to write")] = Path("export"),
     formats: Annotated[str, typer.Option("--format", help="comma-separated: all, zip, knitout, stitchmap, "
-                                         "manifest, assembly, obj, glb, 3dm, dat (all = every format "
-                                         "but dat, which takes about a minute a small section)")] = "all",
+                                         "manifest, assembly, obj, glb, 3dm, compas, speckle, dat (all = every "
+                                         "format but dat, which takes about a minute a small section)")] = "all",
     section: Annotated[list[str], typer.Option(help="only these sections (repeatable)")] = [],  # noqa: B006
     validate: Annotated[bool | None, typer.Option(
         "--validate/--no-validate",
         help="run the knitout on knitout-interpreter (default: when the programs are small enough)")] = None,
     resolution: ResolutionOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="print what was written as JSON")] = False,
+    speckle_project: Annotated[str | None, typer.Option(
+        "--speckle-project", help="also send the shell's Speckle objects to this project id of the Speckle server "
+                                  "KNITSHELL_SPECKLE_URL (token KNITSHELL_SPECKLE_TOKEN), as a new version of "
+                                  "--speckle-model")] = None,
+    speckle_model: Annotated[str, typer.Option("--speckle-model", help="the Speckle model (created when the project "
+                                                                       "has none of that name)")] = "knitshell",
 ) -> None:
     """Knit files, manifest, assembly documents and geometry of a shell, into a directory (``--resolution``:
     its form found at that membrane resolution first; the manifest says which level and its error)."""
@@ -263,6 +270,9 @@ def export(
     if sum(x is not None for x in (file, preset_name, shell)) != 1:
         fail("give a FILE, --preset NAME or --shell ID (one of them)")
     wanted, as_zip = _formats(formats)
+    speckle = _speckle_server() if speckle_project is not None else None
+    if speckle is not None:
+        wanted.add("speckle")
     if shell is not None:
         design, name = _design_of_shell(shell), f"shell-{shell}"
         if resolution is not None:
@@ -271,11 +281,12 @@ def export(
         data, name = read_input(file, preset_name)
         design = design_from(data, resolution)
     doing = f"exporting {name} (knit plan, knitout, files; the interpreter check can take minutes)"
-    if not err.is_terminal:  # no spinner off a terminal: say it once
+    if not err.is_terminal:  # no spinner off a terminal: say it once, then each stage as a line
         err.print(doing + "...", highlight=False, soft_wrap=True)
-    with err.status(doing):
+    with err.status(doing) as status:
         try:
-            result = export_shell(design, wanted, sections=set(section) or None, validate=validate, name=name)
+            result = export_shell(design, wanted, sections=set(section) or None, validate=validate, name=name,
+                                  progress=_export_progress(status))
         except (KnitPlanError, ValueError) as exc:
             fail(f"cannot export {name}: {exc}")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -284,7 +295,75 @@ def export(
     else:
         for fname, blob in result.files.items():
             (out_dir / fname).write_bytes(blob)
+    if speckle is not None and speckle_project is not None:
+        _send_speckle(speckle, result.files["shell.speckle.json"].decode(), speckle_project, speckle_model, name)
     if _report(name, out_dir, as_zip, sorted(result.files), result.manifest, as_json):
+        raise typer.Exit(1)
+
+
+def _check_progress() -> Any:
+    """A knitout check's progress as lines: one when a program finishes, else one every 15 s."""
+    started = time.monotonic()
+    last = [-1, started]
+
+    def shown(done: int, total: int) -> None:
+        if done != last[0] or time.monotonic() - last[1] >= 15:
+            err.print(f"  {done} of {total} programs run ({time.monotonic() - started:.0f} s)", highlight=False)
+            last[:] = [done, time.monotonic()]
+
+    return shown
+
+
+def _export_progress(status: Any) -> Any:
+    """An export's progress: the spinner's text on a terminal; off one, a line per stage (the interpreter check's
+    count of programs run at most every 15 s)."""
+    last_kind, last_time = [""], [0.0]
+
+    def report(fraction: float, stage: str) -> None:
+        text = f"{100 * fraction:3.0f} % {stage}"
+        if err.is_terminal:
+            status.update(text)
+            return
+        now = time.monotonic()
+        kind = stage.split(":")[0]
+        if kind != last_kind[0] or now - last_time[0] >= 15:
+            err.print(text, highlight=False, soft_wrap=True)
+            last_kind[0], last_time[0] = kind, now
+
+    return report
+
+
+def knitcheck(
+    files: Annotated[list[Path], typer.Argument(help="knitout programs (.k)", exists=True, dir_okay=False)],
+    needles: Annotated[int | None, typer.Option(
+        "--needles", min=1, max=10_000,
+        help="needles a bed of the machine the programs run on (default: the ';knitshell bed:' line of each "
+             "program, else the interpreter's 540)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the verdicts as JSON")] = False,
+) -> None:
+    """Run knitout programs on the independent knitout interpreter (knitout-interpreter, CMU's rules on a
+    virtual V-bed) on a bed as wide as the one each program is laid on; exit 1 when one fails. About 3,000
+    instructions a second: a small section takes seconds, a full-size pavilion section a quarter of an hour."""
+    from core.knit.knitout import bed_of
+    from service.export.knitcheck import validate_programs
+
+    texts = {f.name: f.read_text() for f in files}
+    beds = {name: needles or bed_of(text) or 540 for name, text in texts.items()}
+    results: dict[str, Any] = {}
+    for bed in sorted(set(beds.values())):
+        group = {name: text for name, text in texts.items() if beds[name] == bed}
+        size = sum(text.count("\n") for text in group.values())
+        err.print(f"checking {len(group)} program(s), {size:,} lines, on a {bed}-needle bed...", highlight=False)
+        results.update(validate_programs(group, bed, progress=_check_progress())["programs"])
+    failed = [name for name, r in results.items() if not r["ok"]]
+    if as_json:
+        sys.stdout.write(json.dumps({"status": "failed" if failed else "passed", "needles": beds,
+                                     "programs": results}, default=str) + "\n")
+    else:
+        for name, r in results.items():
+            verdict = "ok" if r["ok"] else f"FAILED: {r['error']}"
+            out.print(f"{name} ({beds[name]} needles): {verdict}", highlight=False, soft_wrap=True)
+    if failed:
         raise typer.Exit(1)
 
 
@@ -303,6 +382,27 @@ def _report(name: str, out_dir: Path, as_zip: bool, files: list[str], m: dict[st
         out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
     out.print(f"wrote {len(files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
     return failed
+
+
+def _speckle_server() -> tuple[str, str]:
+    """The configured Speckle server and token, or exit 2 saying how to set them."""
+    from service.store.settings import get_settings
+
+    settings = get_settings()
+    if not settings.speckle_url or not settings.speckle_token:
+        fail("--speckle-project: set KNITSHELL_SPECKLE_URL (the server) and KNITSHELL_SPECKLE_TOKEN (a personal "
+             "access token with streams:write) first")
+    return settings.speckle_url, settings.speckle_token
+
+
+def _send_speckle(server: tuple[str, str], serialized: str, project: str, model: str, name: str) -> None:
+    from service.export.speckle import send_to_server
+
+    try:
+        sent = send_to_server(serialized, *server, project, model, message=f"knitshell {name}")
+    except Exception as exc:  # the server's or the network's: said in a line
+        fail(f"--speckle-project: could not send to {server[0]}: {type(exc).__name__}: {exc}")
+    err.print(f"sent to Speckle: {sent.where}", highlight=False, soft_wrap=True)
 
 
 def _formats(formats: str) -> tuple[set[str], bool]:

@@ -5,7 +5,13 @@
 const SAMPLE = 3000;      // scatter points (WebGL)
 const LINES = 2000;       // parallel-coordinate lines (a 2D canvas draws them in about 0.2 s)
 const PAGE = 50;
-const DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
+// the axes shown when the URL names none: the metrics that vary in the catalog (a column that is the same in every
+// shell is no axis), these first, at most MAX_DIMS
+const PREFERRED_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "max_strut_utilization", "load_factor",
+  "curvature_wale", "curvature_course", "petal_width", "pocket_intersections", "max_knit_tension"];
+const MAX_DIMS = 6;
+let DEFAULT_DIMS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections"];
+const STAGES = ["design", "pattern", "fabrication", "form", "structure"];
 const TABLE_FIELDS = ["apex_height", "min_opening_height", "footprint_diameter", "petal_width", "pocket_intersections",
   "verdict"];
 // the verdicts, drawn in this order (the best on top): 'feasible' only from the physical model's structure stage
@@ -19,14 +25,15 @@ let state = {view: "explore", dims: DEFAULT_DIMS.slice(), filters: {}, x: "footp
   sort: "id", order: "asc", passing: false, shell: null, compare: [], section: null};
 let cursor = null;
 let refreshTimer = null;
-window.knitshell = {ready: false, tableIds: [], lastQuery: null, renders: 0};
+window.knitshell = {ready: false, tableIds: [], lastQuery: null, renders: 0, dims: () => state.dims};
 
 // ------------------------------------------------------------------ state in the URL
 function readHash() {
   const p = new URLSearchParams(location.hash.slice(1));
   const s = {...state, filters: {}};
   if (p.get("view")) s.view = p.get("view");
-  if (p.get("dims")) s.dims = p.get("dims").split(",");
+  s.dimsDefault = !p.get("dims");
+  s.dims = s.dimsDefault ? DEFAULT_DIMS.slice() : p.get("dims").split(",");
   for (const k of ["x", "y", "sort", "order", "section"]) if (p.get(k)) s[k] = p.get(k);
   s.passing = p.get("passing") === "1";
   s.shell = p.get("shell") ? Number(p.get("shell")) : null;
@@ -38,7 +45,7 @@ function readHash() {
 function writeHash() {
   const p = new URLSearchParams();
   if (state.view !== "explore" && state.view !== "shell") p.set("view", state.view);
-  if (state.dims.join(",") !== DEFAULT_DIMS.join(",")) p.set("dims", state.dims.join(","));
+  if (!state.dimsDefault) p.set("dims", state.dims.join(","));
   for (const k of ["x", "y", "sort", "order"]) p.set(k, state[k]);
   if (state.passing) p.set("passing", "1");
   if (state.shell) p.set("shell", state.shell);
@@ -67,25 +74,24 @@ const plotly = (name) => script(`/vendor/plotly-${name}.min.js`, "Plotly");
 const echartsLib = () => script("/vendor/echarts.min.js", "echarts");
 
 // ------------------------------------------------------------------ API
-async function download(url, what) {
-  // exports need the API key (a header a plain link cannot send): fetch, then save the blob. An
-  // export not yet cached answers 202 with its status: poll it (showing its progress), then fetch
-  // its file
+async function download(shell, options, what) {
+  // exports need the API key (a header a plain link cannot send), and a GET never starts work: POST the
+  // export (202 with its status while it is queued or running; 200 when it is cached), poll it showing
+  // its progress, then fetch its file and save the blob
   const headers = {"X-API-Key": key()};
-  let r = await fetch(url, {headers});
   const status = document.getElementById("export-status");
-  if (r.status === 202) {
-    const location = r.headers.get("location");
-    let s = await r.json();
-    while (s.status === "queued" || s.status === "running") {
-      status.textContent = `${what}: ${s.status}, ${Math.round(100 * s.progress)} % (${s.stage || ""})`;
-      await new Promise((done) => setTimeout(done, 1000));
-      s = await (await fetch(location, {headers})).json();
-    }
-    status.textContent = "";
-    if (s.status !== "done") throw new Error(`${what}: ${s.status}: ${s.error}`);
-    r = await fetch(s.download, {headers});
+  const asked = await fetch(`/api/v1/shells/${shell}/exports`, {method: "POST", body: JSON.stringify(options),
+    headers: {...headers, "Content-Type": "application/json"}});
+  let s = await asked.json();
+  if (!asked.ok) throw new Error(`${what}: ${s.detail ?? asked.status}`);
+  while (s.status === "queued" || s.status === "running") {
+    status.textContent = `${what}: ${s.status}, ${Math.round(100 * s.progress)} % (${s.stage || ""})`;
+    await new Promise((done) => setTimeout(done, 1000));
+    s = await (await fetch(`/api/v1/exports/${s.id}`, {headers})).json();
   }
+  status.textContent = "";
+  if (s.status !== "done") throw new Error(`${what}: ${s.status}: ${s.error}`);
+  const r = await fetch(s.download, {headers});
   if (!r.ok) throw new Error(`${what}: ${r.status} ${(await r.text()).slice(0, 300)}`);
   const name = (r.headers.get("content-disposition") || "").match(/filename="([^"]+)"/)?.[1] || `shell-${what}`;
   const a = el("a", {href: URL.createObjectURL(await r.blob()), download: name});
@@ -95,7 +101,8 @@ function key() { return document.getElementById("api-key").value || sessionStora
 async function api(path, opts = {}) {
   const r = await fetch(path, opts);
   const body = r.headers.get("content-type")?.includes("json") ? await r.json() : await r.text();
-  if (!r.ok) throw new Error(typeof body === "string" ? body : JSON.stringify(body.detail ?? body));
+  // errors are problem details (RFC 9457): detail is one sentence, the wrong fields are under errors
+  if (!r.ok) throw new Error(typeof body === "string" ? body : body.detail ?? JSON.stringify(body));
   return body;
 }
 function filterParams() {
@@ -122,8 +129,11 @@ async function refreshRuns() {
     for (const c of runs.campaigns) {
       const cancel = el("button", {textContent: "cancel", disabled: !["queued", "running"].includes(c.status)});
       cancel.onclick = (ev) => { ev.stopPropagation(); cancelCampaign(c.id); };
-      const row = el("tr", {}, ...[c.id, c.method, c.status, `${c.evaluations}/${c.budget}`, c.best_value]
+      // the best as asked for (a maximized metric positive, without penalties), not the searched value
+      const best = c.best_objective ? `${fmt(c.best_objective.value)}${c.best_objective.penalized ? " (penalized)" : ""}` : null;
+      const row = el("tr", {}, ...[c.id, c.method, c.status, `${c.evaluations}/${c.budget}`, best]
         .map((v) => el("td", {textContent: fmt(v)})), el("td", {}, cancel));
+      row.title = c.best_objective?.label ?? "";
       row.onclick = () => drawCurve(c);
       cb.append(row);
     }
@@ -132,14 +142,22 @@ async function refreshRuns() {
   } catch (e) { document.getElementById("health").textContent = "API unreachable: " + e.message; }
 }
 function drawCurve(c) {
-  const v = c.history || [];
-  let best = Infinity;
-  const bsf = v.map((x) => (best = Math.min(best, x)));
+  // the searched values are minimized: a maximized objective is drawn as asked (its sign flipped), and the
+  // evaluations carrying a penalty (a broken constraint, a failed point) as crosses along the top, off the scale
+  const flip = (c.best_objective?.label ?? "").includes("maximized") ? -1 : 1;
+  const v = (c.history || []).map((x) => flip * x), pen = c.history_penalized || [];
+  let best = null;
+  const bsf = v.map((x, i) => { if (!pen[i] && (best === null || flip * x < flip * best)) best = x; return best; });
+  const clean = v.map((x, i) => (pen[i] ? null : x));
+  const top = Math.max(...clean.filter((x) => x !== null), 0);
+  const crosses = v.map((_, i) => i).filter((i) => pen[i]);
   plotly("gl2d").then((P) => P.react("campaign-curve", [
-    {y: v, mode: "markers", marker: {size: 4, opacity: 0.4}, name: "evaluation"},
+    {y: clean, mode: "markers", marker: {size: 4, opacity: 0.5}, name: "evaluation"},
+    {x: crosses, y: crosses.map(() => top), mode: "markers", marker: {symbol: "x", size: 5, color: "#b00"},
+      name: "penalized"},
     {y: bsf, mode: "lines", line: {shape: "hv", width: 2}, name: "best so far"}],
-    {title: {text: `campaign ${c.id} (${c.method})`, font: {size: 12}}, margin: {t: 30, l: 50, r: 10, b: 30},
-      showlegend: false}, {displayModeBar: false}));
+    {title: {text: `campaign ${c.id} (${c.method}): ${c.best_objective?.label ?? "objective"}`, font: {size: 12}},
+      margin: {t: 30, l: 50, r: 10, b: 30}, showlegend: false}, {displayModeBar: false}));
 }
 async function cancelCampaign(id) {
   if (!key()) { alert("Cancelling needs an API key (top right)."); return; }
@@ -148,23 +166,54 @@ async function cancelCampaign(id) {
 }
 
 // ------------------------------------------------------------------ explorer
+function defaultDims() {
+  // the metrics that vary in the catalog: the preferred ones first, then any other
+  const varying = fields.varying;
+  if (!varying) return DEFAULT_DIMS;
+  const numeric = new Set(Object.entries(fields.metrics).filter(([, k]) => k === "int" || k === "float").map(([n]) => n));
+  const metrics = varying.metrics.filter((m) => numeric.has(m) && !["solve_ms", "residual_rel"].includes(m));
+  const picked = [...PREFERRED_DIMS.filter((m) => metrics.includes(m)), ...metrics.filter((m) => !PREFERRED_DIMS.includes(m))];
+  return picked.length >= 2 ? picked.slice(0, MAX_DIMS) : DEFAULT_DIMS;
+}
 function renderDimPicker() {
+  // the axes: a search box over every numeric metric and design parameter, grouped by the stage that computes it;
+  // those the same in every shell are greyed (an axis of one value says nothing)
   const box = document.getElementById("dims"); box.replaceChildren();
   const numeric = Object.entries(fields.metrics).filter(([, k]) => k === "int" || k === "float").map(([n]) => n);
-  for (const name of [...numeric, ...fields.parameters]) {
-    const cb = el("input", {type: "checkbox", checked: state.dims.includes(name)});
-    cb.onchange = () => {
-      state.dims = cb.checked ? [...state.dims, name] : state.dims.filter((d) => d !== name);
-      delete state.filters[name]; writeHash(); refreshExplorer();
-    };
-    box.append(el("label", {className: "dim" + (numeric.includes(name) ? "" : " param")}, cb, name));
+  const same = (name) => fields.varying && !fields.varying.metrics.includes(name) && !fields.varying.parameters.includes(name);
+  const groups = Object.fromEntries(STAGES.map((g) => [g, []]));
+  for (const name of numeric) (groups[fields.about[name]?.stage] ?? groups.form).push(name);
+  groups.design = fields.parameters.slice();
+  for (const stage of STAGES) {
+    if (!groups[stage].length) continue;
+    const set = el("fieldset", {}, el("legend", {textContent: stage === "design" ? "design parameters" : `${stage} metrics`}));
+    for (const name of groups[stage]) {
+      const cb = el("input", {type: "checkbox", checked: state.dims.includes(name), value: name});
+      cb.onchange = () => {
+        state.dims = cb.checked ? [...state.dims, name] : state.dims.filter((d) => d !== name);
+        state.dimsDefault = false; delete state.filters[name]; writeHash(); renderDimCount(); refreshExplorer();
+      };
+      const unit = unitOf(name);
+      set.append(el("label", {className: "dim" + (stage === "design" ? " param" : "") + (same(name) ? " same" : ""),
+        title: (fields.about[name]?.description ?? "design parameter") + (same(name) ? " (the same in every shell)" : "")},
+      cb, name + (unit ? ` (${unit})` : "")));
+    }
+    box.append(set);
   }
+  const search = document.getElementById("dim-search");
+  search.oninput = () => {
+    const q = search.value.trim().toLowerCase();
+    for (const label of box.querySelectorAll("label")) label.hidden = !!q && !label.textContent.toLowerCase().includes(q);
+    for (const set of box.querySelectorAll("fieldset")) set.hidden = ![...set.querySelectorAll("label")].some((l) => !l.hidden);
+  };
+  renderDimCount();
   for (const id of ["x", "y"]) {
     const sel = document.getElementById(id); sel.replaceChildren(...numeric.map((n) => el("option", {value: n, textContent: n})));
     sel.value = state[id];
     sel.onchange = () => { state[id] = sel.value; writeHash(); refreshScatter(); };
   }
 }
+function renderDimCount() { document.getElementById("dims-count").textContent = state.dims.length; }
 // parallel coordinates: Apache ECharts on a 2D canvas, one series per feasibility; dragging along
 // an axis selects a range (ECharts' axis area select), which becomes a server-side filter
 const PC = {left: 40, right: 100, top: 40, bottom: 30};
@@ -196,7 +245,7 @@ async function refreshParcoords() {
   if (!pc) {
     pc = echarts.init(document.getElementById("parcoords"));
     pc.on("axisareaselected", onAxisSelect);
-    window.addEventListener("resize", () => pc.resize());
+    new ResizeObserver(() => pc.resize()).observe(document.getElementById("parcoords"));
   }
   const rows = (want) => {
     const out = [];
@@ -254,7 +303,7 @@ async function refreshTable(append = false) {
   document.getElementById("more").hidden = !cursor;
   const head = document.querySelector("#shells thead");
   if (!head.children.length) {
-    head.append(el("tr", {}, el("th", {textContent: "cmp"}), ...["id", ...TABLE_FIELDS].map((f) => {
+    head.append(el("tr", {}, el("th", {textContent: "cmp"}), el("th", {textContent: "form"}), ...["id", ...TABLE_FIELDS].map((f) => {
       const th = el("th", {textContent: f});
       th.onclick = () => { state.order = state.sort === f && state.order === "asc" ? "desc" : "asc"; state.sort = f;
         writeHash(); refreshTable(); };
@@ -267,7 +316,10 @@ async function refreshTable(append = false) {
     const cb = el("input", {type: "checkbox", checked: state.compare.includes(item.id)});
     cb.onclick = (ev) => ev.stopPropagation();
     cb.onchange = () => toggleCompare(item.id, cb.checked);
-    const row = el("tr", {}, el("td", {}, cb), ...["id", ...TABLE_FIELDS].map((f) => el("td", {textContent: fmt(item[f])})));
+    const thumb = el("img", {src: `/api/v1/shells/${item.id}/thumbnail.svg`, alt: `shell ${item.id}`, loading: "lazy",
+      width: 64, height: 48});
+    const row = el("tr", {}, el("td", {}, cb), el("td", {className: "thumb"}, thumb),
+      ...["id", ...TABLE_FIELDS].map((f) => el("td", {textContent: fmt(item[f])})));
     row.dataset.id = item.id;
     row.onclick = () => openShell(item.id);
     body.append(row);
@@ -339,10 +391,11 @@ async function renderShell() {
     (m.membrane_resolution ? `, membrane meshed at ${fmt(m.membrane_resolution)} m (${m.membrane_nodes} nodes, apex ± ${fmt(m.apex_height_error)} m)`
       : ", membrane at level 0");
   const actions = document.getElementById("shell-actions"); actions.replaceChildren();
-  for (const f of ["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm"]) {
+  for (const f of ["zip", "knitout", "stitchmap", "manifest", "assembly", "obj", "glb", "3dm", "compas", "speckle"]) {
     const link = el("a", {href: `/api/v1/shells/${id}/export?format=${f}&validate=false`, textContent: f, className: "dim",
       download: ""});
-    link.onclick = (e) => { e.preventDefault(); download(link.href, f).catch((err) => alert(err.message)); };
+    link.onclick = (e) => {
+      e.preventDefault(); download(id, {format: f, validate: "false"}, f).catch((err) => alert(err.message)); };
     actions.append(link);
   }
   const cmp = el("button", {textContent: state.compare.includes(id) ? "in compare" : "add to compare"});
@@ -394,8 +447,10 @@ async function renderCompare() {
       el("th", {textContent: f}), el("td", {textContent: fmt(shell.metrics?.[f])}), el("td", {textContent: unitOf(f)})));
     const link = el("a", {href: `#shell=${shell.id}`, textContent: `shell ${shell.id}`});
     grid.append(el("div", {}, el("h3", {}, link), plot, t));
-    if (g.form) Plotly.newPlot(plot, form3dTraces(g), {margin: {t: 0, l: 0, r: 0, b: 0}, showlegend: false,
-      scene: {aspectmode: "data"}}, {displayModeBar: false});
+    // drawn once the cell is laid out, at the cell's width, and redrawn with it (responsive)
+    if (g.form) requestAnimationFrame(() => Plotly.newPlot(plot, form3dTraces(g), {autosize: true,
+      width: plot.clientWidth || undefined, margin: {t: 0, l: 0, r: 0, b: 0}, showlegend: false,
+      scene: {aspectmode: "data"}}, {displayModeBar: false, responsive: true}));
   });
 }
 
@@ -413,7 +468,11 @@ async function start() {
   state = readHash();
   plotly(state.view === "explore" ? "gl2d" : "gl3d");  // starts the downloads; the data is fetched meanwhile
   if (state.view === "explore") echartsLib();
-  const picker = api("/api/v1/fields").then((f) => { fields = f; renderDimPicker(); });
+  const picker = api("/api/v1/fields?varying=true").then((f) => {
+    fields = f; DEFAULT_DIMS = defaultDims();
+    if (state.dimsDefault) state.dims = DEFAULT_DIMS.slice();
+    renderDimPicker();
+  });
   document.getElementById("passing-only").checked = state.passing;
   document.getElementById("passing-only").onchange = (e) => { state.passing = e.target.checked; writeHash(); refreshExplorer(); };
   document.getElementById("clear-filters").onclick = () => { state.filters = {}; writeHash(); refreshExplorer(); };
@@ -445,6 +504,7 @@ async function start() {
   };
   window.addEventListener("hashchange", () => { const s = readHash(); if (s.shell !== state.shell || s.view !== state.view) { state = s; show(); } });
   refreshRuns(); setInterval(refreshRuns, 3000);
-  await Promise.all([picker, show()]);
+  await picker.catch(() => null);  // the axes first: the explorer draws the ones that vary
+  await show();
 }
 start();

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from core.knit.export import FORMATS, NEEDS_FORM, export_files, knitout_for_bed
+from core.knit.export import FORMATS, GEOMETRY, NEEDS_FORM, export_files, knitout_for_bed
 from core.shell.design import Design
 from service.export.datconvert import DAT_BED, DatError, dat_knit_pixels, knitout_to_dat
 from service.export.knitcheck import validate_programs
@@ -22,6 +22,7 @@ REQUEST_FORMATS = ("zip", *ALL_FORMATS)
 """What a client may ask for: the whole bundle (zip) or one format."""
 MEDIA = {"knitout": "text/plain; charset=utf-8", "stitchmap": "image/png", "manifest": "application/json",
          "obj": "text/plain; charset=utf-8", "glb": "model/gltf-binary", "3dm": "application/octet-stream",
+         "compas": "application/json", "speckle": "application/json",
          "dat": "application/octet-stream", "zip": "application/zip"}
 
 Progress = Callable[[float, str], None]
@@ -87,7 +88,11 @@ def export_shell(design: Design, formats: set[str] | None = None, *, sections: s
             manifest["validation"] = {
                 "status": "skipped",
                 "reason": f"{size} knitout instructions exceed the check limit of {max_validate_instructions} "
-                          "(the interpreter runs about 3,000 a second); run `knitshell export --validate`"}
+                          "(the interpreter runs about 3,000 a second, a full-size section about a quarter of an "
+                          "hour): ask for the check and it runs as queued work with its progress, section by "
+                          "section (POST /api/v1/shells/{id}/exports with \"format\": \"knitout\", \"section\": "
+                          "NAME, \"validate\": \"true\"), or here with `knitshell export --validate` or "
+                          "`knitshell knitcheck FILE.k`"}
         if "manifest.json" in files:
             files["manifest.json"] = json.dumps(manifest, indent=1).encode()
     report(1.0, "done")
@@ -103,7 +108,7 @@ def _steps(design: Design, formats: set[str], sections: set[str] | None, dat: bo
     if formats & {"knitout", "stitchmap", "manifest"}:
         names = section_names(strut_pattern(design), design)
         n += 1 + len([s for s in names if sections is None or s in sections])
-    n += ("assembly" in formats) + bool(formats & {"obj", "glb", "3dm"}) + dat
+    n += ("assembly" in formats) + bool(formats & GEOMETRY) + dat
     return max(n, 1)
 
 

@@ -30,17 +30,26 @@ if TYPE_CHECKING:
         sweep_progress,
     )
     from service.store.requests import CatalogError, design_from_request
-    from service.store.shells import catalog_rows, fields_info, get_shell, list_shells, pareto, sample_shells
+    from service.store.shells import (
+        catalog_rows,
+        fields_info,
+        find_shell,
+        get_shell,
+        list_shells,
+        pareto,
+        sample_shells,
+        varying_columns,
+    )
     from service.store.status import health, list_runs
 
 __all__ = [
     "CatalogError", "campaign_status", "cancel_campaign", "cancel_sweep", "check_quota", "design_from_request",
     "expand_sweeps",
     "catalog_rows",
-    "fields_info",
+    "fields_info", "find_shell",
     "get_shell", "health", "job_status", "list_runs", "retry_job", "list_shells", "pareto", "sample_shells",
     "submit_campaign",
-    "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_progress",
+    "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_progress", "varying_columns",
 ]
 _HOMES = {
     "campaign_status": "campaigns", "cancel_campaign": "campaigns", "submit_campaign": "campaigns",
@@ -49,7 +58,9 @@ _HOMES = {
     "submit_sweep": "jobs",
     "sweep_count": "jobs", "sweep_jobs": "jobs",
     "sweep_progress": "jobs", "CatalogError": "requests", "design_from_request": "requests",
-    "catalog_rows": "shells", "fields_info": "shells", "get_shell": "shells", "list_shells": "shells",
-    "pareto": "shells", "sample_shells": "shells", "health": "status", "list_runs": "status",
+    "catalog_rows": "shells", "fields_info": "shells", "find_shell": "shells", "get_shell": "shells",
+    "list_shells": "shells",
+    "pareto": "shells", "sample_shells": "shells", "varying_columns": "shells", "health": "status",
+    "list_runs": "status",
 }
 __getattr__, __dir__ = front_door(__name__, _HOMES)

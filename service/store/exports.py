@@ -43,7 +43,7 @@ __all__ = ["ExportGone", "ExportLimit", "ExportOptions", "active_exports", "cach
 
 UNFORMED = frozenset({"knitout", "stitchmap", "dat"})
 """Formats made from the flat pattern alone: the form's resolution does not change them."""
-SECTIONLESS = frozenset({"assembly", "obj", "glb", "3dm"})
+SECTIONLESS = frozenset({"assembly", "obj", "glb", "3dm", "compas", "speckle"})
 """Formats of the whole shell: a section does not change them."""
 CHECKED = frozenset({"zip", "knitout", "dat"})
 """Formats whose knitout the interpreter may check."""

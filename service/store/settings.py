@@ -93,6 +93,15 @@ class Settings(BaseSettings):
         default=2 * 2**30, ge=2**20,
         description="bytes of export files the cache keeps: past it the least recently used files are deleted "
                     "(and computed again when asked for)")
+    hops_wait_seconds: float = Field(
+        default=20.0, ge=0, le=300,
+        description="how long a Grasshopper Hops evaluation waits for the workers before it answers 'queued' (the "
+                    "component is recomputed to fetch the shell), s; a design the catalog holds answers at once")
+    speckle_url: str | None = Field(default=None, description="a Speckle server (https://app.speckle.systems or "
+                                                              "your own): `knitshell export --format speckle "
+                                                              "--send` sends the shell there")
+    speckle_token: str | None = Field(default=None, description="a personal access token of that Speckle server "
+                                                                "(scopes streams:write, profile:read)")
     max_exports_per_key: int = Field(default=4, ge=1, le=1000,
                                      description="exports one API key may have queued or running (429 past it)")
     export_share: float = Field(

@@ -18,7 +18,8 @@ from service.store.models import METRIC_COLUMNS, Result
 from service.store.models import Design as DesignRow
 from service.store.requests import NUMERIC_FIELDS, CatalogError
 
-__all__ = ["catalog_rows", "fields_info", "get_shell", "list_shells", "pareto", "sample_shells"]
+__all__ = ["catalog_rows", "fields_info", "find_shell", "get_shell", "list_shells", "pareto", "sample_shells",
+           "varying_columns"]
 
 
 def list_shells(session: Session, *, filters: dict[str, Any], sort: str, order: str, limit: int,
@@ -146,18 +147,56 @@ CATALOG_BATCH = 2000
 """Rows read per query while a bulk export streams."""
 
 
-def catalog_rows(engine: Engine, filters: dict[str, Any], batch: int = CATALOG_BATCH
-                ) -> tuple[list[str], Iterator[list[list[Any]]]]:
-    """Design Explorer CSV: ``in:`` columns for numeric design parameters, ``out:`` for metrics.
-    The header at once (a CatalogError for bad filters), and the rows in batches: each batch one
-    short query of only the exported columns (never a form), paged by id, so an export of any
-    size streams in constant memory and holds no connection between batches."""
+def _varying(engine: Engine, conds: list[Any], params: list[str], metrics: list[str]
+             ) -> tuple[list[str], list[str]]:
+    """The parameters and metrics that are not the same in every selected shell that has them (one aggregate
+    query: each column's least and greatest value; a column set in some shells only, to one value, does not
+    vary). A selection of fewer than two shells keeps every column."""
+    from sqlalchemy import Integer, cast
+
+    exprs: list[Any] = [DesignRow.params[p].as_float() for p in params]
+    for m in metrics:
+        column = getattr(Result, m)
+        exprs.append(cast(column, Integer) if METRIC_COLUMNS[m] is bool else column)
+    aggregates = [a for e in exprs for a in (func.min(e), func.max(e))]
+    with Session(engine) as session:
+        row = session.execute(select(func.count(), *aggregates).select_from(Result)
+                              .join(DesignRow, DesignRow.id == Result.design_id).where(*conds)).one()
+    total = int(row[0])
+    if total < 2:
+        return params, metrics
+    varies = [row[1 + 2 * k] != row[2 + 2 * k] for k in range(len(exprs))]
+    return ([p for p, v in zip(params, varies[:len(params)], strict=True) if v],
+            [m for m, v in zip(metrics, varies[len(params):], strict=True) if v])
+
+
+def varying_columns(engine: Engine, filters: dict[str, Any]) -> tuple[list[str], list[str]]:
+    """The numeric design parameters and the metric columns that differ between the shells ``filters`` select
+    (all of them when fewer than two are selected); a CatalogError for bad filters."""
+    conds, errors = conditions(filters)
+    if errors:
+        raise CatalogError(errors)
+    return _varying(engine, conds, sorted(NUMERIC_FIELDS), list(METRIC_COLUMNS))
+
+
+def catalog_rows(engine: Engine, filters: dict[str, Any], batch: int = CATALOG_BATCH, *, varying: bool = False,
+                 image_url: str | None = None) -> tuple[list[str], Iterator[list[list[Any]]]]:
+    """Design Explorer CSV: ``in:`` columns for numeric design parameters, ``out:`` for metrics, and ``img``
+    (``image_url`` with ``{id}`` for the shell's id) when given. With ``varying`` only the columns that differ
+    between the selected shells (a one-variable sweep's CSV has one ``in:`` column). The header at once (a
+    CatalogError for bad filters), and the rows in batches: each batch one short query of only the exported
+    columns (never a form), paged by id, so an export of any size streams in constant memory and holds no
+    connection between batches."""
     conds, errors = conditions(filters)
     if errors:
         raise CatalogError(errors)
     params = sorted(NUMERIC_FIELDS)
     metrics = list(METRIC_COLUMNS)
+    if varying:
+        params, metrics = _varying(engine, conds, params, metrics)
     header = ["id", *[f"in:{p}" for p in params], *[f"out:{m}" for m in metrics]]
+    if image_url is not None:
+        header.append("img")
     columns = [Result.id, *[getattr(Result, m) for m in metrics], DesignRow.params]
 
     def batches() -> Iterator[list[list[Any]]]:
@@ -168,10 +207,25 @@ def catalog_rows(engine: Engine, filters: dict[str, Any], batch: int = CATALOG_B
                                        .where(*conds, Result.id > last).order_by(Result.id).limit(batch)).all()
             if not rows:
                 return
-            yield [[r[0], *[r[-1].get(p) for p in params], *r[1:-1]] for r in rows]
+            img = [] if image_url is None else [""]
+            out = [[r[0], *[r[-1].get(p) for p in params], *r[1:-1], *img] for r in rows]
+            if image_url is not None:
+                for line in out:
+                    line[-1] = image_url.format(id=line[0])
+            yield out
             last = int(rows[-1][0])
 
     return header, batches()
+
+
+def find_shell(session: Session, params: dict[str, Any]) -> int | None:
+    """The catalog's shell of these (validated) design params at this solver version, if it has one: a read,
+    nothing is stored."""
+    from core.versions import SOLVER_VERSION
+    from service.store.queue import design_hash
+
+    return session.scalar(select(Result.id).join(DesignRow, DesignRow.id == Result.design_id)
+                          .where(DesignRow.hash == design_hash(params), Result.solver_version == SOLVER_VERSION))
 
 
 def get_shell(session: Session, shell_id: int) -> dict[str, Any] | None:

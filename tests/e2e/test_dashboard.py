@@ -151,7 +151,7 @@ def test_shell_page_renders_form_and_stitch_map(site, browser) -> None:
     rows = page.locator("#shell-metrics tr").count()
     metrics = httpx.get(f"{base}/api/v1/shells/{real}").json()["metrics"]
     assert rows == len([k for k in metrics if k != "reasons"])
-    assert page.locator("#shell-actions a").count() == 8  # every export format
+    assert page.locator("#shell-actions a").count() == 10  # every export format
     assert metrics["verdict"] in ("form only", "infeasible")  # the sketch model's shell: never "feasible"
     assert page.locator("#shell-title").inner_text().startswith(f"Shell {real}: {metrics['verdict']}, apex")
     page.screenshot(path=str(ARTIFACTS / "shell.png"), full_page=True)
@@ -271,3 +271,81 @@ def test_the_api_documentation_renders_under_the_servers_own_policy(site, browse
         assert not errors and not foreign, (path, errors[:3], foreign[:3])
         page.screenshot(path=str(ARTIFACTS / f"apidocs{path.replace('/', '-')}.png"))
         page.close()
+
+
+OVERFLOW = """() => {
+  // the page scrolls down, never sideways; every box of interest ends inside the window
+  const w = document.documentElement.clientWidth;
+  const wide = [...document.querySelectorAll("header, section:not([hidden]) .plot, section:not([hidden]) .table-wrap, "
+    + "section:not([hidden]) canvas, section:not([hidden]) img, #compare-grid > div")]
+    .filter((e) => e.getClientRects().length && e.getBoundingClientRect().right > w + 1)
+    .map((e) => `${e.tagName}#${e.id || e.parentElement.id}: ${Math.round(e.getBoundingClientRect().right)}`);
+  return {scroll: document.documentElement.scrollWidth, width: w, wide};
+}"""
+
+
+def _fits(page) -> None:  # noqa: ANN001
+    got = page.evaluate(OVERFLOW)
+    assert got["scroll"] <= got["width"] and not got["wide"], got
+
+
+def test_the_dashboard_fits_a_1280_by_800_window(site, browser) -> None:
+    """At 1280 x 800 (a laptop) nothing overflows sideways, on the explorer, a shell's page and the compare view;
+    the default axes are metrics that vary in the catalog; the axes picker groups them by stage and searches
+    them; each table row has the shell's thumbnail; the compare view's 3D plots lie inside their cells."""
+    base, real = site
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(base + "/")
+    page.wait_for_function("window.knitshell && window.knitshell.ready", timeout=60_000)
+    _fits(page)
+    varying = httpx.get(base + "/api/v1/fields", params={"varying": "true"}).json()["varying"]
+    dims = page.evaluate("window.knitshell.dims()")
+    assert dims and set(dims) <= set(varying["metrics"]), (dims, varying)
+    assert "n_struts" not in varying["metrics"]  # one value (or none) in every shell: no axis
+    assert page.locator("#parcoords canvas").first.bounding_box()["width"] <= 1280
+
+    page.click("#axes-picker summary")
+    legends = page.locator("#dims legend").all_inner_texts()
+    assert legends[0] == "design parameters" and "form metrics" in legends and "fabrication metrics" in legends
+    checked = page.locator("#dims input:checked").evaluate_all("(b) => b.map((x) => x.value)")
+    assert sorted(checked) == sorted(dims) and page.locator("#dims-count").inner_text() == str(len(dims))
+    page.fill("#dim-search", "curv")
+    shown = [t for t in page.locator("#dims label:visible").all_inner_texts()]
+    assert len(shown) >= 2 and all("curv" in t for t in shown), shown
+    _fits(page)  # the open picker floats over the page: no wider
+    page.fill("#dim-search", "")
+    page.click("#axes-picker summary")
+
+    page.locator("#shells").scroll_into_view_if_needed()
+    page.wait_for_function("[...document.querySelectorAll('#shells td.thumb img')].slice(0, 5).every("
+                           "(i) => i.complete && i.naturalWidth > 0)", timeout=30_000)
+    first = page.locator("#shells td.thumb img").first
+    assert first.get_attribute("src").endswith("/thumbnail.svg") and first.bounding_box()["width"] == 64
+    _fits(page)
+    page.screenshot(path=str(ARTIFACTS / "explorer-1280.png"))
+
+    page.goto(f"{base}/#shell={real}")
+    page.wait_for_selector("#form3d canvas", timeout=60_000)
+    page.wait_for_function("document.getElementById('stitchmap').naturalWidth > 0", timeout=60_000)
+    _fits(page)
+    page.screenshot(path=str(ARTIFACTS / "shell-1280.png"), full_page=True)
+
+    ids = page.evaluate("fetch('/api/v1/shells?limit=3').then((r) => r.json()).then((p) => p.items.map((i) => i.id))")
+    other = next(i for i in ids if i != real)
+    page.goto(f"{base}/#view=compare&compare={real},{other}")
+    page.wait_for_function("document.querySelectorAll('#compare-grid > div').length === 2", timeout=60_000)
+    page.wait_for_selector("#compare-grid canvas", timeout=60_000)
+    page.wait_for_timeout(500)  # plotly's responsive resize after the first frame
+    cells = page.locator("#compare-grid > div")
+    for k in range(cells.count()):
+        cell = cells.nth(k).bounding_box()
+        for canvas in cells.nth(k).locator("canvas").all():
+            box = canvas.bounding_box()
+            if box and box["width"] > 0:
+                assert box["x"] >= cell["x"] - 1 and box["x"] + box["width"] <= cell["x"] + cell["width"] + 1, \
+                    (k, box, cell)
+    _fits(page)
+    page.screenshot(path=str(ARTIFACTS / "compare-1280.png"), full_page=True)
+    assert not errors

@@ -157,3 +157,39 @@ def test_four_petal_preset_on_a_three_gauge_profile() -> None:
               "pocket_wale_width": 0.0085, "pocket_course_height": 0.0075}
     design = Design(**{**PRESETS["four-petal"], "machine": coarse})
     _check(design, sections=1)
+
+
+@pytest.mark.slow
+def test_a_program_names_its_bed_and_knitcheck_runs_it_there(tmp_path) -> None:
+    """The bed a program is laid on is in its header comment; ``knitshell knitcheck`` reads it and runs the
+    program on a bed that wide (passes); on a bed narrower than the needles it uses, the interpreter refuses the
+    first needle off the bed and the command exits 1 naming it."""
+    import json
+    import subprocess
+    import sys
+
+    from core.knit.knitout import bed_of
+    from tests.support.processes import ROOT
+
+    design = Design(**{**SMALL, "machine": COARSE})
+    section = knit_plan(strut_pattern(design), design).sections[0]
+    program = knitout(section, design.machine)
+    assert f";knitshell bed: {COARSE['needle_count']} needles a bed" in program.text
+    assert bed_of(program.text) == COARSE["needle_count"]
+    path = tmp_path / f"{section.name}.k"
+    path.write_text(program.text)
+
+    def knitcheck(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "service.cli", "knitcheck", str(path), "--json", *args],
+                              cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+    ok = knitcheck()
+    assert ok.returncode == 0, ok.stderr
+    verdict = json.loads(ok.stdout)
+    assert verdict["status"] == "passed" and verdict["needles"] == {path.name: COARSE["needle_count"]}
+    assert "on a 360-needle bed" in ok.stderr
+    last = program.needle_offset + section.map.shape[1] - 1
+    narrow = knitcheck("--needles", str(last))  # one needle short of the rightmost the program knits on
+    assert narrow.returncode == 1, narrow.stdout
+    error = json.loads(narrow.stdout)["programs"][path.name]["error"]
+    assert f"is not on the Front[0:{last}]" in error, error

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import csv
+import io
+
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session
@@ -21,7 +24,11 @@ def client(migrated: str):
 
 
 def _fields(response) -> list[str]:
-    return [".".join(str(p) for p in e["loc"]) for e in response.json()["detail"]]
+    problem = response.json()
+    assert response.headers["content-type"] == "application/problem+json", response.text
+    assert problem["status"] == response.status_code and problem["type"] == "/problems/invalid-input", problem
+    assert isinstance(problem["detail"], str) and problem["title"] == "Invalid input", problem
+    return [".".join(str(p) for p in e["loc"]) for e in problem["errors"]]
 
 
 def test_bad_design_is_422_naming_the_field(client: TestClient) -> None:
@@ -135,11 +142,22 @@ def test_pareto_and_design_explorer_export(client: TestClient) -> None:
     assert front == [(2.5, 0.9), (3.0, 1.0)]  # (2.0, 1.2) is beaten by both
     assert client.get("/api/v1/shells/pareto", params={"objectives": "apex_height"}).status_code == 422
     csv_text = client.get("/api/v1/shells/export.csv").text
-    header = csv_text.splitlines()[0].split(",")
-    assert "in:wale_stretch" in header and "out:apex_height" in header
-    assert len(csv_text.strip().splitlines()) == 4
-    import io
+    lines = list(csv.reader(io.StringIO(csv_text)))
+    # Design Explorer's columns: only what varies between the three (a one-variable sweep: one in: column)
+    assert lines[0] == ["id", "in:wale_stretch", "out:petal_width", "out:apex_height", "img"], lines[0]
+    assert len(lines) == 4 and [float(r[1]) for r in lines[1:]] == pytest.approx([1.8, 1.9, 2.0])
+    assert all(r[-1] == f"http://testserver/api/v1/shells/{r[0]}/thumbnail.svg" for r in lines[1:])
+    every = next(csv.reader(io.StringIO(client.get("/api/v1/shells/export.csv", params={"columns": "all"}).text)))
+    assert {"in:n_petals", "out:feasible", "out:status", "img"} <= set(every) and len(every) > 60
+    one = next(csv.reader(io.StringIO(client.get("/api/v1/shells/export.csv", params={"min_apex_height": 2.9}).text)))
+    assert one == every  # a single shell: nothing to compare, every column kept
+    thumb = client.get(lines[1][-1].replace("http://testserver", ""))
+    assert thumb.status_code == 200 and thumb.headers["content-type"] == "image/svg+xml"
+    import xml.etree.ElementTree as ET
 
+    svg = ET.fromstring(thumb.text)  # well-formed, though this stored design does not build: nothing drawn
+    paths = svg.findall("{http://www.w3.org/2000/svg}path")
+    assert svg.get("width") == "160" and len(paths) == 2 and paths[1].get("d") == ""
     import pyarrow.parquet as pq
 
     r = client.get("/api/v1/shells/export.parquet", params={"min_apex_height": 2.4})
@@ -415,7 +433,7 @@ def test_a_nul_character_anywhere_is_a_422_and_a_500_keeps_the_security_headers(
 
     for path in ("/api/v1/shells", "/api/v1/shells/pareto", "/api/v1/shells/sample", "/api/v1/shells/export.csv"):
         r = client.get(path, params={"stage": "a\x00b", "objectives": "apex_height:max"})
-        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "stage"], (path, r.text)
+        assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["query", "stage"], (path, r.text)
         assert "NUL" in r.text and r.headers["x-content-type-options"] == "nosniff"
     cursor = base64.urlsafe_b64encode(json.dumps(["a\x00b", 1]).encode()).decode()
     r = client.get("/api/v1/shells", params={"sort": "stage", "cursor": cursor})

@@ -56,9 +56,11 @@ def _work(client: TestClient) -> int:
 
 
 def _get(client: TestClient, shell: int, **params: str) -> httpx.Response:
-    """GET the export's one URL; when it is queued, let a worker compute it and GET again."""
+    """GET the export's one URL; when nobody asked for it yet, POST it, let a worker compute it and GET again."""
     r = client.get(f"/api/v1/shells/{shell}/export", params=params)
-    if r.status_code == 202:
+    if r.status_code == 404:
+        assert r.json()["type"] == "/problems/not-exported", r.text
+        assert client.post(f"/api/v1/shells/{shell}/exports", json=params).status_code == 202
         assert _work(client) >= 1
         r = client.get(f"/api/v1/shells/{shell}/export", params=params)
     return r
@@ -66,13 +68,19 @@ def _get(client: TestClient, shell: int, **params: str) -> httpx.Response:
 
 def test_an_export_is_queued_polled_downloaded_and_then_cached(client: TestClient) -> None:
     shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
-    r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "manifest"})
+    unasked = client.get(f"/api/v1/shells/{shell}/export", params={"format": "manifest"})
+    assert unasked.status_code == 404 and unasked.headers["content-type"] == "application/problem+json"
+    assert unasked.json()["type"] == "/problems/not-exported" and "POST" in unasked.json()["detail"]
+    assert _work(client) == 0  # a GET queues nothing
+    r = client.post(f"/api/v1/shells/{shell}/exports", json={"format": "manifest"})
     assert r.status_code == 202, r.text
     queued = r.json()
     assert queued["status"] == "queued" and queued["progress"] == 0 and queued["download"] is None
     assert r.headers["Location"] == f"/api/v1/exports/{queued['id']}"
     again = client.post(f"/api/v1/shells/{shell}/exports", json={"format": "manifest"})
     assert again.status_code == 202 and again.json()["id"] == queued["id"]  # one computation for many askers
+    polled = client.get(f"/api/v1/shells/{shell}/export", params={"format": "manifest"})
+    assert polled.status_code == 202 and polled.json()["id"] == queued["id"]  # under way: its status, a read
     assert _work(client) == 1
     status = client.get(r.headers["Location"]).json()
     assert status["status"] == "done" and status["progress"] == 1 and status["check"] == "not run"
@@ -103,7 +111,7 @@ def test_an_export_is_queued_polled_downloaded_and_then_cached(client: TestClien
 def test_export_errors_are_named_at_the_door_or_stored_with_the_reason(client: TestClient) -> None:
     shell = _stored_shell(client, preset("study-1-10").model_dump(mode="json"))
     r = client.get(f"/api/v1/shells/{shell}/export", params={"format": "dxf"})
-    assert r.status_code == 422 and "format" in json.dumps(r.json()["detail"])
+    assert r.status_code == 422 and "format" in json.dumps(r.json()["errors"]) and "format" in r.json()["detail"]
     for r in (client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout", "section": "petal-9"}),
               client.post(f"/api/v1/shells/{shell}/exports", json={"format": "knitout", "section": "petal-9"})):
         assert r.status_code == 422 and "petal-1" in r.text and "section" in r.text
@@ -119,7 +127,7 @@ def test_export_errors_are_named_at_the_door_or_stored_with_the_reason(client: T
     bad = _stored_shell(client, crowded.model_dump(mode="json"))
     picture = client.get(f"/api/v1/shells/{bad}/export", params={"format": "stitchmap", "section": "petal-1-upper"})
     assert picture.status_code == 409 and "petal-1-upper" in picture.json()["detail"]  # computed in the request
-    r = client.get(f"/api/v1/shells/{bad}/export", params={"format": "manifest"})
+    r = client.post(f"/api/v1/shells/{bad}/exports", json={"format": "manifest"})
     assert r.status_code == 202
     assert client.get(f"/api/v1/exports/{r.json()['id']}/download").status_code == 409  # not done yet
     _work(client)
@@ -274,7 +282,8 @@ def test_a_shell_the_catalog_knows_cannot_be_knitted_is_refused_at_the_door(clie
     for r in (client.get(f"/api/v1/shells/{shell}/export", params={"format": "knitout"}),
               client.post(f"/api/v1/shells/{shell}/exports", json={"format": "zip"})):
         assert r.status_code == 409 and why in r.json()["detail"] and "cannot be knitted" in r.text, r.text
-    assert client.get(f"/api/v1/shells/{shell}/export", params={"format": "obj"}).status_code in (200, 202)
+    assert client.get(f"/api/v1/shells/{shell}/export", params={"format": "obj"}).status_code == 404  # not asked
+    assert client.post(f"/api/v1/shells/{shell}/exports", json={"format": "obj"}).status_code == 202
     with Session(client.app.state.engine) as s:
         formats = [o["format"] for o in s.scalars(select(Export.options).where(Export.shell_id == shell))]
-    assert formats in ([], ["obj"]), formats  # no knit export was queued
+    assert formats == ["obj"], formats  # no knit export was queued

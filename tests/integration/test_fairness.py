@@ -110,7 +110,7 @@ def test_a_key_has_a_bounded_number_of_exports_in_flight(client: TestClient) -> 
     assert [a.status_code for a in answers] == [202, 202, 429], [a.text for a in answers]
     refused = answers[2]
     assert refused.headers["Retry-After"] and "KNITSHELL_MAX_EXPORTS_PER_KEY" in refused.text
-    assert refused.json()["detail"][0]["loc"][-1] == "exports"
+    assert refused.json()["errors"][0]["loc"][-1] == "exports" and refused.json()["type"] == "/problems/quota-exceeded"
     # the same export again costs nothing new: it is the queued row
     assert client.post(f"/api/v1/shells/{shell}/exports", json={"format": "obj"}).status_code == 202
     # another key is not held back by the first key's exports

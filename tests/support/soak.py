@@ -75,7 +75,7 @@ def _percentile(values: list[float], q: float) -> float:
 
 def _storm(base: str, paths: list[str], key: str | None, ready: Any, go: Any, out: Any) -> None:
     """A crowd in its own process (its client work does not compete with the /health timer):
-    one thread and one fresh connection a request, all let go at once."""
+    one thread and one fresh connection a request, all let go at once (a path ``POST ...`` is posted)."""
     codes: list[int] = []
     lock = threading.Lock()
 
@@ -85,7 +85,10 @@ def _storm(base: str, paths: list[str], key: str | None, ready: Any, go: Any, ou
     def one(client: httpx.Client, path: str) -> None:
         go.wait()
         try:
-            code = client.get(path).status_code
+            if path.startswith("POST "):  # a queued export, its options in the body
+                code = client.post(path[5:], json={"validate": "false"}).status_code
+            else:
+                code = client.get(path).status_code
         except httpx.HTTPError:
             code = -1
         with lock:
@@ -141,7 +144,7 @@ def abuse(base: str, key: str, api_pid: int) -> dict[str, Any]:
     anonymous = ["/api/v1/shells/export.csv", "/api/v1/shells/export.parquet", f"/api/v1/shells/{shell}/export",
                  f"/api/v1/shells/{shell}/export?format=knitout&validate=true"] * 10
     crowd = _crowd(base, anonymous, None, api_pid)
-    keyed = _crowd(base, [f"/api/v1/shells/{shell}/export?validate=false"] * 40, key, api_pid)
+    keyed = _crowd(base, [f"POST /api/v1/shells/{shell}/exports"] * 40, key, api_pid)
     sent = 0
 
     def body():

@@ -19,10 +19,11 @@ FRONT_DOORS = {
     "service.store": ["CatalogError", "campaign_status", "cancel_campaign", "cancel_sweep", "check_quota",
                       "design_from_request", "expand_sweeps",
                       "catalog_rows",
-                      "fields_info", "get_shell", "health", "job_status", "list_runs", "retry_job", "list_shells",
+                      "fields_info", "find_shell",
+                      "get_shell", "health", "job_status", "list_runs", "retry_job", "list_shells",
                       "pareto",
                       "sample_shells", "submit_campaign", "submit_design", "submit_sweep", "sweep_count",
-                      "sweep_jobs", "sweep_progress"],
+                      "sweep_jobs", "sweep_progress", "varying_columns"],
 }
 
 

@@ -61,3 +61,18 @@ def redoc_bundle() -> FileResponse:
 @router.get("/vendor/docs-init.js")
 def docs_init() -> FileResponse:
     return FileResponse(PAGE / "docs-init.js", media_type="text/javascript", headers=CACHE)
+
+
+@router.get("/problems/{name}")
+def problem_type(name: str) -> HTMLResponse:
+    """What a problem type means (RFC 9457 3.1.1: a type URI, dereferenced, documents the problem)."""
+    from html import escape
+
+    from service.api.errors import TYPES
+
+    if name not in TYPES:
+        raise HTTPException(404, f"no problem type {name!r}; types: {', '.join(TYPES)}")
+    title, text = TYPES[name]
+    return _page(f"knitshell: {escape(title)}", "", f"<h1>{escape(title)}</h1><p>{escape(text)}</p>"
+                                                     f"<p>Problem type <code>/problems/{escape(name)}</code> of the "
+                                                     f"<a href=\"/docs\">knitshell API</a>.</p>")

@@ -3,6 +3,7 @@ file, cached per shell, options and solver version. Workers compute them (``work
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -23,7 +24,7 @@ from service.api.deps import (
     exporter,
     writing,
 )
-from service.api.errors import unprocessable
+from service.api.errors import ProblemError, unprocessable
 from service.api.schemas import ExportIn, ExportOut, Format, Validate
 from service.store import exports
 from service.store.models import ExportStatus
@@ -172,7 +173,8 @@ def _file(filename: str, media_type: str, content: bytes, check: str | None) -> 
             responses={200: {"content": {"application/zip": {}, "text/plain": {}, "image/png": {},
                                          "application/json": {}, "model/gltf-binary": {}}},
                        202: {"description": "queued or under way: the export's status (poll its Location)"},
-                       **ERRORS})
+                       **ERRORS, 404: {"description": "unknown shell, or no such export cached or under way "
+                                                      "(POST /shells/{id}/exports queues it)"}})
 def export_shell(
     shell_id: RowId, session: SessionDep, request: Request, settings: SettingsDep,
     format: Format = "zip",
@@ -181,12 +183,13 @@ def export_shell(
                                                            "small enough"),
     dat: bool = Query(default=False, description="add Shima DAT files to the zip (about a minute a small section)"),
 ) -> Response:
-    """The shell's export, one URL: the file when it is cached (200), otherwise the export is
-    queued (or found under way) and the answer is a 202 with its status and Location to poll, as
-    ``POST /shells/{id}/exports``. A failed export is a 409 with its reason. One section's stitch
-    map (the dashboard's picture) is computed in the request, under one of the server's
-    ``max_concurrent_exports`` slots (503 with Retry-After when all are busy), and needs no key;
-    every other format needs one (``exports_need_key``)."""
+    """The shell's export, one URL to read: the file when it is cached (200); a 202 with its status and
+    Location to poll while it is queued or under way; a 409 with its reason when it failed; a 404
+    (problem type ``not-exported``) when nobody asked for it. A GET never queues work:
+    ``POST /shells/{id}/exports`` does. One section's stitch map (the dashboard's picture) is the
+    exception, computed in the request and cached, under one of the server's ``max_concurrent_exports``
+    slots (503 with Retry-After when all are busy), and needs no key; every other format needs one
+    (``exports_need_key``)."""
     picture = format == "stitchmap" and section is not None
     if not picture:
         exporter(request, session, settings, request.headers.get("x-api-key"))
@@ -202,10 +205,14 @@ def export_shell(
         raise HTTPException(status_code=409, detail=row.error or "the export failed")
     if picture:
         return _picture(session, request, settings, shell_id, options)
-    with writing(session):
-        row = exports.request_export(session, shell_id, options, getattr(request.state, "key_id", None),
-                                     settings.max_exports_per_key)
-    return _queued(row)
+    if row is not None and row.status in (ExportStatus.QUEUED, ExportStatus.RUNNING):
+        return _queued(row)
+    body = {k: v for k, v in {"format": options.format, "section": options.section,
+                              "validate": validate if validate != "auto" else None,
+                              "dat": dat or None}.items() if v is not None}
+    raise ProblemError(404, f"shell {shell_id} has no {options.format} export with these options cached or under "
+                            f"way: POST /api/v1/shells/{shell_id}/exports with {json.dumps(body)} queues it",
+                       "not-exported")
 
 
 def _picture(session: SessionDep, request: Request, settings: SettingsDep, shell_id: int,

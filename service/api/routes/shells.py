@@ -8,6 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from fastapi import APIRouter, Header, HTTPException, Query, Request
 from fastapi.responses import Response, StreamingResponse
 from sqlalchemy import text
@@ -62,11 +63,17 @@ def pareto(request: Request, session: SessionDep,
 @router.get("/api/v1/shells/export.csv", dependencies=[CostlyKey], response_class=StreamingResponse,
             responses={200: {"content": {"text/csv": {}}}, 401: {"description": "no key"},
                        422: {"description": "unknown filter"}})
-def export_csv(request: Request, session: SessionDep) -> StreamingResponse:
-    """The (filtered) catalog in Design Explorer's CSV format (``in:`` and ``out:`` columns),
-    streamed in batches: constant memory whatever the catalog's size. It holds one of the server's
+def export_csv(request: Request, session: SessionDep,
+               columns: Literal["varying", "all"] = Query(
+                   default="varying", description="varying: only the parameters and metrics that differ between "
+                                                  "the selected shells; all: every one")) -> StreamingResponse:
+    """The (filtered) catalog in Design Explorer's CSV format: ``in:`` columns for the design parameters,
+    ``out:`` for the metrics, ``img`` each shell's thumbnail URL; by default only the columns that vary.
+    Streamed in batches: constant memory whatever the catalog's size. It holds one of the server's
     download slots while it streams (503 with Retry-After when all are busy)."""
-    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()))
+    image = str(request.base_url).rstrip("/") + "/api/v1/shells/{id}/thumbnail.svg"
+    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, {"columns"}),
+                                         varying=columns == "varying", image_url=image)
     session.close()
     slot = download_slot(request)
 
@@ -98,7 +105,7 @@ def export_parquet(request: Request, session: SessionDep) -> Response:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()))
+    header, batches = store.catalog_rows(request.app.state.engine, _filters(request, set()), varying=False)
     session.close()
     names = [h.split(":", 1)[-1] for h in header]
     schema = pa.schema([(n, _arrow_type(n)) for n in names])
@@ -158,10 +165,23 @@ def runs(session: SessionDep,
     return store.list_runs(session, owner=mine)
 
 
-@router.get("/api/v1/fields", response_model=FieldsOut)
-def fields() -> dict[str, Any]:
-    """Metric columns (with kind) and numeric design parameters the filters accept."""
-    return store.fields_info()
+@router.get("/api/v1/fields", response_model=FieldsOut, response_model_exclude_none=True,
+            responses={422: {"description": "unknown filter"}})
+def fields(request: Request, varying: bool = Query(
+        default=False, description="also name the parameters and metrics that differ between the shells the "
+                                   "other (filter) parameters select")) -> dict[str, Any]:
+    """Metric columns (with kind) and numeric design parameters the filters accept; with ``varying``, which of
+    them vary in the selection (what is worth an axis: a column that is the same in every shell is not)."""
+    info = store.fields_info()
+    if varying:
+        if request.app.state.settings.reads_need_key:
+            from service.api.deps import reader
+
+            with request.app.state.sessions() as session:
+                reader(session, request.app.state.settings, request.headers.get("x-api-key"))
+        params, metrics = store.varying_columns(request.app.state.engine, _filters(request, {"varying"}))
+        info["varying"] = {"parameters": params, "metrics": metrics}
+    return info
 
 
 @router.get("/api/v1/shells/{shell_id}/geometry", response_model=GeometryOut, dependencies=[ReadKey],
@@ -182,6 +202,37 @@ def shell_geometry(shell_id: RowId, session: SessionDep) -> dict[str, Any]:
                      "outlines": pattern.outlines.tolist(), "feet": pattern.feet.tolist()},
             "triangles": net.triangles.tolist(), "form": shell["form"], "metrics": shell["metrics"],
             "sections": section_names(pattern, design)}
+
+
+@router.get("/api/v1/shells/{shell_id}/thumbnail.svg", dependencies=[ReadKey], response_class=Response,
+            responses={200: {"content": {"image/svg+xml": {}}}, 404: {"description": "unknown shell"}})
+def shell_thumbnail(shell_id: RowId, session: SessionDep) -> Response:
+    """The form as a small axonometric line drawing (SVG, 160 x 120): the dashboard's and Design Explorer's
+    picture of a shell. A shell whose form was not found is drawn flat (its pattern on the ground)."""
+    from core.shell.pattern import strut_pattern
+    from core.shell.preview import thumbnail_svg
+
+    shell = store.get_shell(session, shell_id)
+    if shell is None or shell["design"] is None:
+        raise HTTPException(status_code=404, detail=f"no shell {shell_id}")
+    form = shell["form"]
+    if form:
+        nodes = np.asarray(form["nodes"], dtype=float)
+        struts = np.asarray([(m["i"], m["j"]) for m in form["struts"]], dtype=int).reshape(-1, 2)
+        cables = np.asarray([(m["i"], m["j"]) for m in form["cables"]], dtype=int).reshape(-1, 2)
+        feet = np.asarray(form["feet"], dtype=int)
+    else:
+        try:
+            pattern = strut_pattern(store.design_from_request(shell["design"], None, None))
+            nodes = np.c_[pattern.ends, np.zeros(len(pattern.ends))]
+            struts = np.c_[np.arange(0, 2 * pattern.n_struts, 2), np.arange(1, 2 * pattern.n_struts, 2)]
+            feet = pattern.feet
+        except store.CatalogError:  # a stored design this version no longer builds: an empty picture
+            nodes, struts, feet = np.zeros((0, 3)), np.zeros((0, 2), dtype=int), np.zeros(0, dtype=int)
+        cables = np.zeros((0, 2), dtype=int)
+    verdict = (shell["metrics"] or {}).get("verdict") or "not evaluated"
+    svg = thumbnail_svg(nodes, struts, cables, feet, title=f"shell {shell_id}: {verdict}")
+    return Response(svg, media_type="image/svg+xml", headers={"Cache-Control": "private, max-age=3600"})
 
 
 @router.get("/api/v1/shells/{shell_id}", response_model=ShellOut,

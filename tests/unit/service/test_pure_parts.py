@@ -82,16 +82,23 @@ def _app() -> FastAPI:
 def test_store_errors_become_422_and_429_naming_the_field() -> None:
     client = TestClient(_app())
     r = client.get("/api/read")
-    assert r.status_code == 422
-    assert r.json()["detail"] == [
-        {"loc": ["query", "min_apex_height"], "msg": "must be a finite number", "type": "value_error"},
-        {"loc": ["query", "design", "rows"], "msg": "at most 12", "type": "value_error"}]
+    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
+    assert r.json() == {  # RFC 9457: type, title, status, detail, instance; the field list kept under errors
+        "type": "/problems/invalid-input", "title": "Invalid input", "status": 422, "instance": "/api/read",
+        "detail": "2 fields are invalid: query.min_apex_height: must be a finite number; query.design.rows: at "
+                  "most 12",
+        "errors": [{"loc": ["query", "min_apex_height"], "msg": "must be a finite number", "type": "value_error"},
+                   {"loc": ["query", "design", "rows"], "msg": "at most 12", "type": "value_error"}]}
     r = client.post("/api/bad")
-    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "budget"]
+    assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["body", "budget"]
     r = client.post("/api/write")
     assert r.status_code == 429 and r.headers["retry-after"] == "60"
-    assert r.json()["detail"][0] == {"loc": ["body", "quota"], "msg": "this key has 3 designs waiting",
+    assert r.json()["type"] == "/problems/quota-exceeded" and r.json()["detail"] == "this key has 3 designs waiting"
+    assert r.json()["errors"][0] == {"loc": ["body", "quota"], "msg": "this key has 3 designs waiting",
                                      "type": "quota"}
+    r = client.get("/api/nowhere")  # routing's own 404, the same shape
+    assert r.status_code == 404 and r.json() == {"type": "about:blank", "title": "Not Found", "status": 404,
+                                                 "detail": "Not Found", "instance": "/api/nowhere"}
 
 
 def test_the_guard_refuses_keyless_writes_large_bodies_and_nan() -> None:
@@ -101,5 +108,6 @@ def test_the_guard_refuses_keyless_writes_large_bodies_and_nan() -> None:
     assert client.post("/api/echo", json={"a": 1.0}, headers=key).json() == {"a": 1.0}
     assert client.post("/api/echo", content=b'{"a": ' + b"1" * 100 + b"}", headers=key).status_code == 413
     r = client.post("/api/echo", content=b'{"a": NaN}', headers={**key, "Content-Type": "application/json"})
-    assert r.status_code == 422 and "NaN" in r.text
+    assert r.status_code == 422 and "NaN" in r.json()["detail"] and r.json()["errors"][0]["loc"] == ["body"]
+    assert r.headers["content-type"] == "application/problem+json" and r.json()["instance"] == "/api/echo"
     assert client.get("/api/read").headers["x-frame-options"] == "DENY"
