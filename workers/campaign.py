@@ -37,7 +37,7 @@ from service.store.models import (
 from service.store.requests import design_from_request
 from service.store.settings import Settings
 from workers.loop import owner_id, work_job
-from workers.resilience import Backoff, attempt, is_transient
+from workers.resilience import Backoff, attempt, is_transient, lower_priority
 
 __all__ = ["CampaignCancelled", "drive", "run_drivers"]
 
@@ -241,6 +241,7 @@ def run_drivers(settings: Settings, *, max_idle_seconds: float | None = None,
     stop = STOP
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    lower_priority(settings.worker_nice)  # a driver's searches are background work, like the workers' designs
     engine = make_engine(settings.database_url)
     owner = owner_id()
     ended = 0

@@ -39,6 +39,7 @@ from workers.resilience import (
     attempt,
     is_transient,
     limit_memory,
+    lower_priority,
     retrying,
     time_limit,
 )
@@ -124,6 +125,7 @@ def run_worker(settings: Settings, *, max_idle_seconds: float | None = None, own
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, on_signal)
     limit_memory(settings.worker_memory_mb)
+    lower_priority(settings.worker_nice)
     engine = make_engine(settings.database_url, pool_size=WORKER_POOL)
     owner = owner or owner_id()
     held: list[int] = []

@@ -4,6 +4,7 @@ backoff, a hard time limit on a job, a memory cap on a process. No database call
 from __future__ import annotations
 
 import logging
+import os
 import random
 import signal
 import threading
@@ -16,7 +17,8 @@ from sqlalchemy.exc import TimeoutError as PoolTimeout
 
 from service.store.db import error_text
 
-__all__ = ["Backoff", "JobTimeout", "WorkerStopping", "attempt", "is_transient", "limit_memory", "retrying",
+__all__ = ["Backoff", "JobTimeout", "WorkerStopping", "attempt", "is_transient", "limit_memory", "lower_priority",
+           "retrying",
            "time_limit"]
 
 log = logging.getLogger("knitshell.worker")
@@ -102,6 +104,17 @@ def time_limit(seconds: float | None, what: str = "job",
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+
+
+def lower_priority(niceness: int) -> None:
+    """Run this process ``niceness`` steps below the one that started it (os.nice): the API beside the workers
+    on one host answers first, the workers compute with the CPU left over. A host that refuses (a container
+    without the right) leaves the priority as it is."""
+    if niceness > 0:
+        try:
+            os.nice(niceness)
+        except OSError:
+            pass
 
 
 def limit_memory(megabytes: int | None) -> None:

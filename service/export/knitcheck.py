@@ -19,12 +19,22 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["INTERPRETER", "validate_programs"]
+__all__ = ["CHECK_NICE", "INTERPRETER", "validate_programs"]
 
 INTERPRETER = "knitout-interpreter 0.1.8 (virtual-knitting-machine 0.0.31, knit-graphs 0.1.4)"
 
 
+CHECK_NICE = 10
+"""The interpreter processes run this many steps below the process that asks for the check (os.nice): a check
+is minutes to a quarter of an hour of CPU a section, and it goes after the API's requests and the workers'
+designs on a host they share (a key flooding checked exports cannot slow the others' requests)."""
+
+
 def _init() -> None:
+    try:
+        os.nice(CHECK_NICE)
+    except OSError:  # a host that refuses leaves the priority as it is
+        pass
     import functools
     import typing
 

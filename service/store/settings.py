@@ -56,6 +56,12 @@ class Settings(BaseSettings):
     warm_up: bool = Field(default=True, description="a worker compiles the engine's kernels (a tiny solve) before "
                           "its first claim, so a cold compiled cache (a new host: about 25 s) does not stall a "
                           "claimed batch; under 1 s when the cache is warm")
+    worker_nice: int = Field(default=5, ge=0, le=19,
+                             description="steps below the process that starts them the workers and campaign drivers "
+                                         "run at (os.nice): on a host they share with the API its requests go first, "
+                                         "and a key's flood of work cannot slow the others' requests much "
+                                         "(benchmarks.soak); 0 runs them at the API's priority. The knitout check's "
+                                         "interpreter processes run 10 below their worker")
     worker_memory_mb: int | None = Field(default=None, ge=256, description="address-space cap of each worker "
                                                                           "process, MB; a job needing more fails")
     max_sweep_points: int = Field(default=10_000, ge=1, description="points one sweep request may queue")

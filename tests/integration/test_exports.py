@@ -233,7 +233,7 @@ def test_an_export_through_the_real_server_and_a_worker_process(migrated: str, t
 
     env = env_for(migrated)
     api, base = start_api(env, tmp_path / "api.log")
-    worker = start(["worker"], env, tmp_path / "worker.log")
+    worker = start(["worker"], {**env, "KNITSHELL_WORKER_NICE": "3"}, tmp_path / "worker.log")
     try:
         engine = create_app(Settings(database_url=migrated)).state.engine
         with Session(engine) as s:
@@ -252,6 +252,11 @@ def test_an_export_through_the_real_server_and_a_worker_process(migrated: str, t
             time.sleep(0.5)
         z = zipfile.ZipFile(io.BytesIO(httpx.get(base + s["download"], headers=headers).content))
         assert "insertion-order.csv" in z.namelist() and s["size"] > 0
+        import os
+
+        # the worker 3 steps below the process that started it (worker_nice), the API at the same priority
+        assert os.getpriority(os.PRIO_PROCESS, worker.pid) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 3)
+        assert os.getpriority(os.PRIO_PROCESS, api.pid) == os.getpriority(os.PRIO_PROCESS, 0)
         engine.dispose()
     finally:
         stop(worker)

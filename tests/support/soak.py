@@ -263,6 +263,33 @@ def _hostile(base: str, read_key: str, write_key: str, until: float, downloads: 
         out["hostile_codes"] = count.codes
 
 
+def _hostile_main(base: str, read_key: str, write_key: str, until: float, downloads: int, results: Any) -> None:
+    out: dict[str, Any] = {}
+    _hostile(base, read_key, write_key, until, downloads, out, threading.Lock())
+    results.put(out.get("hostile_codes", {}))
+
+
+class _HostileProcess:
+    """The hostile tenant in a process of its own: its client work (a flood of polls, slow downloads) would
+    otherwise hold the load generator's GIL and delay the well-behaved clients' own requests, which the soak
+    times (the crowd of :func:`abuse` runs apart for the same reason). ``until`` is on the monotonic clock,
+    which every process of the machine shares."""
+
+    def __init__(self, base: str, read_key: str, write_key: str, until: float, downloads: int) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("spawn")
+        self._results = ctx.Queue()
+        self._proc = ctx.Process(target=_hostile_main, args=(base, read_key, write_key, until, downloads,
+                                                             self._results))
+        self._proc.start()
+
+    def codes(self) -> dict[int, int]:
+        codes: dict[int, int] = self._results.get(timeout=300)
+        self._proc.join(60)
+        return codes
+
+
 class _Peak:
     """The largest resident memory of a process, sampled every 0.1 s until stopped."""
 
@@ -346,13 +373,13 @@ def soak(url: str, seconds: float, clients: int, workers: int, log: Path, *, hos
         until = t0 + seconds
         threads = [threading.Thread(target=_client_loop, args=(base, key, until, k, out, lock))
                    for k in range(clients)]
-        if hostile:
-            threads.append(threading.Thread(target=_hostile,
-                                            args=(base, read_key, write_key, until, downloads, out, lock)))
+        tenant = _HostileProcess(base, read_key, write_key, until, downloads) if hostile else None
         for t in threads:
             t.start()
         for t in threads:
             t.join()
+        if tenant is not None:
+            out["hostile_codes"] = tenant.codes()
         window = time.monotonic() - t0
         done_in_window = _done(engine, _key_id(engine, key))
         hostile_done = _done(engine, _key_id(engine, write_key))

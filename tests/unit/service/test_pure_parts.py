@@ -111,3 +111,29 @@ def test_the_guard_refuses_keyless_writes_large_bodies_and_nan() -> None:
     assert r.status_code == 422 and "NaN" in r.json()["detail"] and r.json()["errors"][0]["loc"] == ["body"]
     assert r.headers["content-type"] == "application/problem+json" and r.json()["instance"] == "/api/echo"
     assert client.get("/api/read").headers["x-frame-options"] == "DENY"
+
+
+def _priority_after_check_init(out: object) -> None:
+    import os
+
+    from service.export.knitcheck import _init
+
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    _init()
+    out.put(os.getpriority(os.PRIO_PROCESS, 0) - before)  # type: ignore[attr-defined]
+
+
+def test_the_knitout_checks_interpreter_processes_run_below_their_worker() -> None:
+    """A check's interpreter process lowers its own priority by CHECK_NICE as it starts (a hostile key's
+    checked exports cannot take the CPU from the API's requests)."""
+    import multiprocessing as mp
+    import os
+
+    from service.export.knitcheck import CHECK_NICE
+
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    child = ctx.Process(target=_priority_after_check_init, args=(out,))
+    child.start()
+    child.join(60)
+    assert out.get(timeout=10) == min(CHECK_NICE, 19 - os.getpriority(os.PRIO_PROCESS, 0))

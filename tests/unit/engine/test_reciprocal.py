@@ -1,0 +1,150 @@
+"""Struts that bear on each other through the engine's contact, against hand statics and beam theory
+(issue 32's verification):
+
+- **A lever pressing on a beam-column.** Strut A, pinned at one end and on a roller at the other, is compressed
+  by P; strut B crosses above A's mid-span, pinned at one end, and is loaded by W at its far end. B is a lever:
+  moments about its pin give the force it presses on A with, ``F = W c_1 / c`` (the load's and the crossing's
+  lever arms, from the returned geometry), about 2 W here. Under P and that F at mid-span, A deflects as
+  the beam-column ``F L^3 / (48 EI) * 3 (tan u - u) / u^3`` with ``u = (L / 2) sqrt(P / EI)`` (Timoshenko &
+  Gere 1961, Theory of Elastic Stability, sec. 1.3, eq. 1-13). The force reaches A through the contact alone.
+- **A reciprocal triple.** Three struts in a fan, each pinned at its outer end and resting its inner end on the
+  next strut at the share ``t`` of that strut's length from its pin, each loaded by W at its inner end: the
+  moments of one strut about its pin, ``W l - F l + F t l = 0``, give every contact force ``F = W / (1 - t)``
+  (the reciprocal frame's statics: Larsen 2008, Reciprocal Frame Architecture, ch. 3). The struts lie nearly
+  flat (a 1 mm gap over 1 m), so the hand solution's vertical forces hold to 1e-4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.engine.elements.contacts import contact_forces, contact_gaps
+from core.engine.elements.hinges import hinge_moments
+from core.engine.network import build_network
+from core.engine.solver import SolverOptions, Status, solve
+
+EI = 90.0  # N m^2: a 14 x 1 mm carbon tube
+EA = 4.6e6  # N: its axial stiffness
+GAP = 0.014  # m: two 14 mm tubes, axis to axis
+TOL = 1e-7
+"""Relative residual, as in test_bending.py: 1e-6 N of imbalance at these loads."""
+
+
+def _lever_on_beam_column(n: int, axial: float, weight: float, length: float = 1.2, arm: float = 0.3):
+    """Strut A (nodes 0..n) along x on z = 0, pinned at 0, on a roller at n (z held), compressed by ``axial``
+    at n, y held everywhere. Strut B along y at A's mid-span, ``GAP`` above it: its pin b0 at y = -arm, its
+    crossing node b at y = 0, its far end b1 at y = +arm loaded by ``weight`` downwards (b1's x held, so B
+    cannot swing in plan). One contact keeps A below B."""
+    s = np.linspace(0.0, length, n + 1)
+    a_nodes = np.c_[s, np.zeros(n + 1), np.zeros(n + 1)]
+    mid = length / 2
+    b_nodes = np.array([[mid, -arm, GAP], [mid, 0.0, GAP], [mid, arm, GAP]])
+    nodes = np.r_[a_nodes, b_nodes]
+    b0, b, b1 = n + 1, n + 2, n + 3
+    edges = np.r_[np.c_[np.arange(n), np.arange(1, n + 1)], [[b0, b], [b, b1]]]
+    rest = np.r_[np.full(n, length / n), [arm, arm]]
+    fixed = np.zeros((n + 4, 3), bool)
+    fixed[:n + 1, 1] = True
+    fixed[0] = True
+    fixed[n, 2] = True
+    fixed[b0] = True
+    fixed[b1, 0] = True
+    loads = np.zeros((n + 4, 3))
+    loads[n, 0] = -axial
+    loads[b1, 2] = -weight
+    hinges = np.r_[np.c_[np.arange(n - 1), np.arange(1, n), np.arange(2, n + 1)], [[b0, b, b1]]]
+    k = n // 2
+    return build_network(nodes=nodes, edges=edges, is_cable=False, rest_length=rest, ea=EA, fixed=fixed,
+                         loads=loads, hinges=hinges, hinge_ei=EI,
+                         contacts=[(k - 1, k, k + 1, b0, b, b1)], contact_gap=GAP, contact_side=[0.0, 0.0, -1.0])
+
+
+@pytest.mark.parametrize("ratio", [0.0, 0.3, 0.6])
+def test_a_lever_pressing_through_the_contact_deflects_a_beam_column(ratio: float) -> None:
+    n, length, weight = 32, 1.2, 0.5
+    pcr = np.pi**2 * EI / length**2
+    axial = ratio * pcr
+    net = _lever_on_beam_column(n, axial, weight)
+    res = solve(net, options=SolverOptions(tolerance=TOL))
+    assert res.status is Status.CONVERGED, res.message
+    x = res.nodes
+    b0, b, b1 = n + 1, n + 2, n + 3
+    _, lam, _ = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
+    force = float(lam[0])
+    # the lever's statics from the returned geometry: the load's moment about B's pin is the contact's
+    lever = weight * (x[b1, 1] - x[b0, 1]) / (x[b, 1] - x[b0, 1])
+    assert force == pytest.approx(lever, rel=2e-3)
+    assert force == pytest.approx(2 * weight, rel=0.02)  # the lever's ratio, 2, in the undeformed geometry
+    # the struts touch: the gap closes to the penalty's overlap F / k, a hundredth of A's deflection or less
+    gap = float(contact_gaps(x, net.contacts, net.contact_gap, net.contact_sign)[0])
+    deflection = -x[n // 2, 2]
+    assert -gap == pytest.approx(force / net.contact_stiffness[0], rel=1e-6) and -gap < 0.01 * deflection
+    u = 0.5 * length * np.sqrt(axial / EI)
+    amplification = 1.0 if ratio == 0 else 3 * (np.tan(u) - u) / u**3
+    exact = force * length**3 / (48 * EI) * amplification
+    assert deflection == pytest.approx(exact * (1 + 2 / n**2), rel=5e-3)  # the discrete rod's own value
+    assert deflection == pytest.approx(exact, rel=6e-3)
+    # A's mid-span moment, the beam-column's M = F L / 4 amplified by tan(u) / u (sec. 1.3, eq. 1-12)
+    m_amp = 1.0 if ratio == 0 else np.tan(u) / u
+    moments = hinge_moments(x, net.hinges, net.hinge_stiffness)
+    assert moments[n // 2 - 1] == pytest.approx(force * length / 4 * m_amp, rel=0.01)
+
+
+def _triple(t: float, weight: float, gap: float = 0.001, radius: float = 1.0, tip: float = 0.1):
+    """Three struts at 120 degrees: strut i from its pin O_i on a circle of ``radius`` through its crossing node
+    C_i (at the share ``t`` of the way to E_i) to its bearing node E_i, which rests on C_(i+1) ``gap`` above it,
+    and on to a tip T_i ``tip`` m past it (a reciprocal strut reaches past its neighbour). Each strut is
+    O_i - C_i - E_i - T_i, hinged at C_i and E_i; W down at each E_i. Each tip is on a roller across its strut in
+    plan: the frictionless contacts would let the struts swing in plan (a mechanism); the rollers carry only the
+    contacts' small horizontal components."""
+    angles = np.radians([90.0, 210.0, 330.0])
+    pins = np.c_[radius * np.cos(angles), radius * np.sin(angles), np.zeros(3)]
+    # E_i lies over C_(i+1) = O_(i+1) + t (E_(i+1) - O_(i+1)): a linear system for the three plan positions
+    a = np.eye(3)
+    rhs = np.zeros((3, 2))
+    for i in range(3):
+        j = (i + 1) % 3
+        a[i, j] -= t
+        rhs[i] = (1 - t) * pins[j, :2]
+    plan = np.linalg.solve(a, rhs)
+    # heights, alike by symmetry: z(E) = z(C_next) + gap with z(C) = t z(E), so z(E) = gap / (1 - t)
+    ends = np.c_[plan, np.full(3, gap / (1 - t))]
+    cross = pins + t * (ends - pins)
+    direction = (ends - pins) / np.linalg.norm(ends - pins, axis=1)[:, None]
+    tips = ends + tip * direction
+    nodes = np.r_[pins, cross, ends, tips]  # O 0..2, C 3..5, E 6..8, T 9..11
+    edges, rest, hinges, contacts = [], [], [], []
+    for i in range(3):
+        chain = (i, 3 + i, 6 + i, 9 + i)
+        for p, q in zip(chain, chain[1:], strict=False):
+            edges.append((p, q))
+            rest.append(float(np.linalg.norm(nodes[q] - nodes[p])))
+        hinges += [chain[:3], chain[1:]]
+        j = (i + 1) % 3
+        contacts.append((3 + i, 6 + i, 9 + i, j, 3 + j, 6 + j))  # strut i's E_i on strut j's C_j
+    fixed = np.zeros((12, 3), bool)
+    fixed[:3] = True
+    for i in range(3):  # each tip on a roller across its strut in plan (the axis nearest the plan normal): the
+        perp = np.array([-direction[i, 1], direction[i, 0]])  # struts may not swing in plan (no friction here)
+        fixed[9 + i, int(np.argmax(np.abs(perp)))] = True
+    loads = np.zeros((12, 3))
+    loads[6:9, 2] = -weight
+    return build_network(nodes=nodes, edges=edges, is_cable=False, rest_length=rest, ea=EA, fixed=fixed,
+                         loads=loads, hinges=hinges, hinge_ei=EI * 1e3, contacts=contacts, contact_gap=gap,
+                         contact_side=[0.0, 0.0, 1.0])
+
+
+@pytest.mark.parametrize("t", [0.3, 0.5])
+def test_a_reciprocal_triple_carries_w_over_one_minus_t_at_each_contact(t: float) -> None:
+    weight = 10.0
+    net = _triple(t, weight)
+    res = solve(net, options=SolverOptions(tolerance=TOL))
+    assert res.status is Status.CONVERGED, res.message
+    _, lam, _ = contact_forces(res.nodes, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
+    assert lam == pytest.approx(np.full(3, weight / (1 - t)), rel=1e-4)
+    # each strut bends at its crossing under the moment the hand statics give: at C_i, the bearing's
+    # F (1 - t) l less the load's W (1 - t) l from the strut's end side: (F - W)(1 - t) l = t W l
+    length = float(np.linalg.norm(net.nodes[6] - net.nodes[0]))
+    moments = hinge_moments(res.nodes, net.hinges, net.hinge_stiffness)
+    assert moments[0::2] == pytest.approx(np.full(3, t * weight * length), rel=2e-3)
