@@ -299,6 +299,8 @@ def export(
         _send_speckle(speckle, result.files["shell.speckle.json"].decode(), speckle_project, speckle_model, name)
     if _report(name, out_dir, as_zip, sorted(result.files), result.manifest, as_json):
         raise typer.Exit(1)
+    if wanted == {"dat"} and not any(f.endswith(".dat") for f in result.files):
+        fail("no DAT written (the reasons above)", code=1)
 
 
 def _check_progress() -> Any:
@@ -378,8 +380,11 @@ def _report(name: str, out_dir: Path, as_zip: bool, files: list[str], m: dict[st
         return failed
     if m and "sections" in m:
         _print_sections(name, m)
-    for sec, d in m.get("dat", {}).get("sections", {}).items():
+    dat = m.get("dat", {})
+    for sec, d in dat.get("sections", {}).items():
         out.print(f"DAT {sec}: {d['status']}" + (f" ({d['reason']})" if "reason" in d else ""))
+    if any(d["status"] != "written" for d in dat.get("sections", {}).values()):
+        out.print(f"DAT: {dat.get('otherwise', '')}", highlight=False, soft_wrap=True)
     out.print(f"wrote {len(files)} files to {out_dir}" + (" (zip)" if as_zip else ""))
     return failed
 

@@ -142,10 +142,16 @@ def package(result: ExportResult, format: str, name: str) -> Package:
     return Package(fname, MEDIA[format], blob, check)
 
 
+DAT_OTHERWISE = ("where no DAT is written, export the section's knitout (--format knitout) and convert it with "
+                 "CMU's knitout-backend-swg (knitout-to-dat.js, Node.js), which writes DAT for Shima Seiki's SWG "
+                 "machines, or open the knitout in Shima Seiki's KnitPaint")
+"""What a DAT export that could not write a section's DAT tells its user to do instead."""
+
+
 def _dat(design: Design, sections: set[str] | None, name: str, files: dict[str, bytes]) -> dict[str, Any]:
     """Convert each section to DAT (knitout-to-dat-python, 540-needle bed) where it fits."""
     report: dict[str, Any] = {"converter": "knitout-to-dat-python 0.0.4 (its own environment)", "bed": DAT_BED,
-                              "sections": {}}
+                              "sections": {}, "otherwise": DAT_OTHERWISE}
     for sec, program in knitout_for_bed(design, DAT_BED, sections, name).items():
         if isinstance(program, str):
             report["sections"][sec] = {"status": "not possible", "reason": f"{program}: the converter assumes a "

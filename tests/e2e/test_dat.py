@@ -60,3 +60,6 @@ def test_sections_wider_than_the_converter_bed_are_reported() -> None:
     assert report["status"] == "not possible"
     assert "1091 needles" in report["reason"] and "540" in report["reason"]
     assert not any(name.endswith(".dat") for name in result.files)
+    # and says which converter to use instead
+    assert "knitout-backend-swg" in result.manifest["dat"]["otherwise"] and "KnitPaint" in result.manifest["dat"][
+        "otherwise"]
