@@ -59,6 +59,9 @@ def rows() -> list[tuple[str, dict[str, Any]]]:
         (f"sockets, knit {STIFF_KNIT:g}x stiffer", {**base, "knit": _stiff_knit(STIFF_KNIT)}),
         ("sockets, 20 x 1.5 mm tubes", {**base, "strut_section": TUBE}),
         ("all together: clamps, heavier bases, stiffer knit, larger tubes", together),
+        ("sockets, crossings bearing and stuck (0.18.0)", {**base, "crossing_contact": True}),
+        ("sockets, crossings bearing, frictionless (0.18.0)",
+         {**base, "crossing_contact": True, "crossing_friction": "none"}),
     ]
 
 
@@ -71,7 +74,8 @@ def measure(values: dict[str, Any]) -> dict[str, Any]:
         "status", "apex_height", "min_opening_height", "standing_load", "snap_through_load", "on_floor", "load_factor",
         "max_strut_utilization", "max_membrane_utilization", "max_pocket_utilization", "max_footing_utilization",
         "max_socket_utilization", "max_lift_utilization", "max_slide_utilization", "max_tip_utilization",
-        "max_socket_moment", "max_displacement", "structurally_sound", "feasible", "dead_load")}
+        "max_socket_moment", "max_displacement", "structurally_sound", "feasible", "dead_load",
+        "max_contact_force", "max_friction_utilization")}
     cases = m.get("load_cases") or {}
     out["cases_standing"] = sum(bool(c["stands"]) for c in cases.values())
     out["cases"] = len(cases)
@@ -132,6 +136,10 @@ def main() -> None:
         print(f"    {r['seconds']:.0f} s: apex {_fmt(r['apex_height'])} m, stands to {_fmt(r['standing_load'])} G, "
               f"sound {r['structurally_sound']}", flush=True)
         found.append((label, r))
+    if args.only and (OUT / "footings.json").exists():  # the other rows as the last full run measured them
+        kept = dict(json.loads((OUT / "footings.json").read_text()))
+        kept.update(dict(found))
+        found = [(label, kept[label]) for label, _ in rows() if label in kept]
     head = ["pavilion", "first limit x G", "limit points", "stands under 1 G", "apex m", "lowest opening m",
             "cases standing", "load factor", "struts", "knit", "pockets", "sockets", "lift", "slide", "tip",
             "largest displacement m", "sound", "s"]
@@ -149,7 +157,10 @@ def main() -> None:
     body = ("The pavilion as built (the preset: sockets in 10 kg bases) with one load path changed at a time, then "
             "all together; every row the whole evaluation with its load cases (utilizations: the worst over the "
             "standing cases, '-' when none stands or the check does not apply):\n\n" + table(head, body_rows))
-    publish("footings", "python -m benchmarks.footings" + (" --only " + " ".join(args.only) if args.only else ""), body)
+    if len(found) < len(rows()):  # a partial run: docs/benchmarks.md keeps the last whole table
+        print(f"docs/benchmarks.md not updated: {len(found)} of {len(rows())} rows measured (run them all to publish)")
+        return
+    publish("footings", "python -m benchmarks.footings", body)
 
 
 if __name__ == "__main__":

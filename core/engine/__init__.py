@@ -20,15 +20,16 @@ if TYPE_CHECKING:
     from core.engine.formpack import pack_form, unpack_form
     from core.engine.network import Network, NetworkError, build_network
     from core.engine.problem import InputError, parse_problem, solve_problem
-    from core.engine.solver import SolveResult, SolverOptions, Status, polish, solve, stopped_at
+    from core.engine.solver import CONTACT_SETS, SolveResult, SolverOptions, Status, polish, solve, stopped_at
 
 __all__ = [
-    "SOLVER_VERSION", "InputError", "Network", "NetworkError", "SolveResult", "SolverOptions", "Status",
+    "CONTACT_SETS", "SOLVER_VERSION", "InputError", "Network", "NetworkError", "SolveResult", "SolverOptions", "Status",
     "build_network", "contact_gradient", "pack_form", "parse_problem", "polish", "solve", "solve_problem",
     "stopped_at", "unpack_form",
 ]
 _HOMES = {
-    "SOLVER_VERSION": "solver", "SolveResult": "solver", "SolverOptions": "solver", "Status": "solver",
+    "CONTACT_SETS": "solver", "SOLVER_VERSION": "solver", "SolveResult": "solver", "SolverOptions": "solver",
+    "Status": "solver",
     "solve": "solver", "polish": "solver", "stopped_at": "solver", "contact_gradient": "elements.contacts",
     "Network": "network", "NetworkError": "network", "build_network": "network",
     "InputError": "problem", "parse_problem": "problem", "solve_problem": "problem",

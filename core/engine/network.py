@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from core.engine.laws import FibreLaws, MemberLaws
-from core.types import GRAVITY, BoolM, BoolNx3, FloatArray, FloatM, FloatNx3, IntArray, IntMx2
+from core.types import GRAVITY, BoolArray, BoolM, BoolNx3, FloatArray, FloatM, FloatNx3, IntArray, IntMx2
 
 __all__ = [
     "BendSpec",
@@ -104,6 +104,12 @@ class Network:
     contact_gap: FloatArray = field(default_factory=lambda: np.zeros(0))
     contact_sign: FloatArray = field(default_factory=lambda: np.zeros(0))
     contact_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
+    contact_held: BoolArray | None = None
+    """(C,) or None (none held): contacts held closed, both ways (an active set's closed contacts, see
+    :func:`core.engine.solver.solve`'s ``contact_sets``); the others bear one way only."""
+    contact_stick: FloatArray | None = None
+    """(C,) or None (frictionless): each contact's tangential stiffness while held closed, N/m (friction that
+    sticks: the struts do not slide on each other, :mod:`core.engine.elements.contacts`)."""
     folds: IntArray = field(default_factory=lambda: np.zeros((0, 4), np.int64))
     fold_stiffness: FloatArray = field(default_factory=lambda: np.zeros(0))
     membranes: IntArray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
@@ -165,6 +171,7 @@ class Network:
                        fold_stiffness=self.fold_stiffness * force * length,
                        contact_gap=self.contact_gap * length,
                        contact_stiffness=self.contact_stiffness * force / length,
+                       contact_stick=None if self.contact_stick is None else self.contact_stick * force / length,
                        membrane_coef=self.membrane_coef / length, membrane_area=self.membrane_area * length**2,
                        membrane_weight=self.membrane_weight * force / length)
 
@@ -191,6 +198,44 @@ class Network:
         return replace(self, nodes=np.r_[self.nodes, anchors], fixed=np.r_[self.fixed, np.ones((f, 3), bool)],
                        loads=np.r_[self.loads, np.zeros((f, 3))], hinges=np.r_[self.hinges, rows].astype(np.int64),
                        hinge_stiffness=np.r_[self.hinge_stiffness, k])
+
+    def with_contacts(self, rows: IntArray, gap: float, sign: FloatArray, stiffness: float) -> Network:
+        """The same network with more contacts (rows a0, a, a1, b0, b, b1), each with its side's ``sign`` given
+        (+-1: node a on the side ``sign (u x w)`` of node b, as a form has them) rather than found at the start."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1, 6)
+        sign = np.asarray(sign, dtype=np.float64).reshape(-1)
+        n = self.n_nodes
+        if len(sign) != len(rows) or not np.all(np.abs(sign) == 1.0):
+            raise NetworkError("contact_sign", f"needs one sign (+1 or -1) per contact ({len(rows)})")
+        if len(rows) and (rows.min() < 0 or rows.max() >= n):
+            raise NetworkError("contacts", f"node indices must be in 0..{n - 1}")
+        if not (np.isfinite(gap) and gap > 0 and np.isfinite(stiffness) and stiffness > 0):
+            raise NetworkError("contact_gap", "gap and stiffness must be finite numbers > 0")
+        held = None if self.contact_held is None else np.r_[self.contact_held, np.zeros(len(rows), bool)]
+        stick = None if self.contact_stick is None else np.r_[self.contact_stick, np.zeros(len(rows))]
+        return replace(self, contacts=np.r_[self.contacts, rows], contact_gap=np.r_[self.contact_gap,
+                                                                                     np.full(len(rows), gap)],
+                       contact_sign=np.r_[self.contact_sign, sign],
+                       contact_stiffness=np.r_[self.contact_stiffness, np.full(len(rows), stiffness)],
+                       contact_held=held, contact_stick=stick)
+
+    def with_contact_stick(self, stiffness: FloatArray | float | None) -> Network:
+        """The same network with each contact's tangential stiffness while held (N/m; 0 or None: frictionless)."""
+        if stiffness is None:
+            return replace(self, contact_stick=None)
+        k = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (len(self.contacts),)).copy()
+        if not np.all(np.isfinite(k) & (k >= 0.0)):
+            raise NetworkError("contact_stick", "must be finite and >= 0, N/m")
+        return replace(self, contact_stick=k)
+
+    def with_held_contacts(self, held: BoolArray | None) -> Network:
+        """The same network with the contacts ``held`` (C,) held closed both ways (None: none)."""
+        if held is None:
+            return replace(self, contact_held=None)
+        mask = np.asarray(held, dtype=bool).reshape(-1)
+        if mask.size != len(self.contacts):
+            raise NetworkError("contact_held", f"needs one flag per contact ({len(self.contacts)}), got {mask.size}")
+        return replace(self, contact_held=mask)
 
     def with_loads(self, loads: FloatNx3) -> Network:
         """The same network under other nodal loads (N)."""

@@ -77,7 +77,8 @@ def _relax_kernel(  # noqa: C901, PLR0915 - a compiled kernel, one loop
             fm = membranes.relax_forces(x, mbr, r, s, slack_start)
             if fm > tmax:
                 tmax = fm
-        if con.nodes.shape[0]:  # reactions last: they hold what the forces push
+        if con.nodes.shape[0]:  # the stuck contacts' springs, then the reactions last: they hold what the forces push
+            contacts.relax_forces(x, con, r, s)
             contacts.relax_react(x, v, r, s, free, ground, con, False)
         # residual over free, unsupported directions (ground reactions excluded)
         res = 0.0

@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from core.engine.elements.contacts import CONTACT_HOLD, contact_forces, contact_gaps
 from core.engine.linsolve import Factor
 from core.engine.mechanics import member_state, unconstrained_modes
 from core.engine.network import Network
@@ -29,7 +30,7 @@ from core.engine.tangent import energy_state, residual_norms
 from core.types import FloatM, FloatNx3
 from core.versions import SOLVER_VERSION
 
-__all__ = ["SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "polish", "solve", "stopped_at"]
+__all__ = ["CONTACT_SETS", "SOLVER_VERSION", "SolveResult", "SolverOptions", "Status", "polish", "solve", "stopped_at"]
 
 CHUNK_STEPS = 2000
 """Relaxation steps between checks of the wall clock and Newton attempts (at most)."""
@@ -92,6 +93,9 @@ class SolverOptions:
     initial_velocity : initial nodal velocity (N, 3) or (3,), m per relaxation step.
     compute_stability : compute the smallest tangent-stiffness eigenvalue.
     divergence_factor : a node moving farther than this times the network size has diverged.
+    contact_sets : crossing contact by an active set (the closed contacts held, then released or closed by the
+        signs of their reactions and gaps, solved again), in at most this many solves; 0: the one-sided penalty
+        alone.
     """
 
     tolerance: float = 1e-9
@@ -104,6 +108,7 @@ class SolverOptions:
     initial_velocity: Any = None
     compute_stability: bool = True
     divergence_factor: float = 1e3
+    contact_sets: int = 0
 
     def problems(self, n_nodes: int) -> list[str]:
         out = []
@@ -255,7 +260,59 @@ def solve(net: Network, *, options: SolverOptions | None = None) -> SolveResult:
             f"the supports leave {modes.shape[1]} rigid-body motion(s) free "
             f"({name}) and the loads push the network along it",
         )
+    if opts.contact_sets and len(net.contacts):
+        return _contact_set(net, opts, t0)
     return _relax_and_polish(net, opts, bool(modes.shape[1]), finish, t0)
+
+
+CONTACT_SETS = 8
+"""Solves of the contact active set a shell's equilibria take at most (``SolverOptions.contact_sets``)."""
+CONTACT_RELEASE = 1e-6
+"""A held contact pulling harder than this share of the largest member force is released."""
+
+
+def _contact_set(net: Network, opts: SolverOptions, t0: float) -> SolveResult:
+    """The active-set method for crossing contact: the contacts closed at the start held closed both ways (a
+    smooth problem, which Newton converges on where a one-sided penalty's kink has the set flip from step to
+    step), solved; then each held contact that pulls released, each other one that overlaps held, and solved
+    again from there, until the set holds (at most ``opts.contact_sets`` solves). Each contact's reaction
+    sign is checked, as an active-set method for inequality constraints does (Nocedal and Wright, Numerical
+    Optimization, 2nd ed., Sec. 16.5); the penalty holds each closed contact in place of a multiplier."""
+    inner = replace(opts, contact_sets=0)
+    gap = net.contact_gap
+    held = contact_gaps(net.nodes, net.contacts, gap, net.contact_sign) < CONTACT_HOLD * np.abs(gap)
+    x = net.nodes
+    iterations = newton = 0
+    res: SolveResult | None = None
+    for round_ in range(opts.contact_sets):
+        res = solve(net.at(x).with_held_contacts(held), options=inner)
+        iterations += res.iterations
+        newton += res.newton_iterations
+        if not res.converged:
+            break
+        x = res.nodes
+        inner = replace(inner, perturbation=None, initial_velocity=None)
+        lam = contact_forces(x, net.contacts, gap, net.contact_sign, net.contact_stiffness, held)[1]
+        g = contact_gaps(x, net.contacts, gap, net.contact_sign)
+        scale = max(float(np.abs(res.forces).max(initial=0.0)), net.force_floor())
+        release = held & (lam < -CONTACT_RELEASE * scale)
+        close = ~held & (g < 0.0)
+        if not (release.any() or close.any()):
+            return _with_set(res, t0, iterations, newton, round_ + 1, held)
+        held = (held & ~release) | close
+    assert res is not None
+    if res.converged:
+        res = replace(res, status=Status.MAX_ITERATIONS,
+                      message=f"the contact set did not settle in {opts.contact_sets} solves (contacts still "
+                              f"released or closed in the last)")
+    return _with_set(res, t0, iterations, newton, opts.contact_sets, held)
+
+
+def _with_set(res: SolveResult, t0: float, iterations: int, newton: int, rounds: int, held: np.ndarray
+              ) -> SolveResult:
+    return replace(res, iterations=iterations, newton_iterations=newton, solve_ms=(time.perf_counter() - t0) * 1e3,
+                   extra={**res.extra, "contact_sets": rounds, "contacts_closed": int(held.sum()),
+                          "contacts_held": [bool(h) for h in held]})
 
 
 def stopped_at(net: Network, x: FloatNx3, options: SolverOptions, why: str, iterations: int = 0,

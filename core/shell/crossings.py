@@ -23,7 +23,7 @@ from core.shell.design import Design
 from core.shell.pattern import COURSE, StrutPattern, crossings
 from core.types import FloatArray, FloatM, FloatNx3, IntArray
 
-__all__ = ["Crossed", "ModelArrays", "split_at_crossings"]
+__all__ = ["Crossed", "Laps", "ModelArrays", "find_laps", "membrane_normals", "split_at_crossings"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,7 +53,11 @@ class Crossed:
     """Physical model: the second strut of each crossing whose knit strip was split over the first
     (the second half of each is a cable after the old ones)."""
     engine: dict[str, Any]
-    """The hinges and contacts, as :func:`core.engine.network.build_network` takes them."""
+    """The hinges and contacts, as :func:`core.engine.network.build_network` takes them (the crossings inside
+    units: their sides are known at the flat start)."""
+    lap_contacts: IntArray
+    """(L, 6) the laps' contact rows (a0, a, a1, b0, b, b1), for :meth:`core.engine.Network.with_contacts` with
+    their signs from the form."""
     model: dict[str, Any]
     """The crossing fields of :class:`core.shell.model.ShellModel`."""
 
@@ -86,7 +90,7 @@ class _Nodes:
     """(E, 3) rows (node, strut, place along it)."""
 
 
-def _crossing_nodes(pairs: IntArray, where: FloatArray, points: FloatArray, firsts: list[tuple[int, int]],
+def _crossing_nodes(pairs: IntArray, where: FloatArray, ends: FloatArray, firsts: list[tuple[int, int]],
                     n0: int, on_membrane: IntArray | None) -> _Nodes:
     node_of: dict[tuple[int, int], int] = {}
     chain: dict[int, list[tuple[float, int]]] = {}
@@ -94,11 +98,12 @@ def _crossing_nodes(pairs: IntArray, where: FloatArray, points: FloatArray, firs
     entries: list[tuple[int, int, float]] = []
     for q, (i, j) in enumerate(pairs):
         for side, strut in enumerate((i, j)):
-            if on_membrane is not None and len(on_membrane) and int(strut) == firsts[q][0]:
+            if on_membrane is not None and q < len(on_membrane) and int(strut) == firsts[q][0]:
                 node = int(on_membrane[q])  # the first strut lies on the knit: its crossing is a membrane node
             else:
                 node = n0 + len(new_points)
-                new_points.append(points[q])
+                a, b = ends[2 * strut], ends[2 * strut + 1]
+                new_points.append(a + where[q, side] * (b - a))  # the flat place of its node (a lap's differ)
             node_of[(int(strut), q)] = node
             entries.append((node, int(strut), float(where[q, side])))
             chain.setdefault(int(strut), []).append((float(where[q, side]), node))
@@ -161,8 +166,89 @@ def _wrap_strips(firsts: list[tuple[int, int]], pairs: IntArray, where: FloatArr
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class Laps:
+    """Struts of different units that pass each other in a form (a reciprocal pattern's struts reach past their
+    neighbours' ends), found from its geometry (:func:`find_laps`)."""
+
+    pairs: IntArray
+    """(L, 2) the struts, the one on the membrane's side first."""
+    where: FloatArray
+    """(L, 2) the place of their closest approach along each, 0 at its end 2k and 1 at 2k + 1."""
+    distance: FloatArray
+    """(L,) their axes' distance there in the form, m (below the tubes' diameter: they pass through each other)."""
+    sign: FloatArray
+    """(L,) +-1: the first lies on the side ``sign (u x w)`` of the second (u, w: their directions, end 2k to
+    2k + 1), as the form has them (:attr:`core.engine.Network.contact_sign`)."""
+
+
+LAP_CAPTURE = 1.5
+"""Struts whose axes pass within this many times the contact gap of each other in the form lap."""
+LAP_END = 0.02
+"""...at places along both at least this share of their lengths from their ends (at the end, a pocket)."""
+
+
+def find_laps(ends: FloatArray, n_struts: int, gap: float, exclude: IntArray, sides: FloatArray) -> Laps:
+    """The laps of the straight struts between the form's end nodes ``ends`` (2 S, 3): each pair of struts not in
+    ``exclude`` (K, 2) whose axes come within :data:`LAP_CAPTURE` x ``gap`` of each other away from their ends.
+    The strut nearer the membrane there (``sides`` (2 S, 3): the membrane's outward normal at each end; the knit
+    lies on the struts) goes first."""
+    a0, a1 = ends[0:2 * n_struts:2], ends[1:2 * n_struts:2]
+    u = a1 - a0
+    skip = {tuple(sorted(map(int, p))) for p in np.asarray(exclude).reshape(-1, 2)}
+    pairs, where, dist, sign = [], [], [], []
+    for i in range(n_struts):
+        for j in range(i + 1, n_struts):
+            if (i, j) in skip:
+                continue
+            s, t, d = _closest(a0[i], u[i], a0[j], u[j])
+            if not (d < LAP_CAPTURE * gap and LAP_END < s < 1 - LAP_END and LAP_END < t < 1 - LAP_END):
+                continue
+            out = sides[2 * i] + s * (sides[2 * i + 1] - sides[2 * i]) + sides[2 * j] + t * (
+                sides[2 * j + 1] - sides[2 * j])
+            delta = (a0[i] + s * u[i]) - (a0[j] + t * u[j])
+            first_i = float(delta @ out) >= 0.0  # the outer one: the knit lies on the struts
+            a, b = (i, j) if first_i else (j, i)
+            n = np.cross(u[a], u[b])
+            apart = float(n @ (delta if first_i else -delta)) / float(np.linalg.norm(n))
+            # as the form has them, or where they all but meet, the outer one outside
+            side = apart if abs(apart) > 0.1 * gap else float(n @ out)
+            pairs.append((a, b))
+            where.append((s, t) if first_i else (t, s))
+            dist.append(d)
+            sign.append(1.0 if side > 0 else -1.0)
+    return Laps(np.array(pairs, np.int64).reshape(-1, 2), np.array(where, float).reshape(-1, 2), np.array(dist),
+                np.array(sign))
+
+
+def membrane_normals(x: FloatArray, triangles: IntArray, flat: FloatArray, n: int) -> FloatArray:
+    """(n, 3) the unit normal at each of the first ``n`` nodes of the membrane at ``x`` (area-weighted over its
+    triangles), on the side that faced up when it was flat (``flat`` (N, 2)): the face the struts go in on."""
+    a, b, c = (x[triangles[:, k]] for k in range(3))
+    normal = np.cross(b - a, c - a)
+    fa, fb, fc = (flat[triangles[:, k]] for k in range(3))
+    up = np.sign((fb[:, 0] - fa[:, 0]) * (fc[:, 1] - fa[:, 1]) - (fb[:, 1] - fa[:, 1]) * (fc[:, 0] - fa[:, 0]))
+    normal *= up[:, None]
+    out = np.zeros((n, 3))
+    for k in range(3):
+        keep = triangles[:, k] < n
+        np.add.at(out, triangles[keep, k], normal[keep])
+    return out / np.maximum(np.linalg.norm(out, axis=1), 1e-300)[:, None]
+
+
+def _closest(p: FloatArray, u: FloatArray, q: FloatArray, w: FloatArray) -> tuple[float, float, float]:
+    """The places (0..1) along the segments p + s u and q + t w where they come closest, and the distance."""
+    e = p - q
+    a, b, c, d_, f = float(u @ u), float(u @ w), float(w @ w), float(u @ e), float(w @ e)
+    den = a * c - b * b
+    s = float(np.clip((b * f - c * d_) / den, 0.0, 1.0)) if den > 1e-14 * a * c else 0.0
+    t = float(np.clip((f + s * b) / c, 0.0, 1.0))
+    s = float(np.clip((t * b - d_) / a, 0.0, 1.0))
+    return s, t, float(np.linalg.norm(e + s * u - t * w))
+
+
 def split_at_crossings(pattern: StrutPattern, design: Design, arrays: ModelArrays, *, strips: int | None = None,
-                       on_membrane: IntArray | None = None) -> Crossed:
+                       on_membrane: IntArray | None = None, laps: Laps | None = None) -> Crossed:
     """Split each strut of ``arrays`` at its crossings (see the module).
 
     ``strips`` (physical model: the member index of strut 0's knit strip): the strip along each
@@ -171,11 +257,13 @@ def split_at_crossings(pattern: StrutPattern, design: Design, arrays: ModelArray
     node is that membrane node, so the knit under the second strut passes over the first strut there;
     only the second strut gets a node of its own."""
     pairs, where = crossings(pattern)
-    start = pattern.ends[2 * pairs[:, 0]]
-    points = start + where[:, :1] * (pattern.ends[2 * pairs[:, 0] + 1] - start)
     radius = np.linalg.norm(pattern.ends, axis=1)
     firsts = first_and_second(pattern, design, pairs)
-    found = _crossing_nodes(pairs, where, points, firsts, len(arrays.nodes), on_membrane)
+    n_cross = len(pairs)
+    if laps is not None and len(laps.pairs):
+        pairs, where = np.r_[pairs, laps.pairs], np.r_[where, laps.where]
+        firsts += [(int(i), int(j)) for i, j in laps.pairs]
+    found = _crossing_nodes(pairs, where, pattern.ends, firsts, len(arrays.nodes), on_membrane)
     placed = found.points
     extra = np.c_[placed, np.zeros(len(placed))]
     lift_extra = np.zeros_like(extra)
@@ -193,7 +281,7 @@ def split_at_crossings(pattern: StrutPattern, design: Design, arrays: ModelArray
     section = design.strut_section
     engine: dict[str, Any] = dict(
         hinges=hinges, hinge_ei=section.ei * section.sleeve_knockdown,
-        contacts=contacts, contact_gap=design.contact_gap, contact_side=(0.0, 0.0, 1.0))
+        contacts=contacts[:n_cross], contact_gap=design.contact_gap, contact_side=(0.0, 0.0, 1.0))
     index, scale = arrays.index, arrays.scale
     split = replace(
         arrays, nodes=np.r_[arrays.nodes, extra], lift=np.r_[arrays.lift, lift_extra],
@@ -206,7 +294,7 @@ def split_at_crossings(pattern: StrutPattern, design: Design, arrays: ModelArray
     table = found.entries
     return Crossed(
         arrays=split, segment_strut=np.array(owner, dtype=np.int64), strip_of=np.array(wrapped, dtype=np.int64),
-        engine=engine,
+        engine=engine, lap_contacts=np.array(contacts[n_cross:], dtype=np.int64).reshape(-1, 6),
         model=dict(segment_strut=np.array(owner, dtype=np.int64),
                    contact_struts=np.array(firsts, dtype=np.int64).reshape(-1, 2),
                    crossing_node=table[:, 0].astype(np.int64), crossing_strut=table[:, 1].astype(np.int64),

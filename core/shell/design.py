@@ -196,6 +196,22 @@ class Design(_Strict):
         description="which strut of each unit goes into its pockets first and so lies on the membrane side; "
                     "one value for every unit or one per unit of a petal (rows x columns, row by row). The "
                     "pavilion's is course_first (paper Sec. 4.1). The assembly documents follow it")
+    crossing_friction: Literal["stick", "none"] = Field(
+        default="stick",
+        description="'physical' model, triangles, with crossing_contact: 'stick', the knit sandwiched between two "
+                    "tubes holds them from sliding on each other where they touch (a tangential spring, "
+                    "core.shell.model.STICK_TILT); 'none', frictionless (the struts slide past each other by up to "
+                    "17 cm on the pavilion, so that the contact acts between points that no longer touch)")
+    crossing_friction_coefficient: float = Field(
+        default=0.5, ge=0.0, le=2.0,
+        description="Coulomb's coefficient of the knit sandwiched between two carbon tubes (assumed): a stuck "
+                    "crossing's tangential force over mu times its normal force is its friction utilization")
+    crossing_laps: bool = Field(
+        default=False,
+        description="'physical' model with crossing_contact, triangles, feet 'outer_row': also the laps between units "
+                    "(struts of neighbouring units that pass within 1.5 crossing gaps of each other in the weightless "
+                    "form of axial struts) bear on each other (core.shell.crossings.find_laps). Off by default: on the "
+                    "pavilion the frictionless laps do not settle to an equilibrium (docs/studies/structure.md)")
     crossing_gap: float | None = Field(
         default=None, gt=0.0, le=0.5,
         description="least distance of crossing struts' axes, m; unset: the strut section's outer diameter "
@@ -247,7 +263,7 @@ class Design(_Strict):
         description="'physical' model only: 'triangles', the knit as constant-strain triangles of tension-only "
                     "wale, course and diagonal fibre families (wrinkling as tension-field theory, the hub's darts "
                     "sewn); 'bars', the earlier net of knit strips by tributary width (for comparison). Unset: "
-                    "triangles, but bars with crossing_contact (not yet wired to the triangles)")
+                    "triangles")
     strut_section: StrutSection = Field(default_factory=lambda: StrutSection())
     knit: KnitMaterial = Field(default_factory=lambda: KnitMaterial(), description="the membrane's body knit")
     pocket_yarn: KnitMaterial = Field(default_factory=lambda: POCKET_YARN, description="the pockets' knit")
@@ -300,9 +316,7 @@ class Design(_Strict):
     @property
     def membrane_elements(self) -> str:
         """'triangles' or 'bars': the physical model's membrane (see ``membrane_element``)."""
-        if self.membrane_element is not None:
-            return self.membrane_element
-        return "bars" if self.crossing_contact else "triangles"
+        return "triangles" if self.membrane_element is None else self.membrane_element
 
     @property
     def checks_structure(self) -> bool:
@@ -333,13 +347,10 @@ class Design(_Strict):
 
     @model_validator(mode="after")
     def _membrane_elements(self) -> Design:
-        if self.membrane_element == "triangles" and self.crossing_contact:
-            raise ValueError("membrane_element: 'triangles' with crossing_contact is not wired yet; use 'bars'")
-        if self.footing.kind != "pin" and (self.membrane_model != "physical" or self.feet != "outer_row"
-                                           or self.crossing_contact):
-            raise ValueError(f"footing.kind: '{self.footing.kind}' needs membrane_model 'physical', feet 'outer_row' "
-                             f"and no crossing_contact (the 'linear' model's forces are abstract; a piece without "
-                             f"feet has nothing to seat)")
+        if self.footing.kind != "pin" and (self.membrane_model != "physical" or self.feet != "outer_row"):
+            raise ValueError(f"footing.kind: '{self.footing.kind}' needs membrane_model 'physical' and feet "
+                             f"'outer_row' (the 'linear' model's forces are abstract; a piece without feet has "
+                             f"nothing to seat)")
         return self
 
     @model_validator(mode="after")

@@ -127,7 +127,7 @@ def evaluate(design: Design, *, compute: Compute | str = Compute.FORM,
     opts = replace(solver, perturbation=model.perturbation)
     levels: list[Level] = []
     try:
-        result = form_find(design, pattern, net, model, opts, levels)
+        result, model = form_find(design, pattern, net, model, opts, levels)
     except TimedOut as stop:
         return _timed_out(design, compute, pattern, fab, net, model, metrics, stop)
     metrics.update(shape_metrics(design, pattern, net, model, result))  # type: ignore[typeddict-item]

@@ -23,16 +23,27 @@ from typing import Any
 
 import numpy as np
 
-from core.engine import Network, SolveResult, SolverOptions, Status, contact_gradient, polish, solve, stopped_at
+from core.engine import (
+    CONTACT_SETS,
+    Network,
+    SolveResult,
+    SolverOptions,
+    Status,
+    contact_gradient,
+    polish,
+    solve,
+    stopped_at,
+)
 from core.shell.cable_net import CableNet, barycentric, cable_net, locate, resolution_ladder
+from core.shell.crossings import Laps, find_laps, membrane_normals
 from core.shell.design import Design
 from core.shell.metrics import shape_metrics
 from core.shell.model import ShellModel, build_model
 from core.shell.pattern import StrutPattern
 from core.types import FloatArray
 
-__all__ = ["GRAVITY_STEPS", "Level", "TimedOut", "along_gravity", "checked", "form_find", "interpolate",
-           "laid_on_table"]
+__all__ = ["GRAVITY_STEPS", "Level", "TimedOut", "along_gravity", "checked", "crossings_along_gravity", "form_find",
+           "interpolate", "laid_on_table"]
 
 LEVEL_NEWTON_STEPS = 100
 """Newton steps the first refined level tries from level 0's form before it relaxes from there instead:
@@ -43,6 +54,10 @@ there, most of them spent while some thousand cables go slack or taut, and then 
 CROSSING_NEWTON_STEPS = 40
 """Newton steps at least for the crossing model from the axial struts' form (near an equilibrium,
 where relaxation crawls along the struts' bending)."""
+CROSSING_RELAX_STEPS = 2_000_000
+"""Relaxation steps at most for the weightless form with crossing contact from the axial struts' form: the struts
+slide on each other to an equilibrium tens of centimetres away (the pavilion's, 1.4 million steps with the
+engine's stiffest contacts), where Newton from that start crawls along the soft sliding modes."""
 TABLE_RELAX_STEPS = 2_000_000
 """Relaxation steps at most for a piece laid on the table: its slack knit settles onto the floor."""
 TABLE_NEWTON_STEPS = 60
@@ -59,7 +74,8 @@ SNAP_JUMP = 0.05
 """A step whose form moves a node farther than this share of the footprint has snapped through."""
 OTHER_EQUILIBRIUM = 0.01
 """Share of the footprint by which another start's equilibrium must differ to be reported as another one."""
-GRAVITY_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40, max_iterations=100_000)
+GRAVITY_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40, max_iterations=100_000,
+                               contact_sets=CONTACT_SETS)
 """Each step from the last standing form: Newton first, relaxation only if it fails."""
 
 
@@ -99,21 +115,29 @@ class _Builder:
     ground: bool
     weighted: bool
 
-    def model(self, net: CableNet, *, contact: bool) -> ShellModel:
+    def model(self, net: CableNet, *, contact: bool, laps: Laps | None = None) -> ShellModel:
         return build_model(self.pattern, net, self.design, contact=contact, ground=self.ground,
-                           weighted=self.weighted)
+                           weighted=self.weighted, laps=laps)
 
 
 def form_find(design: Design, pattern: StrutPattern, net: CableNet, model: ShellModel, opts: SolverOptions,
-              levels: list[Level]) -> SolveResult:
-    """The design's form on ``model`` (built on ``net``) by the strategy it needs; the resolution levels it
-    went through into ``levels``."""
+              levels: list[Level]) -> tuple[SolveResult, ShellModel]:
+    """The design's form on ``model`` (built on ``net``) by the strategy it needs, and the model it was found on
+    (``model``, or with crossing contact on the triangles one with the laps its form has); the resolution levels
+    it went through into ``levels``."""
     build = _Builder(pattern, design, design.feet != "none", design.weighted)
+    gravity = design.membrane_model == "physical" and design.weighted and build.ground
+    if design.crossing_contact and gravity and design.feet != "table" and net.resolution is None:
+        return crossings_along_gravity(build, net, model, opts)
+    return _form_find(design, build, net, model, opts, levels, gravity), model
+
+
+def _form_find(design: Design, build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions,
+               levels: list[Level], gravity: bool) -> SolveResult:
     if design.crossing_contact and design.feet == "table":
         return on_table(build, net, model, opts)
     if design.crossing_contact:
         return with_crossings(build, net, model, opts, levels)
-    gravity = design.membrane_model == "physical" and design.weighted and build.ground
     if net.resolution is None and gravity:
         return along_gravity(model, opts)
     if net.resolution is None:
@@ -231,6 +255,44 @@ def with_crossings(build: _Builder, net: CableNet, model: ShellModel, opts: Solv
         opts.max_newton_iterations, CROSSING_NEWTON_STEPS))), "crossing contact")
     return replace(second, solve_ms=second.solve_ms + first.solve_ms, iterations=second.iterations + first.iterations,
                    newton_iterations=second.newton_iterations + first.newton_iterations)
+
+
+def crossings_along_gravity(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions
+                            ) -> tuple[SolveResult, ShellModel]:
+    """A physical shell with crossing contact on its feet, and the model it was found on: the weightless form with
+    the struts as straight axial members and the feet free to turn; there the laps between units found (struts
+    that pass within :data:`core.shell.crossings.LAP_CAPTURE` gaps of each other) and the model built again with a
+    contact at each (triangles); the crossings and laps bending and bearing from that form, still weightless, by
+    the contacts' active set; then the struts set into their sockets and gravity ramped as :func:`along_gravity`
+    does."""
+    plain = build.model(net, contact=False)
+    first = checked(solve(plain.pinned.with_loads(np.zeros_like(plain.network.loads)),
+                          options=replace(opts, perturbation=plain.perturbation)), "weightless form, axial struts")
+    if not first.converged:
+        members = model.network.n_members
+        failed = replace(first, nodes=model.crossing_start(first.nodes[:plain.n_body]), forces=np.zeros(members),
+                         lengths=np.zeros(members))
+        return replace(failed, extra={**failed.extra, "path": "weightless form, axial struts", "standing_load": 0.0,
+                                      "snap_through_load": None, "snaps": [], "laps": 0}), model
+    laps = None
+    if model.triangles and build.design.crossing_laps:
+        s = model.n_struts
+        sides = membrane_normals(first.nodes, net.triangles, net.nodes, 2 * s)
+        laps = find_laps(first.nodes[:2 * s], s, build.design.contact_gap, model.contact_struts, sides)
+        model = build.model(net, contact=True, laps=laps)
+    light = model.pinned.with_loads(np.zeros_like(model.network.loads))
+    start = light.at(model.crossing_start(first.nodes[:plain.n_body], whole=True))
+    second = checked(solve(start, options=replace(
+        opts, perturbation=None, contact_sets=CONTACT_SETS,
+        max_iterations=max(opts.max_iterations, CROSSING_RELAX_STEPS),
+        max_newton_iterations=max(opts.max_newton_iterations, CROSSING_NEWTON_STEPS))),
+        "weightless form, crossing contact")
+    found = along_gravity(model, opts, start=second)
+    found = replace(found, extra={**found.extra, "laps": 0 if laps is None else len(laps.pairs)})
+    steps = (found.iterations + second.iterations + first.iterations,
+             found.newton_iterations + second.newton_iterations + first.newton_iterations)
+    return replace(found, solve_ms=found.solve_ms + second.solve_ms + first.solve_ms, iterations=steps[0],
+                   newton_iterations=steps[1]), model
 
 
 def on_table(build: _Builder, net: CableNet, model: ShellModel, opts: SolverOptions) -> SolveResult:

@@ -17,7 +17,7 @@ import numpy as np
 from core.engine.laws import make_laws
 from core.engine.network import Network, build_network
 from core.shell.cable_net import CableNet
-from core.shell.crossings import ModelArrays, split_at_crossings
+from core.shell.crossings import Laps, ModelArrays, split_at_crossings
 from core.shell.design import Design
 from core.shell.pattern import StrutPattern
 from core.types import GRAVITY, FloatArray, FloatM, FloatNx3, IntArray
@@ -51,11 +51,13 @@ class ShellModel:
     crossing_at: FloatArray = field(default_factory=lambda: np.zeros(0))
     """...and where along it the node lies, 0 at end 2k, 1 at end 2k + 1."""
 
-    def crossing_start(self, ends: FloatNx3) -> FloatNx3:
+    def crossing_start(self, ends: FloatNx3, *, whole: bool = False) -> FloatNx3:
         """A start for the crossing model from a form of the struts as straight axial members (the
         strut-end nodes ``ends``): each crossing node on its strut's line; where the two struts of a
         contact pass through each other there (the first strut not on its side by the least gap),
-        both crossing nodes moved apart along their common normal until it is."""
+        both crossing nodes moved apart along their common normal until it is. ``whole``: each strut moved
+        instead, ends and crossing nodes together, by the sum of its contacts' moves (it stays straight: the knit
+        at its pockets takes the move; a kink of centimetres in a tube strains it by per mille, kilonewtons)."""
         n_ends = len(ends)  # the membrane's nodes (the model without crossings)
         x = np.array(self.network.nodes, dtype=float)
         x[:n_ends] = ends[:n_ends]
@@ -70,8 +72,15 @@ class ShellModel:
             apart = net.contact_sign * np.einsum("ij,ij->i", n, x[c[:, 1]] - x[c[:, 4]])
             overlap = np.maximum(net.contact_gap - apart, 0.0)
             shift = (0.5 * overlap * net.contact_sign)[:, None] * n
-            x[c[:, 1]] += shift
-            x[c[:, 4]] -= shift
+            if whole:  # each strut by the sum of its contacts' shifts
+                moves = np.zeros((self.n_struts, 3))
+                np.add.at(moves, c[:, 0] // 2, shift)
+                np.add.at(moves, c[:, 3] // 2, -shift)
+                x[:2 * self.n_struts] += np.repeat(moves, 2, axis=0)
+                x[self.crossing_node] += moves[self.crossing_strut]
+            else:
+                x[c[:, 1]] += shift
+                x[c[:, 4]] -= shift
         return x
     width: FloatM | None = None
     """Physical model: tributary width (m) of every cable member (the knit strip it stands for)."""
@@ -297,10 +306,12 @@ class _Choice:
 
 
 def build_model(pattern: StrutPattern, net: CableNet, design: Design, *, contact: bool | None = None,
-                ground: bool | None = None, weighted: bool | None = None) -> ShellModel:
+                ground: bool | None = None, weighted: bool | None = None, laps: Laps | None = None) -> ShellModel:
     """The shell model of ``design`` on the cable net ``net``. Each of ``contact`` (crossing struts split,
     bending and bearing on each other), ``ground`` (feet pinned on the ground, which the free nodes stay
-    above; False: a free piece) and ``weighted`` (self-weight) is as the design says unless given."""
+    above; False: a free piece) and ``weighted`` (self-weight) is as the design says unless given. ``laps``
+    (triangles with contact): contacts at the laps between units a form has (:func:`core.shell.crossings.find_laps`)
+    beside the crossings inside units."""
     choice = _Choice(design.crossing_contact if contact is None else contact,
                      design.feet != "none" if ground is None else ground,
                      design.weighted if weighted is None else weighted)
@@ -318,10 +329,10 @@ def build_model(pattern: StrutPattern, net: CableNet, design: Design, *, contact
     lift[:, 2] = design.upward_bias * np.clip(1.0 - (radius / float(radius.max())) ** 2, 0.0, None)
     if design.membrane_model == "physical":
         if design.membrane_elements == "triangles":
-            model = _triangles(pattern, net, design, choice, nodes, fixed, lift)
+            model = _triangles(pattern, net, design, choice, nodes, fixed, lift, laps)
         else:
             model = _physical(pattern, net, design, choice, nodes, fixed, lift)
-        return _socketed(model, pattern, design) if choice.ground and not choice.contact else model
+        return _socketed(model, pattern, design) if choice.ground else model
     return _linear(pattern, net, design, choice, nodes, fixed, lift)
 
 
@@ -332,7 +343,7 @@ def _socketed(model: ShellModel, pattern: StrutPattern, design: Design) -> Shell
     if footing.kind == "pin":
         return model
     feet = np.asarray(pattern.feet, dtype=np.int64)
-    tops = pattern.other_end(feet)
+    tops = _next_along(model, pattern, feet)
     k = footing.rotational_stiffness(design.strut_section, pattern.physical_length[pattern.strut_of(feet)])
     net = model.network
     x = net.nodes + model.perturbation
@@ -341,6 +352,18 @@ def _socketed(model: ShellModel, pattern: StrutPattern, design: Design) -> Shell
     node_mass = None if model.node_mass is None else np.r_[model.node_mass, np.zeros(len(feet))]
     return replace(model, network=network, perturbation=perturbation, node_mass=node_mass, n_anchors=len(feet),
                    socket_foot=feet)
+
+
+def _next_along(model: ShellModel, pattern: StrutPattern, ends: IntArray) -> IntArray:
+    """Each strut end's neighbour along its strut: its first crossing node (crossing contact), else the other end."""
+    out = pattern.other_end(ends).copy()
+    for i, e in enumerate(ends):
+        k = int(e) // 2
+        mine = np.flatnonzero(model.crossing_strut == k)
+        if len(mine):
+            at = model.crossing_at[mine]
+            out[i] = model.crossing_node[mine[np.argmin(at) if e % 2 == 0 else np.argmax(at)]]
+    return out
 
 
 def _linear(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,
@@ -452,7 +475,7 @@ both zero, slack)."""
 
 
 def _triangles(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choice, nodes: FloatNx3,
-               fixed: np.ndarray, lift: FloatNx3) -> ShellModel:
+               fixed: np.ndarray, lift: FloatNx3, laps: Laps | None = None) -> ShellModel:
     """Struts of the real section in a membrane of constant-strain triangles of the knit: the flat pattern as
     its rest shape with the hub's darts sewn, wale, course and two diagonal fibre families (the knit's
     curves less the diagonals' share, the diagonals its shear rigidity); the pocket ties of a resolution
@@ -483,18 +506,48 @@ def _triangles(pattern: StrutPattern, net: CableNet, design: Design, choice: _Ch
     knit_mass = area_share * (dead.knit / float(area_share.sum()))
     strut_mass = (section.mass_per_length * pattern.physical_length + section.sleeve_mass
                   + 2 * section.end_cap_mass)
-    node_mass = knit_mass + _end_shares(np.r_[strut_mass, np.zeros(t)], edges, n_ends)
-    loads = np.zeros((n_ends, 3))
+    arrays = ModelArrays(nodes, lift, edges, rest, np.r_[np.full(s, section.ea), tie_ea(section.ea, tie_rest, pattern)],
+                         np.r_[strut_mass, np.zeros(t)])
+    cross = split_at_crossings(pattern, design, arrays, on_membrane=net.crossing_nodes,
+                               laps=laps) if choice.contact else None
+    if cross is not None:
+        arrays = cross.arrays
+        fixed = np.r_[fixed, np.zeros((len(arrays.nodes) - n_ends, 3), bool)]
+        # the contacts as stiff as half the shortest strut (EA / L): an overlap of microns under newtons, and a
+        # contact force resolved to 1e-8 N at metres from the origin (the engine's default, a hundred times
+        # stiffer, resolves 1e-6 N there: above a relative residual of 1e-9 of the pavilion's forces)
+        cross.engine["contact_stiffness"] = section.ea / (0.5 * float(pattern.physical_length.min()))
+    n = len(arrays.nodes)
+    node_mass = np.r_[knit_mass, np.zeros(n - n_ends)] + _end_shares(arrays.mass, arrays.edges, n)
+    loads = np.zeros((n, 3))
     if choice.weighted:
         loads[:, 2] = -GRAVITY * node_mass
-    network = build_network(nodes=nodes, edges=edges, is_cable=np.zeros(s + t, bool), rest_length=rest,
-                            ea=np.r_[np.full(s, section.ea), tie_ea(section.ea, tie_rest, pattern)], fixed=fixed,
-                            loads=loads, ground=choice.ground,
+    network = build_network(nodes=arrays.nodes, edges=arrays.edges, is_cable=np.zeros(len(arrays.edges), bool),
+                            rest_length=arrays.rest, ea=arrays.ea, fixed=fixed, loads=loads, ground=choice.ground,
                             membranes=tri, membrane_rest=sewn_rest(pattern, net.nodes, tri),
                             membrane_directions=directions, membrane_laws=laws, membrane_table=table,
-                            membrane_weight=np.ones((len(tri), 4)))
-    return ShellModel(network=network, perturbation=lift, n_struts=s, node_mass=node_mass, n_cables=0,
-                      n_ties=t, dead=dead, triangles=True)
+                            membrane_weight=np.ones((len(tri), 4)), **(cross.engine if cross else {}))
+    if cross is not None and laps is not None and len(laps.pairs):  # each lap on its side as the form has it
+        network = network.with_contacts(cross.lap_contacts, design.contact_gap, laps.sign,
+                                        cross.engine["contact_stiffness"])
+    if cross is not None and design.crossing_friction == "stick":
+        network = network.with_contact_stick(stick_stiffness(design, pattern))
+    return ShellModel(network=network, perturbation=arrays.lift, n_struts=s, node_mass=node_mass, n_cables=0,
+                      n_ties=t, dead=dead, triangles=True, **(cross.model if cross else {}))
+
+
+STICK_TILT = 0.01
+"""The stuck contacts' tangential stiffness k_t is set so that the tilt stiffness k_t d^2 it adds between two
+struts (the spring measures the axes' offset across the current normal, so a strut rolling over the other is
+resisted too, :mod:`core.engine.elements.contacts`) is this share of the shortest strut's EI / L."""
+
+
+def stick_stiffness(design: Design, pattern: StrutPattern) -> float:
+    """N/m: the tangential stiffness of a stuck crossing (:data:`STICK_TILT`): about 4.6 kN/m on the pavilion, a
+    slip of a millimetre under 5 N."""
+    section = design.strut_section
+    ei = section.ei * section.sleeve_knockdown
+    return STICK_TILT * ei / (float(pattern.physical_length.min()) * design.contact_gap**2)
 
 
 def tie_ea(strut_ea: float, tie_rest: FloatM, pattern: StrutPattern) -> FloatM:

@@ -66,7 +66,7 @@ STUDY_1_20: dict[str, Any] = dict(
     # a loose piece (no feet, no ground) whose own weight is negligible (an acrylic strut weighs
     # 0.03 N against knit tensions of newtons): only the prestress and the crossings shape it
     feet="none", self_weight=False,
-    membrane_model="physical", crossing_contact=True, check_structure=False,
+    membrane_model="physical", crossing_contact=True, check_structure=False, membrane_element="bars",
     strut_section=dict(outer_diameter=0.003, wall=0.00149, youngs_modulus=3.2e9, density=1190.0,
                        compressive_strength=100e6, sleeve_knockdown=1.0, sleeve_mass=0.0),
     machine={"pocket_length": 0.002, "pocket_width": 0.0015, "pocket_clearance": 0.00025,

@@ -136,6 +136,8 @@ METRICS: tuple[Metric, ...] = (
        column=True),
     _m("max_strut_moment", "float", "N m", "structure", "largest bending moment in a strut", "lower"),
     _m("max_contact_force", "float", "N", "structure", "largest force between crossing struts", "lower"),
+    _m("max_friction_utilization", "float", "", "structure",
+       "largest tangential force of a stuck crossing over Coulomb's mu N", "lower"),
     _m("max_displacement", "float", "m", "structure", "largest displacement under a load case", "lower",
        column=True),
     _m("max_uplift", "float", "N", "structure", "largest upward foot reaction", "lower", column=True),
@@ -253,6 +255,7 @@ class Metrics(TypedDict, total=False):
     max_pocket_utilization: float
     max_strut_moment: float
     max_contact_force: float
+    max_friction_utilization: float
     max_displacement: float
     max_uplift: float
     max_foot_horizontal: float

@@ -37,11 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from core.engine.elements.contacts import contact_forces
+from core.engine.elements.contacts import bundle as contacts_bundle
+from core.engine.elements.contacts import contact_forces, stick_forces
 from core.engine.elements.hinges import hinge_moments
 from core.engine.mechanics import residual
 from core.engine.network import Network
-from core.engine.solver import SolveResult, SolverOptions, solve
+from core.engine.solver import CONTACT_SETS, SolveResult, SolverOptions, solve
 from core.shell.cable_net import CableNet
 from core.shell.design import Design
 from core.shell.forms import checked
@@ -55,8 +56,9 @@ CASES = ("self_weight", "wind", "visitor_push", "apex_load")
 FOOTING_CHECKS = ("socket", "lift", "slide", "tip")
 """The footing checks: the socket's moment over its capacity, and the base's lift, sliding and tipping."""
 DEMANDS = ("max_displacement", "slack_fraction", "max_strut_utilization", "max_membrane_utilization",
-           "max_strut_moment", "max_contact_force", "max_pocket_utilization", "max_uplift", "max_foot_horizontal",
-           "max_socket_moment", "max_footing_utilization", *(f"max_{c}_utilization" for c in FOOTING_CHECKS))
+           "max_strut_moment", "max_contact_force", "max_friction_utilization", "max_pocket_utilization",
+           "max_uplift", "max_foot_horizontal", "max_socket_moment", "max_footing_utilization",
+           *(f"max_{c}_utilization" for c in FOOTING_CHECKS))
 """The demands a case reports when it stands."""
 LOAD_FACTORS = (1.5, 2.0, 3.0, 5.0)
 """Gravity multiples tried for the load factor, in order."""
@@ -66,7 +68,7 @@ WIND_PASSES = 6
 """Most re-computations of the follower wind pressure on the deformed surface."""
 WIND_SETTLED = 1e-3
 """Relative change of the wind loads between passes that counts as settled."""
-CASE_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40)
+CASE_SOLVER = SolverOptions(tolerance=1e-9, newton_start=1.0, max_newton_iterations=40, contact_sets=CONTACT_SETS)
 """From an equilibrium, Newton goes first; relaxation only if a polish fails. Budgets in steps; a case that
 reaches the solver's wall-clock safety cap ends the evaluation as ``timeout`` (:class:`TimedOut`)."""
 
@@ -93,6 +95,8 @@ class LoadCase:
     """(S,) each strut's largest bending moment, N m (0 without crossing contact)."""
     contact_force: FloatArray = field(default_factory=lambda: np.zeros(0))
     """(C,) the crossing struts' contact forces, N."""
+    friction_utilization: FloatArray = field(default_factory=lambda: np.zeros(0))
+    """(C,) each stuck crossing's tangential force over Coulomb's ``mu N`` (``crossing_friction_coefficient``)."""
     socket_moment: FloatArray = field(default_factory=lambda: np.zeros(0))
     """(F,) each socket's moment, N m (none for pinned feet)."""
     footing: dict[str, FloatArray] = field(default_factory=dict)
@@ -122,6 +126,7 @@ class LoadCase:
             "max_membrane_utilization": _max(self.membrane_utilization),
             "max_strut_moment": _max(self.strut_moment),
             "max_contact_force": _max(self.contact_force),
+            "max_friction_utilization": _max(self.friction_utilization),
             "max_pocket_utilization": _max(self.pocket_utilization),
             "max_uplift": float(max(0.0, -self.reactions[:, 2].min(initial=0.0))),
             "max_foot_horizontal": float(np.hypot(self.reactions[:, 0], self.reactions[:, 1]).max(initial=0.0)),
@@ -204,13 +209,13 @@ class _Checks:
         comp = np.maximum(-model.strut_forces(f), 0.0)
         cables = f[model.cables]
         moment = np.zeros(model.n_struts)
-        contact = np.zeros(0)
         bent = len(net.hinges) - model.n_anchors  # the struts' own hinges (crossing contact), then the sockets'
         if bent:
             np.maximum.at(moment, model.segment_strut,
                           hinge_moments(x, net.hinges[:bent], net.hinge_stiffness[:bent]))
-        if len(net.contacts):
-            contact = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
+        held = result.extra.get("contacts_held")  # the contacts the case's active set held (and so stuck)
+        contact, friction = contact_demands(net if held is None else net.with_held_contacts(held), x,
+                                            self.design.crossing_friction_coefficient)
         if model.triangles:
             sigma, _, phi = model.membrane_tension(x)
             knit, safety = self.design.knit, self.design.safety
@@ -252,7 +257,8 @@ class _Checks:
         return LoadCase(
             name=name, status=result.status.value, message=result.message, stands=stands, nodes=x, forces=f,
             reactions=reactions, strut_utilization=comp / self.strut_capacity + moment / self.moment_capacity,
-            strut_moment=moment, contact_force=contact, socket_moment=socket, footing=footing,
+            strut_moment=moment, contact_force=contact, friction_utilization=friction, socket_moment=socket,
+            footing=footing,
             membrane_utilization=np.maximum(membrane, 0.0), pocket_utilization=comp / self.pocket_capacity,
             max_displacement=moved, slack_fraction=slack_fraction,
             why=why)
@@ -402,6 +408,7 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
         "max_pocket_utilization": worst("max_pocket_utilization"),
         "max_strut_moment": worst("max_strut_moment"),
         "max_contact_force": worst("max_contact_force"),
+        "max_friction_utilization": worst("max_friction_utilization"),
         "max_displacement": worst("max_displacement"),
         "max_uplift": worst("max_uplift"),
         "max_foot_horizontal": worst("max_foot_horizontal"),
@@ -420,6 +427,17 @@ def _verdict(design: Design, checks: _Checks, cases: list[LoadCase], base: Netwo
     return Structure(cases=cases, metrics=metrics, reasons=reasons)
 
 
+def contact_demands(net: Network, x: FloatNx3, mu: float) -> tuple[FloatArray, FloatArray]:
+    """(each crossing's normal force N, each stuck crossing's tangential force over Coulomb's ``mu N``) at ``x``."""
+    if not len(net.contacts):
+        return np.zeros(0), np.zeros(0)
+    contact = np.maximum(contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness,
+                                        net.contact_held)[1], 0.0)
+    tangential = stick_forces(x, contacts_bundle(net))[1]
+    mu_n = mu * contact
+    return contact, np.where(tangential > 0.0, tangential / np.where(mu_n > 0.0, mu_n, 1e-300), 0.0)
+
+
 def _reasons(design: Design, cases: list[LoadCase], summaries: dict[str, Any], metrics: dict[str, Any],
              span: float, load_factor: float, any_standing: bool) -> list[str]:
     """Why the shell is not structurally sound (empty when it is)."""
@@ -433,6 +451,7 @@ def _reasons(design: Design, cases: list[LoadCase], summaries: dict[str, Any], m
     for key, label in (("max_strut_utilization", "strut buckling, crushing or bending"),
                        ("max_pocket_utilization", "pocket bearing"),
                        ("max_membrane_utilization", "knit tension"),
+                       ("max_friction_utilization", "a stuck crossing would slip (Coulomb)"),
                        ("max_socket_utilization", "socket moment"),
                        ("max_lift_utilization", "a base lifts"),
                        ("max_slide_utilization", "a base slides"),

@@ -8,9 +8,9 @@ import importlib
 import pytest
 
 FRONT_DOORS = {
-    "core.engine": ["SOLVER_VERSION", "InputError", "Network", "NetworkError", "SolveResult", "SolverOptions",
-                    "Status", "build_network", "contact_gradient", "pack_form", "parse_problem", "polish", "solve",
-                    "solve_problem", "stopped_at", "unpack_form"],
+    "core.engine": ["CONTACT_SETS", "SOLVER_VERSION", "InputError", "Network", "NetworkError", "SolveResult",
+                    "SolverOptions", "Status", "build_network", "contact_gradient", "pack_form", "parse_problem",
+                    "polish", "solve", "solve_problem", "stopped_at", "unpack_form"],
     "core.shell": ["DESIGN_VERSION", "PRESETS", "Compute", "Design", "Evaluation", "MachineProfile", "evaluate",
                    "preset", "preview_png"],
     "core.knit": ["FORMATS", "NEEDS_FORM", "KnitPlan", "KnitPlanError", "export_files", "knit_plan",

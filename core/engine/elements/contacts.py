@@ -38,10 +38,11 @@ import numpy as np
 from core.engine.elements.common import FD_STEP, MASS_SAFETY, fd_hessian, scatter
 from core.engine.jit import njit
 from core.engine.network import Network
-from core.types import FloatArray, FloatNx3, IntArray
+from core.types import BoolArray, FloatArray, FloatNx3, IntArray
 
 __all__ = ["PAIRS", "Contacts", "bundle", "contact_forces", "contact_gaps", "contact_gradient", "contact_kernel",
-           "forces", "gap_gradient", "relax_react"]
+           "forces", "gap_gradient", "held_of", "relax_forces", "relax_react",
+           "stick_forces", "stick_of"]
 
 PAIRS = tuple((p, q) for p in range(6) for q in range(p + 1, 6))
 """The node pairs of a row that the contact couples in the tangent: all of them."""
@@ -67,16 +68,56 @@ class Contacts(NamedTuple):
     """(C,) +-1, the first strut's side."""
     stiffness: FloatArray
     """(C,) penalty stiffness, N/m."""
+    held: BoolArray
+    """(C,) held closed both ways (an active set's closed contacts): the penalty acts on either side of g = 0."""
+    stick: FloatArray
+    """(C,) tangential stiffness of a held contact, N/m (0: frictionless): the penalty ``k_t |P delta|^2 / 2`` on
+    its nodes' offset across the normal, ``P delta = (I - n n^T)(x_a - x_b)`` (stuck where they were set)."""
+
+
+def held_of(net: Network) -> BoolArray:
+    """(C,) which of ``net``'s contacts are held closed both ways."""
+    return np.zeros(len(net.contacts), dtype=np.bool_) if net.contact_held is None else net.contact_held
+
+
+def stick_of(net: Network) -> FloatArray:
+    """(C,) the tangential stiffness of ``net``'s contacts, N/m (0: frictionless)."""
+    return np.zeros(len(net.contacts)) if net.contact_stick is None else net.contact_stick
 
 
 def bundle(net: Network) -> Contacts:
-    return Contacts(net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
+    return Contacts(net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness, held_of(net),
+                    stick_of(net))
 
 
 def forces(x: FloatNx3, data: Contacts) -> tuple[FloatNx3, float]:
-    """The reference twin's (nodal forces N, energy J) of the penalty."""
-    out, _, energy = contact_forces(x, data.nodes, data.gap, data.sign, data.stiffness)
-    return out, energy
+    """The reference twin's (nodal forces N, energy J) of the penalty and the stuck contacts' tangential springs."""
+    out, _, energy = contact_forces(x, data.nodes, data.gap, data.sign, data.stiffness, data.held)
+    stuck, tangential = stick_forces(x, data)
+    return out + stuck, energy + float(np.sum(0.5 * tangential**2 / np.where(data.stick > 0, data.stick, 1.0)))
+
+
+def stick_forces(x: FloatNx3, data: Contacts) -> tuple[FloatNx3, FloatArray]:
+    """(nodal forces N, each contact's tangential force N (C,)) of the held contacts' tangential springs: the
+    force ``k_t |P delta|`` that holds the two struts from sliding on each other (friction, stuck)."""
+    out = np.zeros_like(x)
+    on = data.held & (data.stick > 0.0) if len(data.nodes) else np.zeros(0, bool)
+    if not on.any():
+        return out, np.zeros(len(data.nodes))
+    c = data.nodes
+    g, grad = contact_gradient(x, c, data.gap, data.sign)
+    delta = x[c[:, 1]] - x[c[:, 4]]
+    # grad of |P delta|^2 / 2: P delta at a, -P delta at b, and the normal's turning through (g + d) grad g
+    gh = -(g + data.gap)[:, None, None] * grad
+    gh[:, 1] += delta
+    gh[:, 4] -= delta
+    tangential = data.stick * np.linalg.norm(delta - np.einsum("ij,ij->i", delta, grad[:, 1])[:, None] * grad[:, 1],
+                                             axis=1)
+    k = np.where(on, data.stick, 0.0)
+    for j in range(6):
+        for axis in range(3):
+            out[:, axis] -= np.bincount(c[:, j], weights=k * gh[:, j, axis], minlength=x.shape[0])
+    return out, np.where(on, tangential, 0.0)
 
 
 def contact_gradient(x: FloatNx3, contacts: IntArray, gap: FloatArray, sign: FloatArray
@@ -105,14 +146,15 @@ def contact_gaps(x: FloatNx3, contacts: IntArray, gap: FloatArray, sign: FloatAr
     return contact_gradient(x, contacts, gap, sign)[0]
 
 
-def contact_forces(x: FloatNx3, contacts: IntArray, gap: FloatArray, sign: FloatArray, stiffness: FloatArray
-                   ) -> tuple[FloatNx3, FloatArray, float]:
-    """(nodal forces N, contact forces N (C,), energy J) of the penalty at ``x``."""
+def contact_forces(x: FloatNx3, contacts: IntArray, gap: FloatArray, sign: FloatArray, stiffness: FloatArray,
+                   held: BoolArray | None = None) -> tuple[FloatNx3, FloatArray, float]:
+    """(nodal forces N, contact forces N (C,), energy J) of the penalty at ``x``; a contact ``held`` closed
+    may pull (a negative force: the active set releases it)."""
     forces = np.zeros_like(x)
     if not len(contacts):
         return forces, np.zeros(0), 0.0
     g, grad = contact_gradient(x, contacts, gap, sign)
-    lam = stiffness * np.maximum(-g, 0.0)
+    lam = stiffness * (np.where(held, -g, np.maximum(-g, 0.0)) if held is not None else np.maximum(-g, 0.0))
     for k in range(6):
         for axis in range(3):
             forces[:, axis] += np.bincount(contacts[:, k], weights=lam * grad[:, k, axis], minlength=x.shape[0])
@@ -187,6 +229,24 @@ def _gradient(x, data, q, grad):  # pragma: no cover - compiled
 
 
 @njit(nogil=True, error_model="numpy")
+def _stick_gradient(x, data, q, out):  # pragma: no cover - compiled
+    """The gradient (6, 3) of ``h = |P delta|^2 / 2`` of contact row ``q`` into ``out``; returns h."""
+    ci = data.nodes
+    g = gap_gradient(x, ci, q, data.gap[q], data.sign[q], out)
+    w = g + data.gap[q]  # s n . delta
+    for k in range(6):
+        for p in range(3):
+            out[k, p] = -w * out[k, p]
+    h = 0.0
+    for p in range(3):
+        e = x[ci[q, 1], p] - x[ci[q, 4], p]
+        out[1, p] += e
+        out[4, p] -= e
+        h += e * e
+    return 0.5 * (h - w * w)
+
+
+@njit(nogil=True, error_model="numpy")
 def _mass_floor(s):  # pragma: no cover - compiled
     """The relaxation's smallest mass, as its integration step sets it."""
     smax = 0.0
@@ -212,6 +272,34 @@ def _masses(x, s, free, ground, ci, q, mfloor, minv):  # pragma: no cover - comp
 
 
 @njit(nogil=True, error_model="numpy")
+def relax_forces(x, data, r, s):  # pragma: no cover - compiled
+    """The held contacts' tangential springs in the relaxation: forces into ``r``, their stiffness bound into ``s``
+    (Gershgorin rows of ``k_t (I - n n^T)`` across the two nodes, and the normal's turning at the struts' ends)."""
+    ci = data.nodes
+    grad = np.empty((6, 3))
+    for q in range(ci.shape[0]):
+        kt = data.stick[q]
+        if not (data.held[q] and kt > 0.0):
+            continue
+        h = _stick_gradient(x, data, q, grad)
+        span = 1e300
+        for j in (0, 3):
+            length = 0.0
+            for p in range(3):
+                du = x[ci[q, j + 2], p] - x[ci[q, j], p]
+                length += du * du
+            if length < span:
+                span = length
+        w = data.gap[q] * data.gap[q] + 2.0 * h
+        for k in range(6):
+            node = ci[q, k]
+            bound = 6.0 * kt if k in (1, 4) else 6.0 * kt * w / span
+            for p in range(3):
+                r[node, p] -= kt * grad[k, p]
+                s[node, p] += bound
+
+
+@njit(nogil=True, error_model="numpy")
 def relax_react(x, v, r, s, free, ground, data, project):  # noqa: C901  # pragma: no cover - compiled
     """Crossing struts in the relaxation, held like the ground.
 
@@ -227,7 +315,8 @@ def relax_react(x, v, r, s, free, ground, data, project):  # noqa: C901  # pragm
     mfloor = -1.0
     for q in range(ci.shape[0]):
         g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
-        if not np.isfinite(g) or g >= CONTACT_TOUCH * abs(cd[q]):
+        both = data.held[q]
+        if not np.isfinite(g) or (g >= CONTACT_TOUCH * abs(cd[q]) and not both):
             continue
         if mfloor < 0.0:
             mfloor = _mass_floor(s)
@@ -245,15 +334,15 @@ def relax_react(x, v, r, s, free, ground, data, project):  # noqa: C901  # pragm
             continue
         if not project:
             lam = -push / gmg
-            if lam > 0.0:
+            if lam > 0.0 or both:
                 for k in range(6):
                     node = ci[q, k]
                     for p in range(3):
                         r[node, p] += lam * grad[k, p]
             continue
-        if g < 0.0:
+        if g < 0.0 or (both and g > 0.0):
             step = -g / gmg
-            back = vel / gmg if vel < 0.0 else 0.0
+            back = vel / gmg if (vel < 0.0 or both) else 0.0
             for k in range(6):
                 node = ci[q, k]
                 for p in range(3):
@@ -266,9 +355,11 @@ def contact_kernel(x, data, pos, r, tangent, with_tangent):  # noqa: C901  # pra
     """The contacts' penalty ``k g^2 / 2`` (g < 0) into ``r`` (forces ``-k g grad g``) and
     (``with_tangent``) ``k (grad g grad g^T + g d2g)`` into ``tangent``; returns the energy. A contact
     that touches without pressing (0 <= g < CONTACT_HOLD d, where relaxation leaves it) is held in
-    the tangent, so that Newton's first step does not pass the struts through each other. ``d2g`` is
-    the central difference of the exact gradient, an 18 x 18 block per active contact. ``x`` is
-    perturbed and restored (pass a copy when another thread reads it)."""
+    the tangent, so that Newton's first step does not pass the struts through each other; one ``held``
+    closed is a spring both ways (its force may pull), and with a tangential stiffness also holds its nodes'
+    offset across the normal (:func:`stick_forces`). ``d2g`` is the central difference of the exact gradient,
+    an 18 x 18 block per active contact. ``x`` is perturbed and restored (pass a copy when another thread reads
+    it)."""
     ci = data.nodes
     cd = data.gap
     cs = data.sign
@@ -277,11 +368,13 @@ def contact_kernel(x, data, pos, r, tangent, with_tangent):  # noqa: C901  # pra
     gp = np.empty((6, 3))
     gm = np.empty((6, 3))
     hess = np.empty((18, 18))
+    stuck = np.empty((18, 18))
     for q in range(ci.shape[0]):
         g = gap_gradient(x, ci, q, cd[q], cs[q], grad)
-        if not (g < CONTACT_HOLD * abs(cd[q])):
+        both = data.held[q]
+        if not np.isfinite(g) or not (g < CONTACT_HOLD * abs(cd[q]) or both):
             continue
-        if g > 0.0:
+        if g > 0.0 and not both:
             g = 0.0  # touching, not pressed: no force, but held in the tangent
         k = data.stiffness[q]
         energy += 0.5 * k * g * g
@@ -289,6 +382,13 @@ def contact_kernel(x, data, pos, r, tangent, with_tangent):  # noqa: C901  # pra
             node = ci[q, a]
             for p in range(3):
                 r[node, p] -= k * g * grad[a, p]
+        kt = data.stick[q] if both else 0.0
+        if kt > 0.0:
+            energy += kt * _stick_gradient(x, data, q, gp)
+            for a in range(6):
+                node = ci[q, a]
+                for p in range(3):
+                    r[node, p] -= kt * gp[a, p]
         if not with_tangent:
             continue
         span = 0.0
@@ -302,5 +402,10 @@ def contact_kernel(x, data, pos, r, tangent, with_tangent):  # noqa: C901  # pra
                 for p in range(3):
                     for c in range(3):
                         hess[3 * a + p, 3 * b + c] = k * (grad[a, p] * grad[b, c] + g * hess[3 * a + p, 3 * b + c])
+        if kt > 0.0:
+            fd_hessian(_stick_gradient, x, data, q, ci, FD_STEP * np.sqrt(span), gp, gm, stuck)
+            for a in range(18):
+                for b in range(18):
+                    hess[a, b] += kt * stuck[a, b]
         scatter(tangent, pos, q, hess)
     return energy

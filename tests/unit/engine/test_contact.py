@@ -209,3 +209,48 @@ def test_relaxation_holds_a_crossing_that_rests_on_the_floor() -> None:
     # B's crossing node: P down, B's two halves (straight to within the hinge's bending) and the contact
     # up; B is pinned level with the crossing, so its members take almost none of P: the floor takes it
     assert x[4, 2] == pytest.approx(GAP, abs=1e-6)
+
+
+def test_a_stuck_contact_is_consistent_its_forces_and_tangent_against_central_differences() -> None:
+    """A held contact with a tangential spring (friction that sticks), its nodes slid 4 mm apart across the
+    normal and pressed: the compiled residual against the vectorized twin, the forces against central differences
+    of the energy, and the tangent against central differences of the forces."""
+    from core.engine.tangent import energy_state
+
+    net = _cross().with_held_contacts(np.ones(1, bool)).with_contact_stick(5e4)
+    x = solve(_cross(), options=SolverOptions(perturbation=(0.0, 0.0, 1e-3))).nodes.copy()
+    x[4, 2] += 1e-4
+    x[1, 0] += 3e-3
+    x[4, 1] -= 2.5e-3
+    r_compiled, energy = energy_state(net, x)[2:]
+    r_twin = residual(net, x)[0]
+    assert np.abs(r_compiled - r_twin).max() <= 1e-9 * np.abs(r_twin).max()
+    h = 1e-7
+    flat = x.reshape(-1)
+    fd = np.zeros(flat.size)
+    for k in range(flat.size):
+        xp, xm = flat.copy(), flat.copy()
+        xp[k] += h
+        xm[k] -= h
+        fd[k] = -(energy_state(net, xp.reshape(-1, 3))[3] - energy_state(net, xm.reshape(-1, 3))[3]) / (2 * h)
+    external = net.loads.reshape(-1)
+    assert np.abs(fd + external - r_twin.reshape(-1)).max() <= 1e-5 * np.abs(r_twin).max()
+    n_dof = 3 * net.n_nodes
+    asm = Assembler(net, np.arange(n_dof))
+    k_mat = asm.full(asm.upper(x)[2]).toarray()
+    fdk = np.zeros_like(k_mat)
+    for col in range(n_dof):
+        xp, xm = flat.copy(), flat.copy()
+        xp[col] += h
+        xm[col] -= h
+        rp, rm = residual(net, xp.reshape(-1, 3))[0], residual(net, xm.reshape(-1, 3))[0]
+        fdk[:, col] = -(rp - rm).reshape(-1) / (2 * h)
+    assert np.abs(fdk - k_mat).max() <= 1e-6 * np.abs(k_mat).max()
+    # the tangential force is the spring's k_t times the offset across the normal
+    from core.engine.elements.contacts import bundle, stick_forces
+
+    _, tangential = stick_forces(x, bundle(net))
+    _, grad = contact_gradient(x, net.contacts, net.contact_gap, net.contact_sign)
+    delta = x[1] - x[4]
+    n = grad[0, 1]
+    assert tangential[0] == pytest.approx(5e4 * np.linalg.norm(delta - (delta @ n) * n), rel=1e-12)

@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -31,7 +33,8 @@ TOL = 1e-7
 """Relative residual, as in test_bending.py: 1e-6 N of imbalance at these loads."""
 
 
-def _lever_on_beam_column(n: int, axial: float, weight: float, length: float = 1.2, arm: float = 0.3):
+def _lever_on_beam_column(n: int, axial: float, weight: float, length: float = 1.2, arm: float = 0.3,
+                          lift: float = 0.0):
     """Strut A (nodes 0..n) along x on z = 0, pinned at 0, on a roller at n (z held), compressed by ``axial``
     at n, y held everywhere. Strut B along y at A's mid-span, ``GAP`` above it: its pin b0 at y = -arm, its
     crossing node b at y = 0, its far end b1 at y = +arm loaded by ``weight`` downwards (b1's x held, so B
@@ -39,7 +42,7 @@ def _lever_on_beam_column(n: int, axial: float, weight: float, length: float = 1
     s = np.linspace(0.0, length, n + 1)
     a_nodes = np.c_[s, np.zeros(n + 1), np.zeros(n + 1)]
     mid = length / 2
-    b_nodes = np.array([[mid, -arm, GAP], [mid, 0.0, GAP], [mid, arm, GAP]])
+    b_nodes = np.array([[mid, -arm, GAP + lift], [mid, 0.0, GAP + lift], [mid, arm, GAP + lift]])
     nodes = np.r_[a_nodes, b_nodes]
     b0, b, b1 = n + 1, n + 2, n + 3
     edges = np.r_[np.c_[np.arange(n), np.arange(1, n + 1)], [[b0, b], [b, b1]]]
@@ -60,14 +63,19 @@ def _lever_on_beam_column(n: int, axial: float, weight: float, length: float = 1
                          contacts=[(k - 1, k, k + 1, b0, b, b1)], contact_gap=GAP, contact_side=[0.0, 0.0, -1.0])
 
 
-@pytest.mark.parametrize("ratio", [0.0, 0.3, 0.6])
-def test_a_lever_pressing_through_the_contact_deflects_a_beam_column(ratio: float) -> None:
+@pytest.mark.parametrize(("ratio", "sets", "lift"), [(0.0, 0, 0.0), (0.3, 0, 0.0), (0.6, 0, 0.0), (0.3, 6, 0.0),
+                                                     (0.6, 6, 0.002)])
+def test_a_lever_pressing_through_the_contact_deflects_a_beam_column(ratio: float, sets: int, lift: float) -> None:
+    """With the one-sided penalty (``sets`` 0) and with the active set: from touching, the contact held from the
+    start; from 2 mm apart, B falls onto A under the one-sided penalty first and is then held."""
     n, length, weight = 32, 1.2, 0.5
     pcr = np.pi**2 * EI / length**2
     axial = ratio * pcr
-    net = _lever_on_beam_column(n, axial, weight)
-    res = solve(net, options=SolverOptions(tolerance=TOL))
+    net = _lever_on_beam_column(n, axial, weight, lift=lift)
+    res = solve(net, options=SolverOptions(tolerance=TOL, contact_sets=sets))
     assert res.status is Status.CONVERGED, res.message
+    if sets:
+        assert res.extra["contacts_closed"] == 1 and res.extra["contact_sets"] == (1 if lift == 0 else 2)
     x = res.nodes
     b0, b, b1 = n + 1, n + 2, n + 3
     _, lam, _ = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
@@ -135,11 +143,11 @@ def _triple(t: float, weight: float, gap: float = 0.001, radius: float = 1.0, ti
                          contact_side=[0.0, 0.0, 1.0])
 
 
-@pytest.mark.parametrize("t", [0.3, 0.5])
-def test_a_reciprocal_triple_carries_w_over_one_minus_t_at_each_contact(t: float) -> None:
+@pytest.mark.parametrize(("t", "sets"), [(0.3, 0), (0.5, 0), (0.5, 6)])
+def test_a_reciprocal_triple_carries_w_over_one_minus_t_at_each_contact(t: float, sets: int) -> None:
     weight = 10.0
     net = _triple(t, weight)
-    res = solve(net, options=SolverOptions(tolerance=TOL))
+    res = solve(net, options=SolverOptions(tolerance=TOL, contact_sets=sets))
     assert res.status is Status.CONVERGED, res.message
     _, lam, _ = contact_forces(res.nodes, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
     assert lam == pytest.approx(np.full(3, weight / (1 - t)), rel=1e-4)
@@ -148,3 +156,72 @@ def test_a_reciprocal_triple_carries_w_over_one_minus_t_at_each_contact(t: float
     length = float(np.linalg.norm(net.nodes[6] - net.nodes[0]))
     moments = hinge_moments(res.nodes, net.hinges, net.hinge_stiffness)
     assert moments[0::2] == pytest.approx(np.full(3, t * weight * length), rel=2e-3)
+
+
+def test_the_active_set_releases_a_contact_that_would_pull() -> None:
+    """A beam-column pulled away from a strut that touched it: B is now a beam on two supports (its far end on a
+    roller), unloaded, and A under a load Q down at mid-span. Held closed, the contact would pull B down with A;
+    the active set sees its force pull, releases it and solves again: B stays straight, the gap opens by A's
+    deflection ``Q L^3 / (48 EI) * 3 (tan u - u) / u^3`` (the same beam-column closed form), and no force acts."""
+    n, length, q = 32, 1.2, 2.0
+    axial = 0.3 * np.pi**2 * EI / length**2
+    net = _lever_on_beam_column(n, axial, 0.0)
+    b1 = n + 3
+    fixed = net.fixed.copy()
+    fixed[b1, 2] = True
+    loads = net.loads.copy()
+    loads[n // 2, 2] = -q
+    net = replace(net, fixed=fixed, loads=loads)
+    held = solve(net.with_held_contacts(np.ones(1, bool)), options=SolverOptions(tolerance=TOL))
+    assert held.converged and contact_forces(held.nodes, net.contacts, net.contact_gap, net.contact_sign,
+                                             net.contact_stiffness, np.ones(1, bool))[1][0] < -0.1 * q
+    res = solve(net, options=SolverOptions(tolerance=TOL, contact_sets=6))
+    assert res.status is Status.CONVERGED, res.message
+    assert res.extra == {**res.extra, "contact_sets": 2, "contacts_closed": 0}
+    x = res.nodes
+    u = 0.5 * length * np.sqrt(axial / EI)
+    exact = q * length**3 / (48 * EI) * 3 * (np.tan(u) - u) / u**3
+    assert -x[n // 2, 2] == pytest.approx(exact, rel=6e-3)
+    gap = float(contact_gaps(x, net.contacts, net.contact_gap, net.contact_sign)[0])
+    assert gap == pytest.approx(exact, rel=6e-3)
+    assert np.abs(x[n + 1:, 2] - GAP).max() < 1e-9  # B straight where it was
+
+
+def test_a_stuck_crossing_carries_a_push_along_the_lower_strut_into_its_pin() -> None:
+    """Friction that sticks (the knit sandwiched between the tubes): B lies on A at its mid-span, pressed by W at
+    its far end as in the lever, and is pushed along A's axis by P at its crossing node, its pin on a roller along
+    A (its far end held along A). Frictionless, B turns freely in plan about its far end (the push works along a
+    free motion: no equilibrium). Stuck with a tangential spring k_t, the push goes through the contact into A and
+    A's pin carries it (B's far end, held along A's axis, none of it), the nodes' offset across the normal is
+    P / k_t, and the lever's normal force is unchanged (to the tilt stiffness ``k_t d^2`` the spring adds between
+    the two struts, 0.4 N m/rad here: 0.2 % of the lever's force; with k_t = 2e5 N/m it is 17 %, which is why the
+    shell's k_t is small, see core.shell.model.STICK_TILT)."""
+    n, weight, push, kt = 32, 0.5, 0.02, 2e3
+    net = _lever_on_beam_column(n, 0.0, weight)
+    b0, b, b1 = n + 1, n + 2, n + 3
+    fixed = net.fixed.copy()
+    fixed[b0, 0] = False  # B's pin now a roller along A
+    fixed[:n + 1, 0] = False
+    fixed[0, 0] = True  # A pinned at 0, its other nodes free along x (the roller at n)
+    loads = net.loads.copy()
+    loads[b, 0] = push
+    net = replace(net, fixed=fixed, loads=loads)
+    free = solve(net, options=SolverOptions(tolerance=TOL, contact_sets=4, max_iterations=20_000))
+    assert not free.converged
+    stuck = net.with_contact_stick(kt)
+    res = solve(stuck, options=SolverOptions(tolerance=TOL, contact_sets=4))
+    assert res.status is Status.CONVERGED, res.message
+    x = res.nodes
+    _, lam, _ = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
+    lever = weight * (x[b1, 1] - x[b0, 1]) / (x[b, 1] - x[b0, 1])
+    assert lam[0] == pytest.approx(lever, rel=5e-3)
+    # the fixed dofs' residuals are the supports' reactions: A's pin takes the push, B's far end (held along x)
+    # nothing of it: it went through the contact
+    from core.engine.mechanics import residual
+
+    r = residual(stuck, x)[0]
+    assert -r[0, 0] == pytest.approx(-push, rel=1e-3)
+    assert abs(r[b1, 0]) < 1e-3 * push
+    k = n // 2
+    delta = x[b] - x[k]
+    assert abs(delta[0]) == pytest.approx(push / kt, rel=2e-3)

@@ -19,8 +19,8 @@ from tests.support.references import strut_distance
 
 
 def _model(**update: object):
-    """The pavilion on the bar net (crossing contact is wired to it), with and without crossings, on pins
-    (sockets are not wired to crossing contact)."""
+    """The pavilion on the bar net (whose knit strips wrap over the first strut at each crossing), with and
+    without crossings, on pins."""
     design = preset("pavilion-2019").model_copy(update={"membrane_element": "bars", "footing": Footing(), **update})
     pattern = strut_pattern(design)
     return design, pattern, build_model(pattern, cable_net(pattern, design), design)
@@ -177,7 +177,7 @@ def test_at_a_resolution_level_the_first_strut_lies_on_the_knit(name: str, h: fl
     c = model.network.contacts
     assert np.array_equal(c[:, 1], net.crossing_nodes)  # the first strut's node: the membrane's
     assert np.all(c[:, 4] >= net.n_nodes)  # the second's: its own
-    assert model.network.n_nodes == net.n_nodes + len(pairs)
+    assert model.n_body == net.n_nodes + len(pairs)  # and the sockets' anchors after them
 
 
 
@@ -191,3 +191,101 @@ def test_a_fine_level_meets_its_area_bound() -> None:
     a, b, c = xy[tri[:, 0]], xy[tri[:, 1]], xy[tri[:, 2]]
     area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
     assert area.max() <= np.sqrt(3) / 4 * 0.005**2 * (1 + 1e-9)
+
+
+def test_on_the_triangles_each_crossing_is_a_contact_and_each_socket_holds_its_first_segment() -> None:
+    """The preset (triangles, sockets) with crossing contact: a contact and two hinges per unit, then the nine
+    sockets, each turning its foot's segment up to the strut's crossing node (the tube below the crossing)."""
+    design = preset("pavilion-2019").model_copy(update={"crossing_contact": True})
+    pattern = strut_pattern(design)
+    model = build_model(pattern, cable_net(pattern, design), design)
+    net = model.network
+    assert model.triangles and len(net.contacts) == len(crossings(pattern)[0]) == 45
+    assert len(net.hinges) == 2 * 45 + len(pattern.feet) and model.n_anchors == len(pattern.feet)
+    edges = {tuple(sorted(e)) for e in net.edges.tolist()}
+    for anchor, foot, top in net.hinges[model.sockets]:
+        assert anchor >= model.n_body and (min(foot, top), max(foot, top)) in edges
+        mine = model.crossing_node[model.crossing_strut == foot // 2]
+        assert top in mine  # the crossing node, not the far end: a strut that bends there
+    # the contacts are as stiff as half the shortest strut (EA / L), not the engine's hundredfold default
+    assert net.contact_stiffness == pytest.approx(design.strut_section.ea / (0.5 * pattern.physical_length.min()))
+
+
+def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    """Least distance of two segments on a 2001-point grid along one, exactly along the other."""
+    d = q1 - q0
+    best = np.inf
+    for s in np.linspace(0.0, 1.0, 2001):
+        p = p0 + s * (p1 - p0)
+        t = np.clip((p - q0) @ d / (d @ d), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(p - (q0 + t * d))))
+    return best
+
+
+def test_laps_are_the_struts_that_pass_within_a_gap_and_a_half_the_outer_one_first() -> None:
+    """Four struts over a dome's top (the membrane's normal +z): 0 and 1 pass 5 mm apart, 1 above at mid-span and
+    0 at a quarter of its length; 0 and 2 are an excluded pair (a unit's own crossing); 3 passes 30 mm from the
+    others (more than 1.5 gaps of 14 mm). Checked against a brute-force distance."""
+    from core.shell.crossings import find_laps
+
+    gap = 0.014
+    ends = np.array([[-0.25, 0, 0], [0.75, 0, 0],  # 0 along x; its quarter point at the origin
+                     [0, -0.5, 0.005], [0, 0.5, 0.005],  # 1 along y, 5 mm above 0 at its middle
+                     [0, -0.3, -0.005], [0.2, 0.3, -0.005],  # 2 crosses 0 below it (excluded)
+                     [0.5, -0.5, 0.04], [0.5, 0.5, 0.04]])  # 3 far above
+    up = np.tile([0.0, 0.0, 1.0], (8, 1))
+    laps = find_laps(ends, 4, gap, np.array([[0, 2]]), up)
+    assert laps.pairs.tolist() == [[1, 0]]  # 1 is the outer: first
+    assert laps.where[0] == pytest.approx([0.5, 0.25], abs=1e-12)
+    assert laps.distance[0] == pytest.approx(_segment_distance(ends[0], ends[1], ends[2], ends[3]), abs=1e-6)
+    assert laps.distance[0] == pytest.approx(0.005, abs=1e-12)
+    assert min(_segment_distance(ends[6], ends[7], ends[2 * k], ends[2 * k + 1]) for k in range(3)) > 1.5 * gap
+    # the sign puts the first (1, along y) on the side sign (u x w) of the second (0, along x): u x w = -z, 1 is up
+    assert laps.sign.tolist() == [-1.0]
+
+
+def test_a_contact_added_with_its_sign_is_checked() -> None:
+    design = preset("pavilion-2019").model_copy(update={"crossing_contact": True})
+    pattern = strut_pattern(design)
+    net = build_model(pattern, cable_net(pattern, design), design).network
+    row = net.contacts[:1]
+    more = net.with_contacts(row, 0.014, np.array([-1.0]), 1e7)
+    assert len(more.contacts) == len(net.contacts) + 1 and more.contact_sign[-1] == -1.0
+    from core.engine.network import NetworkError
+
+    with pytest.raises(NetworkError, match="contact_sign"):
+        net.with_contacts(row, 0.014, np.array([0.5]), 1e7)
+    with pytest.raises(NetworkError, match="contact_gap"):
+        net.with_contacts(row, 0.0, np.array([1.0]), 1e7)
+
+
+@pytest.mark.slow
+def test_the_pavilion_with_crossing_contact_stands_under_its_weight() -> None:
+    """The preset's struts bearing on each other at their crossings, stuck there by the knit between them (the
+    active set from the weightless form of axial struts, then gravity ramped): an equilibrium under the whole dead
+    load with a positive-definite tangent and no limit point on the way, no node on the floor, every contact on its
+    side to the penalty's overlap, the bent tubes (a brute-force distance of their polylines) never more than a
+    fifth of a diameter into each other (the stick's spring lets a crossing slip by centimetres: 12.2 of 14 mm at
+    the closest, docs/studies/structure.md), and the supports' reactions carrying the weight."""
+    from core.engine.elements.contacts import contact_forces, contact_gaps
+    from core.engine.mechanics import residual
+    from core.shell.evaluation import evaluate
+
+    design = preset("pavilion-2019").model_copy(update={"crossing_contact": True})
+    ev = evaluate(design, compute="form")
+    assert ev.result is not None and ev.model is not None
+    res, model = ev.result, ev.model
+    assert res.converged and res.stable, res.message
+    assert res.extra["standing_load"] == 1.0 and res.extra["snaps"] == [] and ev.metrics["on_floor"] == 0
+    net = model.network.with_held_contacts(res.extra["contacts_held"])  # the held ones stuck
+    x = res.nodes
+    lam = contact_forces(x, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)[1]
+    assert lam.max() > 1.0 and np.all(lam >= 0.0)  # they bear, newtons
+    gaps = contact_gaps(x, net.contacts, net.contact_gap, net.contact_sign)
+    assert np.all(gaps >= -lam / net.contact_stiffness * (1 + 1e-9) - 1e-15)
+    for q, row in enumerate(net.contacts):
+        a0, a, a1, b0, b, b1 = row
+        assert strut_distance(x, (a0, a, a1), (b0, b, b1)) >= 0.8 * net.contact_gap[q]
+    r = residual(net, x)[0]
+    held = net.fixed.all(axis=1)
+    assert -float(r[held, 2].sum()) == pytest.approx(-float(net.loads[:, 2].sum()), rel=1e-6)
