@@ -209,8 +209,10 @@ class Network:
             raise NetworkError("contact_sign", f"needs one sign (+1 or -1) per contact ({len(rows)})")
         if len(rows) and (rows.min() < 0 or rows.max() >= n):
             raise NetworkError("contacts", f"node indices must be in 0..{n - 1}")
-        if not (np.isfinite(gap) and gap > 0 and np.isfinite(stiffness) and stiffness > 0):
-            raise NetworkError("contact_gap", "gap and stiffness must be finite numbers > 0")
+        if not (np.isfinite(gap) and gap > 0):
+            raise NetworkError("contact_gap", f"must be a finite number > 0, m (got {gap})")
+        if not (np.isfinite(stiffness) and stiffness > 0):
+            raise NetworkError("contact_stiffness", f"must be a finite number > 0, N/m (got {stiffness})")
         held = None if self.contact_held is None else np.r_[self.contact_held, np.zeros(len(rows), bool)]
         stick = None if self.contact_stick is None else np.r_[self.contact_stick, np.zeros(len(rows))]
         return replace(self, contacts=np.r_[self.contacts, rows], contact_gap=np.r_[self.contact_gap,

@@ -347,6 +347,10 @@ class Design(_Strict):
 
     @model_validator(mode="after")
     def _membrane_elements(self) -> Design:
+        if self.crossing_laps and not (self.crossing_contact and self.membrane_model == "physical"
+                                       and self.membrane_elements == "triangles" and self.feet == "outer_row"):
+            raise ValueError("crossing_laps: needs crossing_contact on the 'physical' model's triangles with feet "
+                             "'outer_row' (the laps are found in the weightless form on its feet)")
         if self.footing.kind != "pin" and (self.membrane_model != "physical" or self.feet != "outer_row"):
             raise ValueError(f"footing.kind: '{self.footing.kind}' needs membrane_model 'physical' and feet "
                              f"'outer_row' (the 'linear' model's forces are abstract; a piece without feet has "

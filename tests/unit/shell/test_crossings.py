@@ -257,6 +257,20 @@ def test_a_contact_added_with_its_sign_is_checked() -> None:
         net.with_contacts(row, 0.014, np.array([0.5]), 1e7)
     with pytest.raises(NetworkError, match="contact_gap"):
         net.with_contacts(row, 0.0, np.array([1.0]), 1e7)
+    with pytest.raises(NetworkError, match="contact_stiffness"):
+        net.with_contacts(row, 0.014, np.array([1.0]), -1.0)
+
+
+def test_laps_are_refused_where_they_are_not_found() -> None:
+    """The laps are found only in the physical triangles' weightless form on its feet: elsewhere a clear error
+    names the field rather than a setting that does nothing."""
+    with pytest.raises(ValidationError, match="crossing_laps"):  # no contact
+        Design.model_validate({**preset("pavilion-2019").model_dump(), "crossing_laps": True})
+    with pytest.raises(ValidationError, match="crossing_laps"):
+        Design.model_validate({**preset("pavilion-2019").model_dump(), "crossing_laps": True, "crossing_contact": True,
+                               "membrane_element": "bars"})
+    assert Design.model_validate({**preset("pavilion-2019").model_dump(), "crossing_laps": True,
+                                  "crossing_contact": True}).crossing_laps
 
 
 @pytest.mark.slow
