@@ -30,7 +30,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from core.shell.design import Design
-from core.shell.materials import Footing, StrutSection
+from core.shell.materials import Footing, KnitMaterial, StrutSection
 from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
@@ -50,7 +50,7 @@ INDEXED = re.compile(r"^([a-z_]+)\[(\d+)\]$")
 DOTTED = re.compile(r"^([a-z_]+)\.([a-z_]+)$")
 """A variable that is a field of a nested part of the design: ``footing.base_mass``,
 ``strut_section.outer_diameter`` (the parts in :data:`NESTED`)."""
-NESTED: dict[str, type[BaseModel]] = {"footing": Footing, "strut_section": StrutSection}
+NESTED: dict[str, type[BaseModel]] = {"footing": Footing, "knit": KnitMaterial, "strut_section": StrutSection}
 """The nested parts of a design whose numeric fields a campaign may vary."""
 TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0)}
 """Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""

@@ -131,6 +131,8 @@ class KnitPlan:
     petal_grids: list[tuple[float, float]]
     """Per petal: (s0, t0), the local coordinates of stitch (0, 0)'s corner, m."""
     notes: list[str]
+    body_plies: float = 1.0
+    """Ends of the body yarn knitted as one (``KnitMaterial.plies``): its metres and grams times this."""
 
     def estimates(self, passes: dict[str, int] | None = None) -> dict[str, Any]:
         """Stitches, courses, carriage passes, machine time and yarn by section and in all.
@@ -154,7 +156,7 @@ class KnitPlan:
                 n_pass = int(sec.height + pocket_rows + tube_rows + waste)
             width_m = sec.width * m.needle_pitch + 0.1  # carriage overshoot both ends
             seconds = m.time_calibration * n_pass * (width_m / m.carriage_speed + m.turnaround)
-            body_m = counts["body"] * m.loop_length
+            body_m = counts["body"] * m.loop_length * self.body_plies
             pocket_m = (counts["reinforcement"] + 2 * counts["pocket"]) * m.loop_length
             waste_m = counts["waste"] * m.loop_length
             row: dict[str, Any] = {
@@ -292,7 +294,7 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
         all_pockets += drawing.pockets
     seams += _hub_darts(design, sections, len(pattern.axes))
     return KnitPlan(machine=m, sections=sections, pockets=all_pockets, seams=seams, petal_grids=grids,
-                    notes=list(NOTES))
+                    notes=list(NOTES), body_plies=design.knit.plies)
 
 
 @dataclass

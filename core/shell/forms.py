@@ -241,7 +241,9 @@ def with_crossings(build: _Builder, net: CableNet, model: ShellModel, opts: Solv
                    levels: list[Level]) -> SolveResult:
     """Crossing contact in two steps, as the shell is built: the struts first as straight axial members
     from the flat start (a strut hinged at its crossing would fold at half its length, where the flat
-    start holds it), then from that form with the crossings bending and bearing (``model``)."""
+    start holds it), then from that form with the crossings bending and bearing (``model``), each strut
+    moved whole off the struts it passes through (a kink of the gap at a crossing node left kilonewtons of
+    residual, and the course-first table piece converged from no start)."""
     plain = build.model(net, contact=False)
     first = checked(solve(plain.network, options=replace(opts, perturbation=plain.perturbation)), "axial struts") \
         if net.resolution is None else through_levels(build, net, plain, opts, levels)
@@ -249,7 +251,7 @@ def with_crossings(build: _Builder, net: CableNet, model: ShellModel, opts: Solv
         members = model.network.n_members  # the failure, on the crossing model's nodes and members
         return replace(first, nodes=model.crossing_start(first.nodes), forces=np.zeros(members),
                        lengths=np.zeros(members))
-    start = model.network.at(model.crossing_start(first.nodes))
+    start = model.network.at(model.crossing_start(first.nodes, whole=True))
     # from near an equilibrium Newton goes first: relaxation crawls along the struts' bending
     second = checked(solve(start, options=replace(opts, perturbation=None, newton_start=1.0, max_newton_iterations=max(
         opts.max_newton_iterations, CROSSING_NEWTON_STEPS))), "crossing contact")

@@ -304,6 +304,12 @@ class KnitMaterial(_Strict):
                     "0.12.0); the triangle membrane weighs the knit plan's yarn instead (its stitches, loop length "
                     "and deniers: 0.33 kg/m^2 of relaxed body for the pavilion, core.shell.model.dead_load)")
     thickness: float = Field(default=0.0015, gt=0.0, le=0.05, description="m (assumed: 1.5 mm)")
+    plies: float = Field(
+        default=1.0, ge=1.0, le=8.0,
+        description="ends of the body yarn knitted as one (a doubled yarn in the same stitch): the curves, the "
+                    "strengths and the yarn's mass (the knit plan's and the areal mass) times this, the "
+                    "stitches and the shrinkage as they are (assumed: the loops of a plied yarn share the load "
+                    "alike; not checked against the 15-gauge needle's yarn range). 1: the knit as given")
 
     @model_validator(mode="after")
     def _breaks_within_its_yarn(self) -> KnitMaterial:
@@ -316,6 +322,21 @@ class KnitMaterial(_Strict):
                     f"elongation_at_break {self.elongation_at_break:g} ({at_break:.4g} N/m): the knit would "
                     f"stretch past breaking before reaching its strength")
         return self
+
+    def plied(self) -> KnitMaterial:
+        """This knit with :attr:`plies` taken into its curves, strengths and areal mass (``plies`` 1 then):
+        what the models and the strength checks use."""
+        p = self.plies
+        if p == 1.0:
+            return self
+
+        def times(curve: KnitCurve) -> KnitCurve:
+            return curve.model_copy(update={"tension": tuple(p * t for t in curve.tension)})
+
+        return self.model_copy(update={
+            "wale": times(self.wale), "course": times(self.course), "strength_wale": p * self.strength_wale,
+            "strength_course": p * self.strength_course, "shear_rigidity": p * self.shear_rigidity,
+            "areal_mass": p * self.areal_mass, "plies": 1.0})
 
     def fibre_tables(self) -> list[tuple[tuple[float, ...], tuple[float, ...]]]:
         """The triangle membrane's fibre laws (strain, N/m): wale, course and the diagonals' shear law.

@@ -244,7 +244,7 @@ def dead_load(pattern: StrutPattern, design: Design) -> DeadLoad:
     sleeves and end caps (core.knit.plan counts the same stitches one by one; the tests compare)."""
     m, section = design.machine, design.strut_section
     stitch = m.course_height * m.wale_width
-    body_per_stitch = m.loop_length * m.body_denier / 9000.0 / 1000.0  # kg
+    body_per_stitch = design.knit.plies * m.loop_length * m.body_denier / 9000.0 / 1000.0  # kg
     pocket_per_stitch = m.loop_length * m.pocket_denier / 9000.0 / 1000.0
     # a pocket is sized in the pocket yarn's stitches and drawn on the body grid (one pixel a body stitch)
     along = m.pocket_length * m.course_height / m.pocket_course_height
@@ -384,7 +384,8 @@ def _linear(pattern: StrutPattern, net: CableNet, design: Design, choice: _Choic
         strut_mass = (section.mass_per_length * pattern.physical_length + section.sleeve_mass
                       if per_length is None else per_length * pattern.physical_length)
         mass = np.r_[strut_mass, np.zeros(len(net.edges))]
-        areal = design.knit.areal_mass if design.membrane_mass_per_area is None else design.membrane_mass_per_area
+        areal = (design.knit.plied().areal_mass if design.membrane_mass_per_area is None
+                 else design.membrane_mass_per_area)
         # membrane weight: each triangle's flat area shared by its three corners
         node_mass = _corner_shares(net.nodes, net.triangles, n_ends) * areal
     arrays = ModelArrays(nodes, lift, edges, rest, ea, mass)
@@ -436,7 +437,7 @@ def _physical(pattern: StrutPattern, net: CableNet, design: Design, choice: _Cho
     edges = np.vstack([struts, ties, cable_edges])
     rest = np.r_[pattern.physical_length, tie_rest, cable_rest]
     cable = np.r_[np.zeros(s + t, bool), np.ones(c, bool)]
-    knit = design.knit
+    knit = design.knit.plied()
     index = np.r_[np.full((s + t, 2), -1), np.tile([0, 1], (c, 1))]
     scale = np.r_[np.zeros((s + t, 2)), np.c_[width * np.cos(phi) ** 2, width * np.sin(phi) ** 2]]
     nominal = width * knit.wale.tangent(1.0)  # a knit strip's tangent at 100 % strain: the force floor
@@ -498,7 +499,7 @@ def _triangles(pattern: StrutPattern, net: CableNet, design: Design, choice: _Ch
     course = np.c_[-wale[:, 1], wale[:, 0]]
     r2 = np.sqrt(0.5)
     directions = np.stack([wale, course, r2 * (wale + course), r2 * (wale - course)], axis=1)
-    knit = design.knit
+    knit = design.knit.plied()
     laws = make_fibre_laws(knit.fibre_tables())
     table = np.tile(np.array([0, 1, 2, 2], np.int64), (len(tri), 1))
     dead = dead_load(pattern, design)

@@ -171,7 +171,7 @@ class _Checks:
         elif self.physical:
             assert model.width is not None and model.wale_angle is not None
             phi = model.wale_angle
-            knit = design.knit
+            knit = design.knit.plied()
             strength = knit.strength_wale * np.cos(phi) ** 2 + knit.strength_course * np.sin(phi) ** 2
             self.membrane_capacity = model.width * strength / safety.membrane
         else:
@@ -218,7 +218,7 @@ class _Checks:
                                             self.design.crossing_friction_coefficient)
         if model.triangles:
             sigma, _, phi = model.membrane_tension(x)
-            knit, safety = self.design.knit, self.design.safety
+            knit, safety = self.design.knit.plied(), self.design.safety
             strength = knit.strength_wale * np.cos(phi) ** 2 + knit.strength_course * np.sin(phi) ** 2
             tri_slack = sigma[:, 1] <= WRINKLED * np.maximum(sigma[:, 0], 0.0)
             membrane_t = sigma[:, 0] / (strength / safety.membrane)

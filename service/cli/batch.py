@@ -146,7 +146,9 @@ def optimize(
     owner = owner_id()
     if claim_campaign(engine, owner, settings.lease_seconds, cid) is None:
         fail(f"campaign {cid} is driven elsewhere")
-    with local_workers(processes, max_idle=3, quiet=True), \
+    # the workers stay for the whole campaign: between its batches they wait while the search chooses the next
+    # points (seconds for RBFOpt), and workers that left after 3 idle seconds left the driver evaluating alone
+    with local_workers(processes, max_idle=None, quiet=True), \
             Progress(TextColumn(f"campaign {cid}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                      TextColumn("best {task.fields[best]}"), TimeElapsedColumn(), console=err,
                      disable=as_json) as bar:

@@ -142,11 +142,13 @@ def stop_before_start() -> threading.Event:
 
 
 @contextmanager
-def local_workers(n: int, *, max_idle: float, quiet: bool = False) -> Iterator[list[subprocess.Popen[bytes]]]:
-    """``n`` worker processes on this machine for the duration of a command, then stopped."""
+def local_workers(n: int, *, max_idle: float | None, quiet: bool = False) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """``n`` worker processes on this machine for the duration of a command, then stopped. ``max_idle``: each also
+    exits after that many idle seconds (None: only when stopped)."""
     stdout = subprocess.DEVNULL if quiet else None
-    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", "--max-idle", str(max_idle)],
-                              stdout=stdout) for _ in range(n)]
+    idle = [] if max_idle is None else ["--max-idle", str(max_idle)]
+    procs = [subprocess.Popen([sys.executable, "-m", "service.cli", "worker", *idle], stdout=stdout)
+             for _ in range(n)]
     try:
         yield procs
     finally:

@@ -85,8 +85,13 @@ def test_fields_of_a_designs_parts_are_variables() -> None:
     assert s.bounds()["footing.base_mass"] == (5.0, 50.0, False)
     with pytest.raises(ValidationError, match=r"footing.base_mass: bounds \[-1.0, 50.0\] leave the field's range"):
         CampaignSpec(preset="pavilion-2019", variables={"footing.base_mass": (-1.0, 50.0)}, budget=4)
-    with pytest.raises(ValidationError, match=r"knit.thickness: not a numeric design parameter"):
-        CampaignSpec(preset="pavilion-2019", variables={"knit.thickness": (0.001, 0.002)}, budget=4)
+    with pytest.raises(ValidationError, match=r"pocket_yarn.thickness: not a numeric design parameter"):
+        CampaignSpec(preset="pavilion-2019", variables={"pocket_yarn.thickness": (0.001, 0.002)}, budget=4)
+    # the body knit's numbers are (its yarn's plies, for one)
+    assert CampaignSpec(preset="pavilion-2019", variables={"knit.plies": (1.0, 4.0)}, budget=4).bounds()[
+        "knit.plies"] == (1.0, 4.0, False)
+    assert apply_point({"knit": {"thickness": 0.002}}, {"knit.plies": 2.0}) == {"knit": {"thickness": 0.002,
+                                                                                       "plies": 2.0}}
     with pytest.raises(ValidationError, match=r"footing.kind: not a numeric design parameter"):
         CampaignSpec(preset="pavilion-2019", variables={"footing.kind": (0.0, 1.0)}, budget=4)
 

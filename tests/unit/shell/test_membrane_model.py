@@ -160,3 +160,32 @@ def test_the_knit_along_every_strut_is_in_the_triangles(h: float | None) -> None
     u, v = rest[:, 1] - rest[:, 0], rest[:, 2] - rest[:, 0]
     area = 0.5 * np.abs(u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
     np.testing.assert_allclose(membranes.bundle(model.network).area, area, rtol=1e-12)
+
+
+def test_a_plied_knit_is_the_same_knit_with_its_loads_and_mass_times_the_plies() -> None:
+    """``plies`` 2 is the knit written out by hand with its curves, strengths and shear doubled and a yarn of twice
+    the denier: the same membrane forces at every state, the same node masses and the knit plan's body yarn
+    doubled (the pocket yarn as it was)."""
+    design, pattern, net = _pavilion()
+    knit = design.knit
+    by_hand = KnitMaterial(
+        wale=KnitCurve(strain=knit.wale.strain, tension=tuple(2 * t for t in knit.wale.tension)),
+        course=KnitCurve(strain=knit.course.strain, tension=tuple(2 * t for t in knit.course.tension)),
+        strength_wale=2 * knit.strength_wale, strength_course=2 * knit.strength_course,
+        shear_rigidity=2 * knit.shear_rigidity, areal_mass=2 * knit.areal_mass)
+    plied = design.model_copy(update={"knit": knit.model_copy(update={"plies": 2.0})})
+    heavier = design.model_copy(update={"knit": by_hand, "machine": design.machine.model_copy(
+        update={"body_denier": 2 * design.machine.body_denier})})
+    a, b, one = (build_model(pattern, net, d) for d in (plied, heavier, design))
+    assert a.node_mass is not None and b.node_mass is not None and one.node_mass is not None
+    np.testing.assert_allclose(a.node_mass, b.node_mass, rtol=1e-12)
+    assert a.node_mass.sum() > one.node_mass.sum() + 0.9 * dead_load(pattern, design).body_yarn
+    rng = np.random.default_rng(3)
+    x = a.network.nodes + rng.normal(scale=0.05, size=a.network.nodes.shape)
+    ra, rb = residual(a.network, x)[0], residual(b.network, x)[0]
+    np.testing.assert_allclose(ra, rb, atol=1e-9 * np.abs(rb).max())
+    yarn = [knit_plan(pattern, d).estimates()["total"]["yarn_g"] for d in (plied, design)]
+    assert yarn[0]["body"] == pytest.approx(2 * yarn[1]["body"])
+    assert yarn[0]["pocket"] == pytest.approx(yarn[1]["pocket"])
+    with pytest.raises(ValueError, match="plies"):
+        KnitMaterial(plies=0.5)
