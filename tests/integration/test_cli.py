@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tests.support.check import imbalance
 
@@ -269,3 +270,24 @@ def test_version_presets_params_and_plain_help() -> None:
     for command in ("formfind", "params", "export", "sweep", "run"):
         assert "``" not in run(command, "--help").stdout, command
     assert "knitshell presets" in run("preset", "nope").stderr
+
+
+def test_local_workers_stay_until_stopped_unless_told_to_leave_when_idle(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``knitshell optimize`` keeps its workers for the whole campaign (``max_idle=None``): between batches they
+    wait while the search chooses its next points. With ``max_idle`` a worker leaves by itself once idle that
+    long (what the campaign's workers did after 3 s, leaving the driver to evaluate alone)."""
+    import time
+
+    from service.cli.common import local_workers
+
+    monkeypatch.setenv("KNITSHELL_DATABASE_URL", f"sqlite:///{tmp_path / 'w.db'}")
+    assert run("db", "upgrade").returncode == 0
+    with local_workers(1, max_idle=None, quiet=True) as staying, local_workers(1, max_idle=1.0, quiet=True) as idle:
+        deadline = time.monotonic() + 60
+        while idle[0].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert idle[0].returncode == 0  # left by itself, idle
+        time.sleep(2.0)
+        assert staying[0].poll() is None  # still there, idle for longer than the other took to leave
+    assert staying[0].returncode is not None  # stopped with the command
