@@ -133,6 +133,8 @@ class KnitPlan:
     notes: list[str]
     body_plies: float = 1.0
     """Ends of the body yarn knitted as one (``KnitMaterial.plies``): its metres and grams times this."""
+    pocket_plies: float = 1.0
+    """The same for the pocket yarn (``design.pocket_yarn.plies``)."""
 
     def estimates(self, passes: dict[str, int] | None = None) -> dict[str, Any]:
         """Stitches, courses, carriage passes, machine time and yarn by section and in all.
@@ -157,7 +159,7 @@ class KnitPlan:
             width_m = sec.width * m.needle_pitch + 0.1  # carriage overshoot both ends
             seconds = m.time_calibration * n_pass * (width_m / m.carriage_speed + m.turnaround)
             body_m = counts["body"] * m.loop_length * self.body_plies
-            pocket_m = (counts["reinforcement"] + 2 * counts["pocket"]) * m.loop_length
+            pocket_m = (counts["reinforcement"] + 2 * counts["pocket"]) * m.loop_length * self.pocket_plies
             waste_m = counts["waste"] * m.loop_length
             row: dict[str, Any] = {
                 "stitches": counts["body"] + counts["reinforcement"] + 2 * counts["pocket"] + counts["waste"],
@@ -294,7 +296,7 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
         all_pockets += drawing.pockets
     seams += _hub_darts(design, sections, len(pattern.axes))
     return KnitPlan(machine=m, sections=sections, pockets=all_pockets, seams=seams, petal_grids=grids,
-                    notes=list(NOTES), body_plies=design.knit.plies)
+                    notes=list(NOTES), body_plies=design.knit.plies, pocket_plies=design.pocket_yarn.plies)
 
 
 @dataclass

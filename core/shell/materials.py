@@ -306,10 +306,11 @@ class KnitMaterial(_Strict):
     thickness: float = Field(default=0.0015, gt=0.0, le=0.05, description="m (assumed: 1.5 mm)")
     plies: float = Field(
         default=1.0, ge=1.0, le=8.0,
-        description="ends of the body yarn knitted as one (a doubled yarn in the same stitch): the curves, the "
-                    "strengths and the yarn's mass (the knit plan's and the areal mass) times this, the "
-                    "stitches and the shrinkage as they are (assumed: the loops of a plied yarn share the load "
-                    "alike; not checked against the 15-gauge needle's yarn range). 1: the knit as given")
+        description="ends of this knit's yarn knitted as one (a doubled yarn in the same stitch): the curves, the "
+                    "strengths, the shear rigidity and the yarn's mass (the knit plan's, the dead load's and the "
+                    "areal mass) times this, the stitches and the shrinkage as they are (assumed: the loops of a "
+                    "plied yarn share the load alike; not checked against the 15-gauge needle's yarn range). "
+                    "1: the knit as given")
 
     @model_validator(mode="after")
     def _breaks_within_its_yarn(self) -> KnitMaterial:
@@ -324,7 +325,7 @@ class KnitMaterial(_Strict):
         return self
 
     def plied(self) -> KnitMaterial:
-        """This knit with :attr:`plies` taken into its curves, strengths and areal mass (``plies`` 1 then):
+        """This knit with :attr:`plies` taken into its curves, strengths, shear and areal mass (``plies`` 1 then):
         what the models and the strength checks use."""
         p = self.plies
         if p == 1.0:

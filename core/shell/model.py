@@ -245,7 +245,7 @@ def dead_load(pattern: StrutPattern, design: Design) -> DeadLoad:
     m, section = design.machine, design.strut_section
     stitch = m.course_height * m.wale_width
     body_per_stitch = design.knit.plies * m.loop_length * m.body_denier / 9000.0 / 1000.0  # kg
-    pocket_per_stitch = m.loop_length * m.pocket_denier / 9000.0 / 1000.0
+    pocket_per_stitch = design.pocket_yarn.plies * m.loop_length * m.pocket_denier / 9000.0 / 1000.0
     # a pocket is sized in the pocket yarn's stitches and drawn on the body grid (one pixel a body stitch)
     along = m.pocket_length * m.course_height / m.pocket_course_height
     across = m.pocket_width * m.wale_width / m.pocket_wale_width

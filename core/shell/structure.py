@@ -162,7 +162,7 @@ class _Checks:
         self.moment_capacity = section.elastic_moment / safety.strut
         footing = design.footing
         self.socket_capacity = footing.moment_capacity(section) / safety.strut
-        pocket = design.pocket_yarn
+        pocket = design.pocket_yarn.plied()
         self.pocket_capacity = design.machine.pocket_width * min(pocket.strength_wale, pocket.strength_course) \
             / safety.pocket
         self.physical = model.width is not None or model.triangles

@@ -189,3 +189,14 @@ def test_a_plied_knit_is_the_same_knit_with_its_loads_and_mass_times_the_plies()
     assert yarn[0]["pocket"] == pytest.approx(yarn[1]["pocket"])
     with pytest.raises(ValueError, match="plies"):
         KnitMaterial(plies=0.5)
+    # the pocket yarn plied: its yarn in the knit plan and the dead load doubled, the body's as it was
+    pockets = design.model_copy(update={"pocket_yarn": design.pocket_yarn.model_copy(update={"plies": 2.0})})
+    doubled = knit_plan(pattern, pockets).estimates()["total"]["yarn_g"]
+    assert doubled["pocket"] == pytest.approx(2 * yarn[1]["pocket"])
+    assert doubled["body"] == pytest.approx(yarn[1]["body"])
+    assert dead_load(pattern, pockets).pocket_yarn == pytest.approx(2 * dead_load(pattern, design).pocket_yarn)
+    # and the pocket check uses the plied pocket yarn: twice its capacity
+    from core.shell.structure import _Checks
+
+    plain, both = (_Checks(d, pattern, net, build_model(pattern, net, d)) for d in (design, pockets))
+    assert both.pocket_capacity == pytest.approx(2 * plain.pocket_capacity)
