@@ -121,3 +121,56 @@ def strut_opensees(n: int, length: float, ea: float, ei: float, axial: float, la
     x = np.array([[ops.nodeCoord(k + 1, a) + ops.nodeDisp(k + 1, a) for a in (1, 2)] for k in range(n + 1)])
     ops.wipe()
     return x
+
+
+def frame_opensees(nodes: np.ndarray, beams: list[tuple[int, int]], ea: float, ei: float, fixed: np.ndarray,
+                   loads: np.ndarray, joints: list[tuple[int, int, float, np.ndarray]], pins: list[tuple[int, np.ndarray]],
+                   steps: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Struts as a 3D frame in OpenSees: one elastic beam-column per pair in ``beams`` (area ``ea``, both second
+    moments ``ei``, E = G = 1, torsion J = ``ei``, the corotational transformation), nodes held in their
+    translations where ``fixed`` (N, 3) says, the rotations free. A closed contact is a joint: a ``zeroLength``
+    spring between the two nodes of each ``(i, j, k, normal)`` in ``joints``, stiff ``k`` N/m along the unit
+    ``normal`` only (free to slide across it: the engine's contact along the struts' common normal, taken here from
+    the start, fixed in space). Each ``(node, axis)`` in ``pins`` holds
+    the strut's spin about its own axis there (a pin holds no bending: the engine's struts have no torsion dof to
+    spin). ``loads`` in ``steps``. Returns the nodes' positions and the joints' compressions (N)."""
+    import openseespy.opensees as ops
+
+    ops.wipe()
+    ops.model("basic", "-ndm", 3, "-ndf", 6)
+    n = len(nodes)
+    for k, p in enumerate(nodes):
+        ops.node(k + 1, *map(float, p))
+        if fixed[k].any():
+            ops.fix(k + 1, *[int(v) for v in fixed[k]], 0, 0, 0)
+    ops.geomTransf("Corotational", 1, 0.0, 0.0, 1.0)
+    for e, (i, j) in enumerate(beams):
+        ops.element("elasticBeamColumn", e + 1, int(i) + 1, int(j) + 1, float(ea), 1.0, 1.0, float(ei), float(ei),
+                    float(ei), 1)
+    tag = len(beams)
+    ops.uniaxialMaterial("Elastic", 1, 1e9 * ei)  # the spin restraint
+    for node, axis in pins:
+        tag += 1
+        ops.node(n + tag, *map(float, nodes[node]))
+        ops.fix(n + tag, 1, 1, 1, 1, 1, 1)
+        ref = np.array([0.0, 0.0, 1.0]) if abs(axis[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        ops.element("zeroLength", tag, n + tag, int(node) + 1, "-mat", 1, "-dir", 4, "-orient", *map(float, axis),
+                    *map(float, np.cross(ref, axis)))
+    springs = []
+    for i, j, k, normal in joints:
+        tag += 1
+        ops.uniaxialMaterial("Elastic", tag + 1, float(k))
+        ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        ops.element("zeroLength", tag, int(j) + 1, int(i) + 1, "-mat", tag + 1, "-dir", 1, "-orient", *map(float, normal),
+                    *map(float, np.cross(normal, ref)))
+        springs.append(tag)
+    ops.timeSeries("Linear", 1)
+    ops.pattern("Plain", 1, 1)
+    for k, f in enumerate(loads):
+        if np.any(f != 0.0):
+            ops.load(k + 1, *map(float, f), 0.0, 0.0, 0.0)
+    _analyze(ops, steps, "UmfPack", 100)
+    x = np.array([[ops.nodeCoord(k + 1, a) + ops.nodeDisp(k + 1, a) for a in (1, 2, 3)] for k in range(n)])
+    compression = np.array([-ops.basicForce(t)[0] for t in springs])
+    ops.wipe()
+    return x, compression

@@ -99,13 +99,15 @@ def test_a_lever_pressing_through_the_contact_deflects_a_beam_column(ratio: floa
     assert moments[n // 2 - 1] == pytest.approx(force * length / 4 * m_amp, rel=0.01)
 
 
-def _triple(t: float, weight: float, gap: float = 0.001, radius: float = 1.0, tip: float = 0.1):
+def _triple(t: float, weight: float, gap: float = 0.001, radius: float = 1.0, tip: float = 0.1, segments: int = 1,
+            ei: float = EI * 1e3, stiffness: float | None = None):
     """Three struts at 120 degrees: strut i from its pin O_i on a circle of ``radius`` through its crossing node
     C_i (at the share ``t`` of the way to E_i) to its bearing node E_i, which rests on C_(i+1) ``gap`` above it,
     and on to a tip T_i ``tip`` m past it (a reciprocal strut reaches past its neighbour). Each strut is
-    O_i - C_i - E_i - T_i, hinged at C_i and E_i; W down at each E_i. Each tip is on a roller across its strut in
-    plan: the frictionless contacts would let the struts swing in plan (a mechanism); the rollers carry only the
-    contacts' small horizontal components."""
+    O_i - C_i - E_i - T_i, O_i - C_i and C_i - E_i in ``segments`` equal pieces each, hinged at every interior
+    node; W down at each E_i. Each tip is on a roller across its strut in plan: the frictionless contacts would
+    let the struts swing in plan (a mechanism); the rollers carry only the contacts' small horizontal components.
+    Returns the network, each strut's chain of nodes and each strut's unit direction."""
     angles = np.radians([90.0, 210.0, 330.0])
     pins = np.c_[radius * np.cos(angles), radius * np.sin(angles), np.zeros(3)]
     # E_i lies over C_(i+1) = O_(i+1) + t (E_(i+1) - O_(i+1)): a linear system for the three plan positions
@@ -118,44 +120,81 @@ def _triple(t: float, weight: float, gap: float = 0.001, radius: float = 1.0, ti
     plan = np.linalg.solve(a, rhs)
     # heights, alike by symmetry: z(E) = z(C_next) + gap with z(C) = t z(E), so z(E) = gap / (1 - t)
     ends = np.c_[plan, np.full(3, gap / (1 - t))]
-    cross = pins + t * (ends - pins)
     direction = (ends - pins) / np.linalg.norm(ends - pins, axis=1)[:, None]
-    tips = ends + tip * direction
-    nodes = np.r_[pins, cross, ends, tips]  # O 0..2, C 3..5, E 6..8, T 9..11
-    edges, rest, hinges, contacts = [], [], [], []
-    for i in range(3):
-        chain = (i, 3 + i, 6 + i, 9 + i)
-        for p, q in zip(chain, chain[1:], strict=False):
-            edges.append((p, q))
-            rest.append(float(np.linalg.norm(nodes[q] - nodes[p])))
-        hinges += [chain[:3], chain[1:]]
-        j = (i + 1) % 3
-        contacts.append((3 + i, 6 + i, 9 + i, j, 3 + j, 6 + j))  # strut i's E_i on strut j's C_j
-    fixed = np.zeros((12, 3), bool)
-    fixed[:3] = True
-    for i in range(3):  # each tip on a roller across its strut in plan (the axis nearest the plan normal): the
-        perp = np.array([-direction[i, 1], direction[i, 0]])  # struts may not swing in plan (no friction here)
-        fixed[9 + i, int(np.argmax(np.abs(perp)))] = True
-    loads = np.zeros((12, 3))
-    loads[6:9, 2] = -weight
-    return build_network(nodes=nodes, edges=edges, is_cable=False, rest_length=rest, ea=EA, fixed=fixed,
-                         loads=loads, hinges=hinges, hinge_ei=EI * 1e3, contacts=contacts, contact_gap=gap,
-                         contact_side=[0.0, 0.0, 1.0])
+    share = np.r_[np.linspace(0.0, t, segments + 1)[:-1], np.linspace(t, 1.0, segments + 1)]
+    m = len(share) + 1  # nodes per strut: O .. C .. E, then T
+    nodes = np.concatenate([np.r_[pins[i] + share[:, None] * (ends[i] - pins[i]), [ends[i] + tip * direction[i]]]
+                            for i in range(3)])
+    chains = [list(range(i * m, (i + 1) * m)) for i in range(3)]
+    edges = [(p, q) for c in chains for p, q in zip(c, c[1:], strict=False)]
+    rest = [float(np.linalg.norm(nodes[q] - nodes[p])) for p, q in edges]
+    hinges = [c[k:k + 3] for c in chains for k in range(m - 2)]
+    cross, bear = [c[segments] for c in chains], [c[2 * segments] for c in chains]
+    contacts = [(bear[i] - 1, bear[i], bear[i] + 1, cross[j] - 1, cross[j], cross[j] + 1)
+                for i, j in ((0, 1), (1, 2), (2, 0))]  # strut i's E_i on strut j's C_j
+    fixed = np.zeros((3 * m, 3), bool)
+    for i, c in enumerate(chains):  # each tip on a roller across its strut in plan (the axis nearest the plan
+        fixed[c[0]] = True  # normal): the struts may not swing in plan (no friction here)
+        perp = np.array([-direction[i, 1], direction[i, 0]])
+        fixed[c[-1], int(np.argmax(np.abs(perp)))] = True
+    loads = np.zeros((3 * m, 3))
+    loads[bear, 2] = -weight
+    net = build_network(nodes=nodes, edges=edges, is_cable=False, rest_length=rest, ea=EA, fixed=fixed,
+                        loads=loads, hinges=hinges, hinge_ei=ei, contacts=contacts, contact_gap=gap,
+                        contact_side=[0.0, 0.0, 1.0], contact_stiffness=stiffness)
+    return net, chains, direction
 
 
 @pytest.mark.parametrize(("t", "sets"), [(0.3, 0), (0.5, 0), (0.5, 6)])
 def test_a_reciprocal_triple_carries_w_over_one_minus_t_at_each_contact(t: float, sets: int) -> None:
     weight = 10.0
-    net = _triple(t, weight)
+    net, chains, _ = _triple(t, weight)
     res = solve(net, options=SolverOptions(tolerance=TOL, contact_sets=sets))
     assert res.status is Status.CONVERGED, res.message
     _, lam, _ = contact_forces(res.nodes, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness)
     assert lam == pytest.approx(np.full(3, weight / (1 - t)), rel=1e-4)
     # each strut bends at its crossing under the moment the hand statics give: at C_i, the bearing's
     # F (1 - t) l less the load's W (1 - t) l from the strut's end side: (F - W)(1 - t) l = t W l
-    length = float(np.linalg.norm(net.nodes[6] - net.nodes[0]))
+    length = float(np.linalg.norm(net.nodes[chains[0][2]] - net.nodes[chains[0][0]]))
     moments = hinge_moments(res.nodes, net.hinges, net.hinge_stiffness)
     assert moments[0::2] == pytest.approx(np.full(3, t * weight * length), rel=2e-3)
+
+
+def test_a_reciprocal_triple_of_bending_struts_moves_as_opensees_beam_columns_on_joints() -> None:
+    """The triple with real tubes (EI 90 N m^2) that bend under W, each contact held closed as a joint: the engine's
+    discrete rods against OpenSees' corotational elastic beam-columns (cubic, with rotations), the joints a
+    spring of the same stiffness along the struts' common normal in both. The two are different discretizations
+    of one beam: their difference must fall as the discrete rod's O(1 / n^2) (a quarter per halving of the
+    segments), to 0.2 % of the deflection at 16 segments, and both carry the hand statics' W / (1 - t) at every
+    joint. (Measured: 12.2, 3.06, 0.77, 0.20 % at 2, 4, 8, 16 segments; 32 segments would show a floor of 0.04 %
+    in plan, where the engine's normal turns with the struts and OpenSees' spring keeps its start's.)
+    The standing pavilion itself cannot be put into OpenSees this way: its struts stand bent and compressed, and
+    an OpenSees beam-column starts unstressed, so the state that the form-finding reached cannot be handed over;
+    its self-weight case is compared on the bar net instead (tests/unit/shell/test_structure.py)."""
+    from tests.support.opensees import frame_opensees
+
+    t, weight, stiffness = 0.5, 2.0, 2e5  # a penalty of 2e5 N/m: a 20 micron overlap, 0.5 % of the deflection
+    errors = []
+    for segments in (2, 4, 8, 16):
+        net, chains, direction = _triple(t, weight, segments=segments, ei=EI, stiffness=stiffness)
+        held = np.ones(3, bool)
+        res = solve(net.with_held_contacts(held), options=SolverOptions(tolerance=TOL))
+        assert res.status is Status.CONVERGED, res.message
+        _, lam, _ = contact_forces(res.nodes, net.contacts, net.contact_gap, net.contact_sign, net.contact_stiffness,
+                                   held)
+        joints = []
+        for a0, a, a1, b0, b, b1 in net.contacts:
+            normal = np.cross(net.nodes[a1] - net.nodes[a0], net.nodes[b1] - net.nodes[b0])
+            joints.append((a, b, stiffness, normal / np.linalg.norm(normal) * np.sign(normal[2])))
+        edges = [tuple(e) for e in net.edges]
+        x, compression = frame_opensees(net.nodes, edges, EA, EI, net.fixed, net.loads, joints,
+                                        [(c[0], direction[i]) for i, c in enumerate(chains)])
+        ours, peer = res.nodes - net.nodes, x - net.nodes
+        assert lam == pytest.approx(np.full(3, weight / (1 - t)), rel=1e-5)
+        assert compression == pytest.approx(np.full(3, weight / (1 - t)), rel=1e-5)
+        errors.append(float(np.abs(ours - peer).max() / np.abs(peer).max()))
+    assert all(a / b > 3.5 for a, b in zip(errors, errors[1:], strict=False)), errors
+    assert errors[-1] < 2e-3, errors
 
 
 def test_the_active_set_releases_a_contact_that_would_pull() -> None:
