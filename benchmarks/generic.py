@@ -38,9 +38,15 @@ OUT = Path(__file__).resolve().parent / "results"
 BEFORE = "knitshell 0.9.0 (qdldl, no continuation)"
 
 
+TIMING_SECONDS = 1.0
+"""A fast solve is repeated until this much time has gone into it (at most MAX_REPEATS runs) and the median
+taken: on this shared 2-core machine five runs of a 5 ms solve spread by a third."""
+MAX_REPEATS = 200
+
+
 def _time(fn: Any, repeats: int) -> tuple[float, Any]:
     times, out = [], None
-    for _ in range(repeats):
+    while len(times) < repeats or (sum(times) < TIMING_SECONDS and len(times) < MAX_REPEATS):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)

@@ -112,10 +112,15 @@ def _grid(m: int, span: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def cable_net(m: int = 20, *, span: float = 10.0, prestress: float = 0.9, ea: float = 1.0e5,
-              load: float = -50.0) -> tuple[Network, np.ndarray, str]:
-    """A flat square cable net of m x m nodes, its boundary fixed, every cable drawn at ``prestress``
-    times its spacing (pretensioned), a vertical load at each free node: it sags into a cushion."""
+              load: float = -50.0, rise: float = 0.0) -> tuple[Network, np.ndarray, str]:
+    """A square cable net of m x m nodes, its boundary fixed, every cable drawn at ``prestress``
+    times its spacing (pretensioned), a vertical load at each free node: it sags into a cushion.
+    ``rise`` > 0: the boundary lies on the hyperbolic paraboloid ``z = rise u v`` (u, v from -1 to 1 across
+    the span) and the net, started flat inside it, finds the saddle (a hypar net)."""
     nodes, idx, edges = _grid(m, span)
+    u, v = 2.0 * nodes[:, 0] / span - 1.0, 2.0 * nodes[:, 1] / span - 1.0
+    on_edge = np.isin(np.arange(m * m), np.r_[idx[0], idx[-1], idx[:, 0], idx[:, -1]])
+    nodes[:, 2] = np.where(on_edge, rise * u * v, 0.0)
     edge_on_boundary = np.isin(edges, np.r_[idx[0], idx[-1], idx[:, 0], idx[:, -1]]).all(axis=1)
     edges = edges[~edge_on_boundary]
     used = np.unique(edges)  # the corners join no cable: left out
@@ -129,7 +134,7 @@ def cable_net(m: int = 20, *, span: float = 10.0, prestress: float = 0.9, ea: fl
     rest = prestress * span / (m - 1) * np.ones(len(edges))
     net = build_network(nodes=nodes, edges=edges, is_cable=np.ones(len(edges), bool), rest_length=rest,
                         ea=np.full(len(edges), ea), fixed=fixed, loads=loads, ground=False)
-    return net, np.zeros_like(nodes), f"cable net {m}x{m}"
+    return net, np.zeros_like(nodes), f"{'hypar' if rise else 'cable'} net {m}x{m}"
 
 
 def hanging_net(m: int = 20, *, span: float = 10.0, slack: float = 1.15, ea: float = 1.0e6,
@@ -188,6 +193,7 @@ GENERIC = {
     "cable-net-10": lambda: cable_net(10),
     "cable-net-30": lambda: cable_net(30),
     "cable-net-100": lambda: cable_net(100),
+    "hypar-16": lambda: cable_net(16, rise=2.0),
     "hanging-net-20": lambda: hanging_net(20),
     "hanging-net-60": lambda: hanging_net(60),
     "prism-3": lambda: prism_tower(1, 3),

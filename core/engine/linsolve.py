@@ -144,8 +144,18 @@ class _Qdldl:
     def __init__(self, upper: sp.csc_matrix) -> None:
         self.pattern = (upper.indptr.copy(), upper.indices.copy())
         self._ldl = qdldl.Solver(upper, upper=True)
+        self._factors: tuple[sp.csc_matrix, FloatArray, np.ndarray] | None = None
+
+    def factors(self) -> tuple[sp.csc_matrix, FloatArray, np.ndarray]:
+        """(L strictly lower, CSC; D; the permutation P) with ``A[P][:, P] = (I + L) D (I + L)^T``, copied out of
+        qdldl once per numeric factorization."""
+        if self._factors is None:
+            lower, d, perm = self._ldl.factors()
+            self._factors = (lower, np.asarray(d, dtype=np.float64), np.asarray(perm))
+        return self._factors
 
     def factor(self, upper: sp.csc_matrix) -> None:
+        self._factors = None
         try:
             self._ldl.update(upper, upper=True)
         except Exception:
@@ -158,7 +168,7 @@ class _Qdldl:
         return np.asarray(self._ldl.solve(rhs))
 
     def inertia(self) -> tuple[int, int, int]:
-        d = self._ldl.factors()[1]
+        d = self.factors()[1]
         if not np.all(np.isfinite(d)):
             return 0, 0, d.size
         return int(np.count_nonzero(d > 0.0)), int(np.count_nonzero(d < 0.0)), int(np.count_nonzero(d == 0.0))
@@ -189,35 +199,56 @@ def ldlt(upper: sp.csc_matrix, previous: LDLT | None = None) -> LDLT:
     return out
 
 
+IDLE_FACTORS = 2
+"""qdldl factorizations kept idle per sparsity structure (on its :class:`~core.engine.tangent.Assembler`'s
+``idle`` list) for the next solver of that structure: a refactorization instead of a new ordering and symbolic
+analysis, which is most of a small net's factorization (0.42 against 0.06 ms on the 192 unknowns of
+cable-net-10). PARDISO's are not kept: they hold the factors of a large tangent outside Python's heap."""
+
+
 class SymmetricSolver:
-    """Sparse LDL^T (:func:`ldlt`) that reuses its symbolic factorization while the pattern holds;
-    SuperLU when LDL^T without pivoting breaks down."""
+    """Sparse LDL^T (:func:`ldlt`) that reuses its symbolic factorization while the pattern holds, taking an idle
+    one of the same structure when it starts (and leaving its own there when it is dropped); SuperLU when LDL^T
+    without pivoting breaks down."""
 
     def __init__(self) -> None:
         self._key: bytes | None = None
         self._ldl: LDLT | None = None
+        self._idle: list[LDLT] | None = None
 
-    def _factor(self, upper: sp.csc_matrix, key: bytes) -> LDLT:
-        """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's.
-        Raises on a zero pivot (what is kept for the next matrix, :func:`ldlt` decides)."""
-        ldl = ldlt(upper, self._ldl if key == self._key else None)
-        self._ldl, self._key = ldl, key
+    def _factor(self, upper: sp.csc_matrix, key: bytes, idle: list[LDLT] | None = None) -> LDLT:
+        """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's, or on an
+        analysis from ``idle`` (the structure's idle factorizations). Raises on a zero pivot (what is kept for
+        the next matrix, :func:`ldlt` decides)."""
+        previous = self._ldl if key == self._key else None
+        if previous is None and idle:
+            try:
+                previous = idle.pop()
+            except IndexError:  # another thread took the last one
+                previous = None
+        ldl = ldlt(upper, previous)
+        self._ldl, self._key, self._idle = ldl, key, idle
         return ldl
+
+    def __del__(self) -> None:
+        idle, ldl = self._idle, self._ldl
+        if idle is not None and isinstance(ldl, _Qdldl) and len(idle) < IDLE_FACTORS:
+            idle.append(ldl)
 
     def solve(self, upper: sp.csc_matrix, rhs: FloatArray, key: bytes, asm: Assembler) -> FloatArray | None:
         """Solve with the upper-triangle matrix ``upper`` (pattern identified by ``key``)."""
         try:
-            sol = self._factor(upper, key).solve(rhs)
+            sol = self._factor(upper, key, asm.idle).solve(rhs)
             if np.all(np.isfinite(sol)):
                 return np.asarray(sol)
         except Exception:  # noqa: BLE001 - zero pivot: fall back to pivoting LU
             pass
         return solve_bordered(asm.full(upper.data), rhs, None)
 
-    def factor_positive(self, upper: sp.csc_matrix, key: bytes) -> LDLT | None:
+    def factor_positive(self, upper: sp.csc_matrix, key: bytes, idle: list[LDLT] | None = None) -> LDLT | None:
         """The LDL^T of ``upper`` when every pivot is positive (positive definite), else None."""
         try:
-            ldl = self._factor(upper, key)
+            ldl = self._factor(upper, key, idle)
         except Exception:  # noqa: BLE001 - a zero pivot: not positive definite by this route
             return None
         return ldl if ldl.inertia()[0] == upper.shape[0] else None

@@ -13,6 +13,7 @@ status says how the solve ended and whose arrays are finite.
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any, Protocol
@@ -26,7 +27,7 @@ from core.engine.network import Network
 from core.engine.newton import NewtonExit, NewtonOutcome, newton_polish
 from core.engine.relax import RELAX_BUDGET, RELAX_CONVERGED, RELAX_DIVERGED, RelaxState, relax, starts_slack
 from core.engine.stability import load_work_on_modes, stability
-from core.engine.tangent import energy_state, residual_norms
+from core.engine.tangent import energy_state
 from core.types import FloatM, FloatNx3
 from core.versions import SOLVER_VERSION
 
@@ -192,7 +193,7 @@ def _result(
 ) -> SolveResult:
     if not np.all(np.isfinite(x)):
         x = net.nodes.copy()
-    res, rel, _, _ = residual_norms(net, x)
+    res, rel, r, _ = energy_state(net, x)  # compiled; the reference twins agree to round-off (tests/unit/engine)
     _, lengths, forces = member_state(net, x)
     res = _finite_or(res, float(np.finfo(float).max))
     rel = _finite_or(rel, float(np.finfo(float).max))
@@ -201,7 +202,7 @@ def _result(
     stable: bool | None = None
     lam: float | None = None
     if options.compute_stability and status in (Status.CONVERGED, Status.MAX_ITERATIONS):
-        st = stability(net, x, rigid_free, factor)
+        st = stability(net, x, rigid_free, factor, r)
         lam = _finite_or(st.min_eigenvalue, 0.0)
         stable = bool(st.stable) and status is Status.CONVERGED
         if status is Status.MAX_ITERATIONS and st.singular:
@@ -386,6 +387,26 @@ def _softened(net: Network) -> Network:
     return replace(net, ea=ea)  # bent struts keep their bending: it is what they resist with
 
 
+_LOAD_STRAINS: weakref.WeakKeyDictionary[Network, float] = weakref.WeakKeyDictionary()
+
+
+def _load_strain(net: Network) -> float:
+    """The largest ``|f| / (n EA)`` over the loaded free nodes (n cables of which the stiffest has EA): a lower
+    bound of the strain the loads cause, computed once per network (it does not depend on the positions)."""
+    found = _LOAD_STRAINS.get(net)
+    if found is None:
+        ends = net.edges.reshape(-1)
+        count = np.bincount(ends, minlength=net.n_nodes)
+        stiffest = np.zeros(net.n_nodes)
+        order = np.argsort(ends, kind="stable")  # each node's cables in a run: the stiffest per run
+        runs = np.flatnonzero(np.r_[True, ends[order][1:] != ends[order][:-1]])
+        stiffest[ends[order][runs]] = np.maximum.reduceat(np.repeat(net.ea, 2)[order], runs)
+        load = np.linalg.norm(np.where(net.free, net.loads, 0.0), axis=1)
+        loaded = (load > 0.0) & (count > 0)
+        found = _LOAD_STRAINS[net] = float(np.max(load[loaded] / (count[loaded] * stiffest[loaded]), initial=0.0))
+    return found
+
+
 def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
     """Softening factors, softest first, for a stiffness continuation of the relaxation; none for most
     networks.
@@ -405,13 +426,7 @@ def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:
         return []
     lengths = np.linalg.norm(x[net.edges[:, 1]] - x[net.edges[:, 0]], axis=1)
     prestrain = float(np.max((lengths - net.rest_length) / net.rest_length, initial=0.0))
-    ends = net.edges.reshape(-1)
-    count = np.bincount(ends, minlength=net.n_nodes)
-    stiffest = np.zeros(net.n_nodes)
-    np.maximum.at(stiffest, ends, np.repeat(net.ea, 2))
-    load = np.linalg.norm(np.where(net.free, net.loads, 0.0), axis=1)
-    loaded = (load > 0.0) & (count > 0)
-    strain = max(prestrain, float(np.max(load[loaded] / (count[loaded] * stiffest[loaded]), initial=0.0)))
+    strain = max(prestrain, _load_strain(net))
     if not strain > 0.0:
         return []
     factor = min(CONTINUATION_MAX_FACTOR, CONTINUATION_STRAIN / strain)
@@ -471,12 +486,12 @@ class _Best:
     def __init__(self, net: Network, x: FloatNx3) -> None:
         self.net = net
         self.x = x.copy()
-        self.rel = residual_norms(net, x)[1] if np.all(np.isfinite(x)) else np.inf
+        self.rel = energy_state(net, x)[1] if np.all(np.isfinite(x)) else np.inf
 
     def offer(self, x: FloatNx3, rel: float | None = None) -> None:
         if not np.all(np.isfinite(x)):
             return
-        rel = residual_norms(self.net, x)[1] if rel is None else rel
+        rel = energy_state(self.net, x)[1] if rel is None else rel
         if rel < self.rel:
             self.x, self.rel = x.copy(), rel
 

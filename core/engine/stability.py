@@ -10,6 +10,7 @@ Guest & Herder 2007 for prestress stability).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -18,6 +19,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from core.engine.jit import njit
 from core.engine.linsolve import LDLT, Factor, SymmetricSolver, ldlt, zero_energy_modes
 from core.engine.mechanics import residual, unconstrained_modes
 from core.engine.network import Network
@@ -59,15 +61,17 @@ def load_work_on_modes(net: Network, modes: FloatArray) -> float:
     return float(np.max(np.abs(modes.T @ f))) / norm
 
 
-def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Factor | None = None) -> Stability:
+def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Factor | None = None,
+              r: FloatNx3 | None = None) -> Stability:
     """Smallest eigenvalue of the tangent stiffness over the moving degrees of freedom.
 
     ``rigid_free``: the supports leave rigid-body motions free; those the tangent does not
     resist are deflated. ``factor``: the structure and LDL^T solver of a Newton polish that
     ended at ``x``, reused when the active dofs are the same (a numeric refactorization instead
-    of a fresh ordering and symbolic analysis).
+    of a fresh ordering and symbolic analysis). ``r``: the residual at ``x``, when the caller has it.
     """
-    r, _, _ = residual(net, x)
+    if r is None:
+        r = residual(net, x)[0]
     act = active_mask(net, x, r).reshape(-1)
     n = int(act.sum())
     index = np.full(act.size, -1, dtype=np.int64)
@@ -84,7 +88,7 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Facto
     if free_modes is None:
         # positive pivots: positive definite (Sylvester's law of inertia), and the smallest
         # eigenvalue is the one nearest zero, which shift-invert Lanczos finds in a few solves
-        ldl = solver.factor_positive(asm.matrix(data), asm.key)
+        ldl = solver.factor_positive(asm.matrix(data), asm.key, asm.idle)
         if ldl is not None:
             lam = _nearest_zero(ldl, asm, data, n)
             if lam is not None:
@@ -101,9 +105,12 @@ def stability(net: Network, x: FloatNx3, rigid_free: bool = False, factor: Facto
     return Stability(lam, scale, lam > ROUNDOFF * scale)
 
 
+@functools.lru_cache(maxsize=16)
 def _start(n: int) -> FloatArray:
-    """A fixed Lanczos start vector: the same input gives the same digits."""
-    return np.random.default_rng(0).standard_normal(n)
+    """A fixed Lanczos start vector: the same input gives the same digits (read-only, one per size)."""
+    v = np.random.default_rng(0).standard_normal(n)
+    v.flags.writeable = False
+    return v
 
 
 NEAREST_ZERO_STEPS = 300
@@ -115,10 +122,24 @@ EIG_TOL = 1e-6
 itself is a Rayleigh quotient, accurate to about its square (CHANGELOG 0.11.0)."""
 
 
+LANCZOS_STEPS = 40
+"""Steps of the unrestarted Lanczos run for the eigenvalue nearest zero before ARPACK's restarted one takes over:
+a prestressed net's lowest mode stands apart from the next in its inverse, so a few steps separate it."""
+
+
 def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float | None:
-    """Eigenvalue nearest zero of the matrix ``ldl`` factors (shift-invert Lanczos, 8 vectors)."""
+    """Eigenvalue nearest zero of the positive definite matrix ``ldl`` factors: shift-invert Lanczos, compiled
+    and unrestarted on qdldl's factors (:func:`_ldl_lanczos`), else (or if that did not separate it in
+    LANCZOS_STEPS) ARPACK's implicitly restarted one with 8 vectors."""
     if n <= 16:  # Lanczos needs more room than this
         return float(sla.eigvalsh(asm.full(data).toarray(), subset_by_index=[0, 0])[0])
+    factors = ldl.factors() if hasattr(ldl, "factors") else None
+    if factors is not None:
+        lower, d, perm = factors
+        top = _ldl_lanczos(lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data, d,
+                           perm.astype(np.int64), _start(n), min(n, LANCZOS_STEPS), EIG_TOL)
+        if np.isfinite(top) and top > 0.0:
+            return 1.0 / top
     upper = asm.matrix(data)
     diag = data[asm.diag_pos]
     a = spla.LinearOperator((n, n), matvec=lambda v: upper @ v + upper.T @ v - diag * v, dtype=np.float64)
@@ -129,6 +150,107 @@ def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float |
     except spla.ArpackNoConvergence:
         return None
     return float(vals[0])
+
+
+@njit(nogil=True)
+def _ldl_solve(lp, li, lx, d, perm, b):  # pragma: no cover - compiled
+    """x with A x = b from qdldl's factors: A[P][:, P] = (I + L) D (I + L)^T, L strictly lower in CSC."""
+    n = d.shape[0]
+    z = np.empty(n)
+    for k in range(n):
+        z[k] = b[perm[k]]
+    for c in range(n):  # (I + L) z = y, column by column
+        zc = z[c]
+        for t in range(lp[c], lp[c + 1]):
+            z[li[t]] -= lx[t] * zc
+    for k in range(n):
+        z[k] /= d[k]
+    for c in range(n - 1, -1, -1):  # (I + L)^T w = z
+        acc = z[c]
+        for t in range(lp[c], lp[c + 1]):
+            acc -= lx[t] * z[li[t]]
+        z[c] = acc
+    x = np.empty(n)
+    for k in range(n):
+        x[perm[k]] = z[k]
+    return x
+
+
+@njit(nogil=True)
+def _ldl_lanczos(lp, li, lx, d, perm, v0, steps, tol):  # pragma: no cover - compiled
+    """The largest eigenvalue theta of A^-1 (A positive definite, given by its LDL^T factors): Lanczos with full
+    reorthogonalization (twice: Kahan's "twice is enough") from ``v0``, stopped when the Ritz pair's residual
+    ``|beta_j s_j|`` is below ``tol`` times theta, ARPACK's test (Parlett, *The Symmetric Eigenvalue Problem*,
+    sec. 13.2; Ericsson and Ruhe 1980 for the spectral transformation); 1 / theta, A's smallest eigenvalue, is
+    then good to about the square of that. NaN when ``steps`` do not separate it."""
+    n = d.shape[0]
+    basis = np.zeros((steps + 1, n))
+    basis[0] = v0 / np.sqrt(np.sum(v0 * v0))
+    alpha = np.zeros(steps)
+    off = np.zeros(steps)
+    for j in range(steps):
+        w = _ldl_solve(lp, li, lx, d, perm, basis[j])
+        alpha[j] = np.sum(w * basis[j])
+        for _ in range(2):
+            c = basis[:j + 1] @ w
+            w -= c @ basis[:j + 1]
+        beta = np.sqrt(np.sum(w * w))
+        top, last = _tridiagonal_top(alpha[:j + 1], off[:j])
+        if j + 1 >= min(n, 3) and (abs(beta * last) <= tol * abs(top) or beta <= 1e-14 * abs(top)):
+            return top
+        if beta == 0.0:
+            return np.nan
+        basis[j + 1] = w / beta
+        off[j] = beta
+    return np.nan
+
+
+@njit(nogil=True)
+def _tridiagonal_top(diag, off):  # pragma: no cover - compiled
+    """(the largest eigenvalue, the last component of its unit eigenvector) of the symmetric tridiagonal matrix
+    with ``diag`` and ``off``: Sturm-sequence bisection to the last bit (Wilkinson, *The Algebraic Eigenvalue
+    Problem*, sec. 5.38), then two steps of inverse iteration just above it, where T - theta I is negative
+    definite and the elimination needs no pivoting."""
+    m = diag.shape[0]
+    lo = diag[0] - (abs(off[0]) if m > 1 else 0.0)
+    hi = diag[0] + (abs(off[0]) if m > 1 else 0.0)
+    for k in range(1, m):  # Gershgorin
+        r = abs(off[k - 1]) + (abs(off[k]) if k < m - 1 else 0.0)
+        lo = min(lo, diag[k] - r)
+        hi = max(hi, diag[k] + r)
+    tiny = 1e-300
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        below = 0  # eigenvalues below mid: the negative pivots of T - mid I
+        q = diag[0] - mid
+        if q < 0.0:
+            below += 1
+        for k in range(1, m):
+            q = diag[k] - mid - off[k - 1] * off[k - 1] / (q if q != 0.0 else tiny)
+            if q < 0.0:
+                below += 1
+        if below == m:
+            hi = mid
+        else:
+            lo = mid
+    theta = hi
+    shift = theta + 1e-12 * max(abs(theta), 1e-300)
+    s = np.ones(m)
+    piv = np.empty(m)
+    for _ in range(2):  # inverse iteration: (T - shift I) y = s, Thomas elimination
+        y = s.copy()
+        piv[0] = diag[0] - shift
+        for k in range(1, m):
+            f = off[k - 1] / piv[k - 1]
+            piv[k] = diag[k] - shift - f * off[k - 1]
+            y[k] -= f * y[k - 1]
+        y[m - 1] /= piv[m - 1]
+        for k in range(m - 2, -1, -1):
+            y[k] = (y[k] - off[k] * y[k + 1]) / piv[k]
+        s = y / np.sqrt(np.sum(y * y))
+    return theta, s[m - 1]
 
 
 def _sparse_min_eigenvalue(k: sp.csc_matrix, modes: FloatArray | None, scale: float, n: int) -> float:

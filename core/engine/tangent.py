@@ -10,6 +10,9 @@ only fills the numbers, as the upper triangle in CSC form for the LDL^T solver.
 
 from __future__ import annotations
 
+import functools
+from collections import OrderedDict
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -136,10 +139,69 @@ def _pattern_kernel(ei, ej, dof):  # noqa: C901, PLR0915  # pragma: no cover - c
     return indptr, indices, pos
 
 
+class _Pattern:
+    """The tangent's sparsity structure over one set of active dofs: upper-triangle CSC indices and, for every
+    member and element, the data positions of its blocks. It depends on the topology and the dofs alone, so one
+    serves every solve of the same network (a warm catalog solve, each Newton step, the stability check)."""
+
+    def __init__(self, net: Network, dof: np.ndarray, rows: list[tuple[np.ndarray, tuple]]) -> None:
+        ends = members.bundle(net)
+        pi = np.concatenate([ends.ei, *(nodes[:, p] for nodes, pairs in rows for p, _ in pairs)])
+        pj = np.concatenate([ends.ej, *(nodes[:, q] for nodes, pairs in rows for _, q in pairs)])
+        indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi, dtype=np.int64),
+                                               np.ascontiguousarray(pj, dtype=np.int64), dof)
+        m = net.n_members
+        self.pos = np.ascontiguousarray(pos[:m])
+        self.element_pos = []
+        at = m
+        for nodes, pairs in rows:
+            count = len(nodes)
+            block = pos[at:at + len(pairs) * count].reshape(len(pairs), count, 4, 3, 3)
+            self.element_pos.append(block_positions(block, pairs, nodes.shape[1]))
+            at += len(pairs) * count
+        self.n = len(indptr) - 1
+        self.indptr = indptr.astype(np.int32)
+        self.indices = indices.astype(np.int32)
+        self.nnz = len(indices)
+        self.diag_pos = self.indptr[1:] - 1  # the diagonal closes each column of an upper CSC
+        self.idle: list = []
+        """Factorizations of this structure no solver holds (:class:`core.engine.linsolve.SymmetricSolver`)."""
+        for shared in (self.pos, *self.element_pos, self.indptr, self.indices, self.diag_pos):
+            shared.flags.writeable = False  # every assembler of this structure reads the same arrays
+
+
+PATTERN_CACHE = 8
+"""Sparsity structures kept per process, the most recently used: a worker's warm solves of one design, the
+active sets a Newton polish moves between, a stability check's."""
+_patterns: OrderedDict[tuple[bytes, ...], _Pattern] = OrderedDict()
+
+
+def clear_patterns() -> None:
+    """Forget every cached structure (a benchmark of the cost without them)."""
+    _patterns.clear()
+
+
+def _pattern(net: Network, dof: np.ndarray, rows: list[tuple[np.ndarray, tuple]]) -> _Pattern:
+    """The structure of ``net``'s tangent over ``dof``, from the cache when the same topology and dofs were seen
+    (the key is their bytes, compared whole: no hash collision can hand back another network's structure)."""
+    key = (dof.tobytes(), np.ascontiguousarray(net.edges).tobytes(), *(np.ascontiguousarray(nodes).tobytes()
+                                                                       for nodes, _ in rows))
+    found = _patterns.get(key)
+    if found is None:
+        found = _Pattern(net, dof, rows)
+        _patterns[key] = found
+        while len(_patterns) > PATTERN_CACHE:
+            _patterns.popitem(last=False)
+    else:
+        _patterns.move_to_end(key)
+    return found
+
+
 class Assembler:
-    """Tangent stiffness over one set of active dofs: the sparsity structure is worked out once,
-    each call only fills the numbers (upper triangle, CSC, for the LDL^T solver). The members' pairs,
-    then each element's (:data:`core.engine.elements.TANGENT`), make the structure."""
+    """Tangent stiffness over one set of active dofs: the sparsity structure is worked out once per topology
+    and dofs (:class:`_Pattern`, cached), each call only fills the numbers (upper triangle, CSC, for the LDL^T
+    solver). The members' pairs, then each element's (:data:`core.engine.elements.TANGENT`), make the
+    structure."""
 
     def __init__(self, net: Network, dof: np.ndarray) -> None:
         self.net = net
@@ -149,24 +211,16 @@ class Assembler:
         self._elements = [(module.bundle(net), kernel, perturbs) for module, kernel, perturbs in TANGENT]
         rows = [(data.nodes, module.PAIRS) for (module, _, _), (data, _, _) in zip(TANGENT, self._elements,
                                                                                    strict=True)]
-        pi = np.r_[self._members.ei, *(nodes[:, p] for nodes, pairs in rows for p, _ in pairs)]
-        pj = np.r_[self._members.ej, *(nodes[:, q] for nodes, pairs in rows for _, q in pairs)]
-        indptr, indices, pos = _pattern_kernel(np.ascontiguousarray(pi, dtype=np.int64),
-                                               np.ascontiguousarray(pj, dtype=np.int64), dof)
-        m = net.n_members
-        self._pos = np.ascontiguousarray(pos[:m])
-        self._element_pos = []
-        at = m
-        for nodes, pairs in rows:
-            count = len(nodes)
-            block = pos[at:at + len(pairs) * count].reshape(len(pairs), count, 4, 3, 3)
-            self._element_pos.append(block_positions(block, pairs, nodes.shape[1]))
-            at += len(pairs) * count
-        self.n = len(indptr) - 1
-        self._indptr = indptr.astype(np.int32)
-        self._indices = indices.astype(np.int32)
-        self._nnz = len(indices)
-        self.diag_pos = self._indptr[1:] - 1  # the diagonal closes each column of an upper CSC
+        pattern = _pattern(net, np.ascontiguousarray(dof, dtype=np.int64), rows)
+        self._pos = pattern.pos
+        self._element_pos = pattern.element_pos
+        self.n = pattern.n
+        self._indptr = pattern.indptr
+        self._indices = pattern.indices
+        self._nnz = pattern.nnz
+        self.diag_pos = pattern.diag_pos
+        self.idle = pattern.idle
+        self._template: sp.csc_matrix | None = None
 
     def upper(self, x: FloatNx3) -> tuple[FloatNx3, float, FloatArray]:
         """Residual, energy and the upper-triangle CSC data at ``x``."""
@@ -177,7 +231,15 @@ class Assembler:
         return r, float(energy), data
 
     def matrix(self, data: FloatArray) -> sp.csc_matrix:
-        return sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+        """The upper triangle holding ``data``: a new matrix object on the structure's arrays, made without
+        scipy's checks of them (they were made right once, :class:`_Pattern`)."""
+        template = self._template
+        if template is None:
+            template = self._template = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.n, self.n))
+        out = sp.csc_matrix.__new__(sp.csc_matrix)
+        out.__dict__.update(template.__dict__)
+        out.data = data
+        return out
 
     def full(self, data: FloatArray) -> sp.csc_matrix:
         u = self.matrix(data)
@@ -187,14 +249,19 @@ class Assembler:
 _NO_DATA = np.zeros(0)
 
 
+@functools.cache
+def _no_positions(width: int) -> np.ndarray:
+    """An element kernel's data positions when it fills no tangent (an energy and residual evaluation)."""
+    return np.full((0, width, width, 3, 3), -1, np.int64)
+
+
 def energy_state(net: Network, x: FloatNx3) -> tuple[float, float, FloatNx3, float]:
     """(absolute residual N, relative residual, residual array, energy J) at ``x``, compiled."""
     r, energy, tmax = members.state_kernel(x, members.bundle(net), net.loads)  # type: ignore[call-arg]
     for module, kernel, _ in TANGENT:
         bundle = module.bundle(net)
         if len(bundle.nodes):
-            pos = np.full((0, *(bundle.nodes.shape[1],) * 2, 3, 3), -1, np.int64)
-            energy += kernel(x, bundle, pos, r, _NO_DATA, False)
+            energy += kernel(x, bundle, _no_positions(bundle.nodes.shape[1]), r, _NO_DATA, False)
     act = active_mask(net, x, r)
     res = float(np.max(np.abs(r[act]), initial=0.0))
     scale = max(float(tmax), float(np.max(np.abs(net.loads), initial=0.0)), net.force_floor(),

@@ -124,7 +124,8 @@ def strut_opensees(n: int, length: float, ea: float, ei: float, axial: float, la
 
 
 def frame_opensees(nodes: np.ndarray, beams: list[tuple[int, int]], ea: float, ei: float, fixed: np.ndarray,
-                   loads: np.ndarray, joints: list[tuple[int, int, float, np.ndarray]], pins: list[tuple[int, np.ndarray]],
+                   loads: np.ndarray, joints: list[tuple[int, int, float, np.ndarray]],
+                   pins: list[tuple[int, np.ndarray]],
                    steps: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Struts as a 3D frame in OpenSees: one elastic beam-column per pair in ``beams`` (area ``ea``, both second
     moments ``ei``, E = G = 1, torsion J = ``ei``, the corotational transformation), nodes held in their
@@ -161,8 +162,8 @@ def frame_opensees(nodes: np.ndarray, beams: list[tuple[int, int]], ea: float, e
         tag += 1
         ops.uniaxialMaterial("Elastic", tag + 1, float(k))
         ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        ops.element("zeroLength", tag, int(j) + 1, int(i) + 1, "-mat", tag + 1, "-dir", 1, "-orient", *map(float, normal),
-                    *map(float, np.cross(normal, ref)))
+        ops.element("zeroLength", tag, int(j) + 1, int(i) + 1, "-mat", tag + 1, "-dir", 1, "-orient",
+                    *map(float, normal), *map(float, np.cross(normal, ref)))
         springs.append(tag)
     ops.timeSeries("Linear", 1)
     ops.pattern("Plain", 1, 1)

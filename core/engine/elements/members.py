@@ -14,6 +14,7 @@ own (4 x 3 x 3 positions a member): they are most of every network and its hot p
 
 from __future__ import annotations
 
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -45,14 +46,24 @@ class Members(NamedTuple):
     npts: IntArray
 
 
+_BUNDLES: weakref.WeakKeyDictionary[Network, Members] = weakref.WeakKeyDictionary()
+"""Each live network's members as the kernels read them: a network is immutable, and a warm solve reads them in
+every residual, energy and tangent (a small net's solve paid 7 bundles of copies and law tables)."""
+
+
 def bundle(net: Network, *, by_nodes: bool = False) -> Members:
     """The members as the kernels read them; ``by_nodes``: sorted by their end nodes, so that the
     relaxation walks the node arrays nearly in order (1.6x faster steps at 18,000 nodes)."""
+    if not by_nodes:
+        found = _BUNDLES.get(net)
+        if found is None:
+            idx, scl, *tables = law_arrays(net.laws)
+            found = Members(np.ascontiguousarray(net.edges[:, 0]), np.ascontiguousarray(net.edges[:, 1]),
+                            net.rest_length, net.ea, net.is_cable, idx, scl, *tables)
+            _BUNDLES[net] = found
+        return found
     ei, ej = net.edges[:, 0], net.edges[:, 1]
     idx, scl, *tables = law_arrays(net.laws)
-    if not by_nodes:
-        return Members(np.ascontiguousarray(ei), np.ascontiguousarray(ej), net.rest_length, net.ea, net.is_cable,
-                       idx, scl, *tables)
     order = np.lexsort((np.maximum(ei, ej), np.minimum(ei, ej)))
     if len(idx):
         idx, scl = np.ascontiguousarray(idx[order]), np.ascontiguousarray(scl[order])
