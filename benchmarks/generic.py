@@ -4,12 +4,13 @@ same run.
 
     python -m benchmarks.generic [--networks cable-net-10,...] [--tolerance 1e-6] [--budget 60]
 
-Per network (``benchmarks.networks.GENERIC``): knitshell's full solve (form and stability verdict, the
-median of 5 warm runs), the same with 0.9.0's method (every tangent factored by qdldl, no stiffness
-continuation: ``linsolve.PARDISO_MIN_DOF`` and ``solver._stiffness_ladder`` switched off) and the
-largest distance between the two forms, without the verdict, and
-the peers (compas_dr's viscous-damping relaxation, scipy's L-BFGS-B on the energy) to the same
-relative residual, measured on each output with one definition. Writes
+Per network (``benchmarks.networks.GENERIC``): knitshell's full solve (form and stability verdict, the median of at
+least 5 warm runs, more for a fast one, interleaved with the next two), the same with 0.9.0's method (every tangent
+factored by qdldl, no stiffness continuation: ``linsolve.PARDISO_MIN_DOF`` and ``solver._stiffness_ladder``
+switched off) and the largest distance between the two forms, without the verdict, and the peers (compas_dr's
+viscous-damping relaxation, scipy's L-BFGS-B on the energy) to the same relative residual, measured on each output
+with one definition.
+Writes
 ``benchmarks/results/generic.json``, ``docs/generic.png`` and the ``generic`` section of docs/benchmarks.md.
 """
 
@@ -44,15 +45,6 @@ taken: on this shared 2-core machine five runs of a 5 ms solve spread by a third
 MAX_REPEATS = 200
 
 
-def _time(fn: Any, repeats: int) -> tuple[float, Any]:
-    times, out = [], None
-    while len(times) < repeats or (sum(times) < TIMING_SECONDS and len(times) < MAX_REPEATS):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 PEER_REPEAT_BELOW = 5.0
 """A peer whose first run takes less than this (s) runs twice more and gives the median of the three, as
 knitshell gives the median of five: measured, compas_dr's single run on cable-net-30 took from 950 to
@@ -69,32 +61,59 @@ def _peer_time(fn: Any) -> tuple[float, Any]:
     return statistics.median(times), out
 
 
+def _as_before(fn: Any) -> Any:
+    """``fn`` run with 0.9.0's method: every tangent to qdldl, no stiffness continuation."""
+    def run() -> Any:
+        saved = linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder
+        try:
+            linsolve.PARDISO_MIN_DOF = 1 << 62
+            solver_module._stiffness_ladder = lambda *_: []  # type: ignore[assignment]
+            return fn()
+        finally:
+            linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder = saved
+    return run
+
+
+def _interleaved(fns: dict[str, Any], repeats: int) -> dict[str, tuple[float, Any]]:
+    """The median seconds and last output of each of ``fns``, run in turn (one of each, again and again) so that
+    a shared machine's slow spells fall on all of them alike: measured, timed one after the other, two identical
+    solves of cable-net-10 came out 5.2 and 6.9 ms. At least ``repeats`` rounds, more while a round is short
+    (TIMING_SECONDS of each, at most MAX_REPEATS rounds)."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    out: dict[str, Any] = {}
+    rounds = 0
+    while rounds < repeats or (min(sum(t) for t in times.values()) < TIMING_SECONDS and rounds < MAX_REPEATS):
+        for label, fn in fns.items():
+            t0 = time.perf_counter()
+            out[label] = fn()
+            times[label].append(time.perf_counter() - t0)
+        rounds += 1
+    return {k: (statistics.median(times[k]), out[k]) for k in fns}
+
+
 def measure(name: str, tol: float, budget: float, peers: list[str]) -> list[dict[str, Any]]:
     net, lift, label = GENERIC[name]()
     opts = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9)
+    no_stab = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9,
+                            compute_stability=False)
     solve(net, options=opts)  # warm
     rows = []
     repeats = 5 if net.n_nodes <= 5000 else 1
-    seconds, res = _time(lambda: solve(net, options=opts), repeats)
+    timed = _interleaved({"now": lambda: solve(net, options=opts),
+                          "before": _as_before(lambda: solve(net, options=opts)),
+                          "form": lambda: solve(net, options=no_stab)}, repeats)
+    seconds, res = timed["now"]
+    seconds_b, res_b = timed["before"]
+    seconds_n, res_n = timed["form"]
     base = dict(network=name, label=label, nodes=net.n_nodes, members=net.n_members, tolerance=tol)
     rows.append(dict(base, solver="knitshell", status=res.status.value, seconds=seconds, residual_rel=res.residual_rel,
                      stable=res.stable, min_eigenvalue=res.min_stiffness_eigenvalue,
                      relaxation_steps=res.iterations, newton_steps=res.newton_iterations))
-    saved = linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder
-    try:
-        linsolve.PARDISO_MIN_DOF = 1 << 62
-        solver_module._stiffness_ladder = lambda *_: []  # type: ignore[assignment]
-        seconds_b, res_b = _time(lambda: solve(net, options=opts), repeats)
-    finally:
-        linsolve.PARDISO_MIN_DOF, solver_module._stiffness_ladder = saved
     rows[0]["distance_to_before_m"] = float(np.max(np.linalg.norm(res.nodes - res_b.nodes, axis=1)))
     rows.append(dict(base, solver=BEFORE, status=res_b.status.value,
                      seconds=seconds_b, residual_rel=res_b.residual_rel, stable=res_b.stable,
                      min_eigenvalue=res_b.min_stiffness_eigenvalue, relaxation_steps=res_b.iterations,
                      newton_steps=res_b.newton_iterations))
-    no_stab = SolverOptions(tolerance=tol, perturbation=lift, max_seconds=budget, max_iterations=10**9,
-                            compute_stability=False)
-    seconds_n, res_n = _time(lambda: solve(net, options=no_stab), repeats)
     rows.append(dict(base, solver="knitshell, form only", status=res_n.status.value, seconds=seconds_n,
                      residual_rel=res_n.residual_rel))
     for peer in peers:

@@ -8,6 +8,7 @@ command line and the API.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import Annotated, Any, Literal
 
@@ -49,6 +50,10 @@ class NetworkError(ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.message = message
+
+
+_DERIVED: weakref.WeakKeyDictionary[Network, dict[str, Any]] = weakref.WeakKeyDictionary()
+"""Each live network's derived numbers (:meth:`Network.derived`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,12 +136,25 @@ class Network:
     def free(self) -> BoolNx3:
         return ~self.fixed
 
+    def derived(self, key: str, compute: Any) -> Any:
+        """``compute()``, once per network and ``key``: a number or array the solver reads at every step that
+        depends on the network alone (a network is immutable)."""
+        cache = _DERIVED.get(self)
+        if cache is None:
+            cache = _DERIVED[self] = {}
+        if key not in cache:
+            cache[key] = compute()
+        return cache[key]
+
     def force_floor(self) -> float:
         """Smallest force scale (N) for relative residuals: a strain of 1e-6 in the softest member.
 
         Keeps the relative residual meaningful when every member force is at round-off level
         (a stress-free state), where dividing by the largest force would divide noise by noise.
         """
+        return float(self.derived("force_floor", self._force_floor))
+
+    def _force_floor(self) -> float:
         floors = [float(self.ea.min())] if self.n_members else []
         if len(self.membranes) and self.membrane_laws is not None:
             laws = self.membrane_laws
@@ -151,8 +169,10 @@ class Network:
 
     def size(self) -> float:
         """Characteristic length (m): the diagonal of the bounding box, or the longest rest length."""
-        span = float(np.linalg.norm(self.nodes.max(axis=0) - self.nodes.min(axis=0)))
-        return max(span, float(self.rest_length.max(initial=0.0)), 1e-300)
+        def compute() -> float:
+            span = float(np.linalg.norm(self.nodes.max(axis=0) - self.nodes.min(axis=0)))
+            return max(span, float(self.rest_length.max(initial=0.0)), 1e-300)
+        return float(self.derived("size", compute))
 
     def renumbered(self, permutation: np.ndarray) -> Network:
         """The same network with node ``k`` moved to position ``permutation[k]``."""

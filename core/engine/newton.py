@@ -193,7 +193,8 @@ def newton_polish(
     """
     linear = SymmetricSolver()
     asm: Assembler | None = None
-    cap = STEP_CAP * float(np.median(net.rest_length) if net.n_members else np.sqrt(np.median(2 * net.membrane_area)))
+    cap = STEP_CAP * float(net.derived("median_length", lambda: np.median(net.rest_length) if net.n_members
+                                       else np.sqrt(np.median(2 * net.membrane_area))))
     cur = _Iterate(x.copy(), *energy_state(net, x.copy()))
     energy0 = cur.energy
     damped = 0

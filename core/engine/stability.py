@@ -133,11 +133,14 @@ def _nearest_zero(ldl: Any, asm: Assembler, data: FloatArray, n: int) -> float |
     LANCZOS_STEPS) ARPACK's implicitly restarted one with 8 vectors."""
     if n <= 16:  # Lanczos needs more room than this
         return float(sla.eigvalsh(asm.full(data).toarray(), subset_by_index=[0, 0])[0])
-    factors = ldl.factors() if hasattr(ldl, "factors") else None
-    if factors is not None:
-        lower, d, perm = factors
-        top = _ldl_lanczos(lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data, d,
-                           perm.astype(np.int64), _start(n), min(n, LANCZOS_STEPS), EIG_TOL)
+    steps = min(n, LANCZOS_STEPS)
+    if steps:
+        if hasattr(ldl, "factors"):
+            lower, d, perm = ldl.factors()
+            top = _ldl_lanczos(lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data, d,
+                               perm.astype(np.int64), _start(n), steps, EIG_TOL)
+        else:  # PARDISO: its solves, the same iteration in Python
+            top = _solve_lanczos(ldl.solve, _start(n), steps, EIG_TOL)
         if np.isfinite(top) and top > 0.0:
             return 1.0 / top
     upper = asm.matrix(data)
@@ -203,6 +206,29 @@ def _ldl_lanczos(lp, li, lx, d, perm, v0, steps, tol):  # pragma: no cover - com
         basis[j + 1] = w / beta
         off[j] = beta
     return np.nan
+
+
+def _solve_lanczos(solve: Any, v0: FloatArray, steps: int, tol: float) -> float:
+    """:func:`_ldl_lanczos` with the solves of any factorization (``solve``), the loop in Python."""
+    n = v0.shape[0]
+    basis = np.zeros((steps + 1, n))
+    basis[0] = v0 / np.linalg.norm(v0)
+    alpha = np.zeros(steps)
+    off = np.zeros(steps)
+    for j in range(steps):
+        w = np.array(solve(basis[j]), dtype=np.float64)
+        alpha[j] = float(w @ basis[j])
+        for _ in range(2):
+            w -= (basis[:j + 1] @ w) @ basis[:j + 1]
+        beta = float(np.linalg.norm(w))
+        top, last = _tridiagonal_top(alpha[:j + 1], off[:j])
+        if j + 1 >= min(n, 3) and (abs(beta * last) <= tol * abs(top) or beta <= 1e-14 * abs(top)):
+            return float(top)
+        if beta == 0.0:
+            return float("nan")
+        basis[j + 1] = w / beta
+        off[j] = beta
+    return float("nan")
 
 
 @njit(nogil=True)

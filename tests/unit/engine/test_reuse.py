@@ -70,6 +70,9 @@ def test_the_compiled_lanczos_finds_lapacks_smallest_eigenvalue(seed: int) -> No
     top = stability._ldl_lanczos(lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data, d,
                                  perm.astype(np.int64), stability._start(n), 40, stability.EIG_TOL)
     assert 1.0 / top == pytest.approx(sla.eigvalsh(k, subset_by_index=[0, 0])[0], rel=1e-10)
+    # the same iteration on any factorization's solves (PARDISO's), in Python
+    assert stability._solve_lanczos(ldl.solve, stability._start(n), 40, stability.EIG_TOL) == pytest.approx(
+        top, rel=1e-12)
     diag, off = rng.standard_normal(9), rng.standard_normal(8)
     theta, last = stability._tridiagonal_top(diag, off)
     vals, vecs = np.linalg.eigh(np.diag(diag) + np.diag(off, 1) + np.diag(off, -1))
