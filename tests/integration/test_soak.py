@@ -37,8 +37,10 @@ def test_a_hostile_tenant_starves_no_one_and_bounds_hold(database_url: str, tmp_
     codes = r["hostile_codes"]
     assert codes.get("429", 0) > 0 and set(codes) <= {"200", "202", "429", "503"}, codes
     assert r["sweeps_accepted"] > 0 and r["sweeps_unfinished"] == 0 and r["jobs_left"] == 0, r
-    # not starved: the well-behaved key's designs were computed while the flood ran (how fast is the benchmark's
-    # figure, python -m benchmarks.soak: a rate bound here would measure the shared machine's load)
+    # not starved: the well-behaved key's designs were computed while the flood ran, which goes on until the first
+    # is done, up to soak.FLOOD_CAP (how fast is the benchmark's figure, python -m benchmarks.soak: a rate bound
+    # here would measure the shared machine's load; measured, on a machine 4x slower than usual no design was done
+    # in the 20 s window, by this commit or the one before it)
     assert r["designs_per_s"] > 0, r
     assert r["read_p50_ms"] < 500, r
     assert r["server_rss_peak_mb"] - r["server_rss_before_mb"] < 300 and r["database_growth_mb"] < 300, r

@@ -180,17 +180,23 @@ class _Tally:
             self.codes[code] = self.codes.get(code, 0) + 1
 
 
-def _flood_exports(base: str, key: str, until: float, count: _Tally) -> None:
+def _before(until: Any) -> bool:
+    """Whether the hostile tenant's deadline (a monotonic time, or a shared ``multiprocessing.Value`` of one that
+    the soak may move) is still ahead."""
+    return time.monotonic() < (until.value if hasattr(until, "value") else until)
+
+
+def _flood_exports(base: str, key: str, until: Any, count: _Tally) -> None:
     """Knit exports of one shell in every format, the knitout check forced, each one polled so it stays wanted."""
     with httpx.Client(base_url=base, timeout=60, headers={"X-API-Key": key}) as c:
         shell = None
-        while shell is None and time.monotonic() < until:
+        while shell is None and _before(until):
             items = c.get("/api/v1/shells", params={"limit": 1, "fabricable": "true"}).json()["items"]
             shell = items[0]["id"] if items else None
             time.sleep(0.2)
         polled: set[str] = set()
         k = 0
-        while time.monotonic() < until:
+        while _before(until):
             k += 1
             try:
                 r = c.post(f"/api/v1/shells/{shell}/exports",
@@ -205,15 +211,15 @@ def _flood_exports(base: str, key: str, until: float, count: _Tally) -> None:
             time.sleep(0.05)
 
 
-def _slow_download(base: str, key: str, until: float, count: _Tally) -> None:
+def _slow_download(base: str, key: str, until: Any, count: _Tally) -> None:
     """The catalog's CSV, read 4 KiB a tenth of a second, again and again."""
     with httpx.Client(base_url=base, timeout=120, headers={"X-API-Key": key}) as c:
-        while time.monotonic() < until:
+        while _before(until):
             try:
                 with c.stream("GET", "/api/v1/shells/export.csv") as r:
                     count(r.status_code)
                     for _ in r.iter_raw(4 * 2**10):
-                        if time.monotonic() > until:
+                        if not _before(until):
                             break
                         time.sleep(0.1)
             except httpx.HTTPError:
@@ -221,11 +227,11 @@ def _slow_download(base: str, key: str, until: float, count: _Tally) -> None:
             time.sleep(0.5)
 
 
-def _flood_work(base: str, key: str, until: float, count: _Tally) -> None:
+def _flood_work(base: str, key: str, until: Any, count: _Tally) -> None:
     """Sweeps of 5,000 designs and campaigns of 2,000 evaluations at parallelism 64, five a second."""
     with httpx.Client(base_url=base, timeout=60, headers={"X-API-Key": key}) as c:
         k = 0
-        while time.monotonic() < until:
+        while _before(until):
             k += 1
             try:
                 if k % 2:
@@ -240,7 +246,7 @@ def _flood_work(base: str, key: str, until: float, count: _Tally) -> None:
             time.sleep(0.2)
 
 
-def _hostile(base: str, read_key: str, write_key: str, until: float, downloads: int, out: dict[str, Any],
+def _hostile(base: str, read_key: str, write_key: str, until: Any, downloads: int, out: dict[str, Any],
              lock: threading.Lock) -> None:
     """A hostile tenant beside the well-behaved clients, until ``until``: a read key flooding knit exports
     (:func:`_flood_exports`) and holding ``downloads`` slow downloads (:func:`_slow_download`); a write key
@@ -263,7 +269,7 @@ def _hostile(base: str, read_key: str, write_key: str, until: float, downloads: 
         out["hostile_codes"] = count.codes
 
 
-def _hostile_main(base: str, read_key: str, write_key: str, until: float, downloads: int, results: Any) -> None:
+def _hostile_main(base: str, read_key: str, write_key: str, until: Any, downloads: int, results: Any) -> None:
     out: dict[str, Any] = {}
     _hostile(base, read_key, write_key, until, downloads, out, threading.Lock())
     results.put(out.get("hostile_codes", {}))
@@ -280,9 +286,15 @@ class _HostileProcess:
 
         ctx = mp.get_context("spawn")
         self._results = ctx.Queue()
-        self._proc = ctx.Process(target=_hostile_main, args=(base, read_key, write_key, until, downloads,
+        self._until = ctx.Value("d", until)
+        self._proc = ctx.Process(target=_hostile_main, args=(base, read_key, write_key, self._until, downloads,
                                                              self._results))
         self._proc.start()
+
+    def flood_until(self, until: float) -> None:
+        """Move the flood's end (monotonic seconds): on, while the soak waits for the well-behaved key's designs,
+        or to now."""
+        self._until.value = until
 
     def codes(self) -> dict[int, int]:
         codes: dict[int, int] = self._results.get(timeout=300)
@@ -345,6 +357,23 @@ def _cancel_all(engine: Any, key_id: int) -> None:
         s.commit()
 
 
+FLOOD_CAP = 240.0
+"""Seconds the hostile tenant's flood may go on while the soak waits for the well-behaved key's first design."""
+
+
+def _flood_until_done(engine: Any, key: str, tenant: _HostileProcess, t0: float) -> int:
+    """The well-behaved key's designs done once it has one, the hostile flood going on until then (up to
+    FLOOD_CAP), then stopped. Not starved is not a rate: on a slow or loaded machine the key's first designs may
+    take longer than the clients' window, and a starved key gets none however long the flood goes on."""
+    done = _done(engine, _key_id(engine, key))
+    tenant.flood_until(t0 + FLOOD_CAP)
+    while done == 0 and time.monotonic() < t0 + FLOOD_CAP - 5:
+        time.sleep(1.0)
+        done = _done(engine, _key_id(engine, key))
+    tenant.flood_until(time.monotonic())
+    return done
+
+
 def soak(url: str, seconds: float, clients: int, workers: int, log: Path, *, hostile: bool = False,
          downloads: int = 8) -> dict[str, Any]:
     """Clients for ``seconds`` of mixed reads and writes against the API with ``workers`` worker
@@ -378,10 +407,11 @@ def soak(url: str, seconds: float, clients: int, workers: int, log: Path, *, hos
             t.start()
         for t in threads:
             t.join()
+        done_in_window = _done(engine, _key_id(engine, key))
         if tenant is not None:
+            done_in_window = _flood_until_done(engine, key, tenant, t0)
             out["hostile_codes"] = tenant.codes()
         window = time.monotonic() - t0
-        done_in_window = _done(engine, _key_id(engine, key))
         hostile_done = _done(engine, _key_id(engine, write_key))
         cpu = {"api": _cpu_seconds(api.pid), "workers": _cpu_seconds(procs[0].pid),
                "driver": _cpu_seconds(procs[1].pid)}
