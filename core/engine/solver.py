@@ -13,7 +13,6 @@ status says how the solve ended and whose arrays are finite.
 from __future__ import annotations
 
 import time
-import weakref
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any, Protocol
@@ -387,14 +386,10 @@ def _softened(net: Network) -> Network:
     return replace(net, ea=ea)  # bent struts keep their bending: it is what they resist with
 
 
-_LOAD_STRAINS: weakref.WeakKeyDictionary[Network, float] = weakref.WeakKeyDictionary()
-
-
 def _load_strain(net: Network) -> float:
     """The largest ``|f| / (n EA)`` over the loaded free nodes (n cables of which the stiffest has EA): a lower
     bound of the strain the loads cause, computed once per network (it does not depend on the positions)."""
-    found = _LOAD_STRAINS.get(net)
-    if found is None:
+    def compute() -> float:
         ends = net.edges.reshape(-1)
         count = np.bincount(ends, minlength=net.n_nodes)
         stiffest = np.zeros(net.n_nodes)
@@ -403,8 +398,8 @@ def _load_strain(net: Network) -> float:
         stiffest[ends[order][runs]] = np.maximum.reduceat(np.repeat(net.ea, 2)[order], runs)
         load = np.linalg.norm(np.where(net.free, net.loads, 0.0), axis=1)
         loaded = (load > 0.0) & (count > 0)
-        found = _LOAD_STRAINS[net] = float(np.max(load[loaded] / (count[loaded] * stiffest[loaded]), initial=0.0))
-    return found
+        return float(np.max(load[loaded] / (count[loaded] * stiffest[loaded]), initial=0.0))
+    return float(net.derived("load_strain", compute))
 
 
 def _stiffness_ladder(net: Network, x: FloatNx3) -> list[float]:

@@ -14,7 +14,6 @@ own (4 x 3 x 3 positions a member): they are most of every network and its hot p
 
 from __future__ import annotations
 
-import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -46,22 +45,15 @@ class Members(NamedTuple):
     npts: IntArray
 
 
-_BUNDLES: weakref.WeakKeyDictionary[Network, Members] = weakref.WeakKeyDictionary()
-"""Each live network's members as the kernels read them: a network is immutable, and a warm solve reads them in
-every residual, energy and tangent (a small net's solve paid 7 bundles of copies and law tables)."""
-
-
 def bundle(net: Network, *, by_nodes: bool = False) -> Members:
     """The members as the kernels read them; ``by_nodes``: sorted by their end nodes, so that the
     relaxation walks the node arrays nearly in order (1.6x faster steps at 18,000 nodes)."""
-    if not by_nodes:
-        found = _BUNDLES.get(net)
-        if found is None:
+    if not by_nodes:  # read in every residual, energy and tangent of a solve: made once per network
+        def make() -> Members:
             idx, scl, *tables = law_arrays(net.laws)
-            found = Members(np.ascontiguousarray(net.edges[:, 0]), np.ascontiguousarray(net.edges[:, 1]),
-                            net.rest_length, net.ea, net.is_cable, idx, scl, *tables)
-            _BUNDLES[net] = found
-        return found
+            return Members(np.ascontiguousarray(net.edges[:, 0]), np.ascontiguousarray(net.edges[:, 1]),
+                           net.rest_length, net.ea, net.is_cable, idx, scl, *tables)
+        return net.derived("members", make)  # type: ignore[no-any-return]
     ei, ej = net.edges[:, 0], net.edges[:, 1]
     idx, scl, *tables = law_arrays(net.laws)
     order = np.lexsort((np.maximum(ei, ej), np.minimum(ei, ej)))
