@@ -10,5 +10,5 @@ from __future__ import annotations
 
 __all__ = ["DESIGN_VERSION", "SOLVER_VERSION"]
 
-SOLVER_VERSION = "2.4.0"
+SOLVER_VERSION = "2.5.0"
 DESIGN_VERSION = "3"

@@ -215,6 +215,8 @@ class SymmetricSolver:
         self._key: bytes | None = None
         self._ldl: LDLT | None = None
         self._idle: list[LDLT] | None = None
+        self._fresh = False
+        """The last :meth:`solve` was by the LDL^T factorization ``_ldl`` holds (not by the LU fallback)."""
 
     def _factor(self, upper: sp.csc_matrix, key: bytes, idle: list[LDLT] | None = None) -> LDLT:
         """LDL^T of ``upper``: a numeric refactorization when ``key`` (the pattern) is the last one's, or on an
@@ -237,16 +239,30 @@ class SymmetricSolver:
 
     def solve(self, upper: sp.csc_matrix, rhs: FloatArray, key: bytes, asm: Assembler) -> FloatArray | None:
         """Solve with the upper-triangle matrix ``upper`` (pattern identified by ``key``)."""
+        self._fresh = False
         try:
             sol = self._factor(upper, key, asm.idle).solve(rhs)
             if np.all(np.isfinite(sol)):
+                self._fresh = True
                 return np.asarray(sol)
         except Exception:  # noqa: BLE001 - zero pivot: fall back to pivoting LU
             pass
         return solve_bordered(asm.full(upper.data), rhs, None)
 
+    def resolve(self, rhs: FloatArray) -> FloatArray | None:
+        """A solve with the factorization of the last :meth:`solve`'s matrix; None when that was not solved by
+        LDL^T or the result is not finite."""
+        if self._ldl is None or not self._fresh:
+            return None
+        try:
+            sol = np.asarray(self._ldl.solve(rhs))
+        except Exception:  # noqa: BLE001 - a broken factorization: no chord step
+            return None
+        return sol if np.all(np.isfinite(sol)) else None
+
     def factor_positive(self, upper: sp.csc_matrix, key: bytes, idle: list[LDLT] | None = None) -> LDLT | None:
         """The LDL^T of ``upper`` when every pivot is positive (positive definite), else None."""
+        self._fresh = False
         try:
             ldl = self._factor(upper, key, idle)
         except Exception:  # noqa: BLE001 - a zero pivot: not positive definite by this route

@@ -61,6 +61,14 @@ SINGULAR_FLOOR = 1e-12
 past its taut parts has nodes joined only by slack knit (no stiffness, no force: weightless, they may
 sit anywhere); without a floor the tangent is singular there and the step, mostly motion of those
 nodes, is capped to nothing and Newton stalls. With it those nodes stay put and the rest converges."""
+# chord steps ------------------------------------------------------------------------------------
+CHORD_FROM = 1e-2
+"""After a plain Newton step that cut the relative residual below this fraction of the last, the steps go on with
+that step's factorization (the chord method: a solve instead of an assembly and a factorization) ..."""
+CHORD_CUT = 0.1
+"""...as long as each cuts it below this fraction of the last; past that, Newton again. In Newton's quadratic range
+a chord step converges at the rate |K0^-1 (K - K0)|, about the last step's relative length (Ortega and Rheinboldt,
+*Iterative Solution of Nonlinear Equations in Several Variables*, sec. 10.2)."""
 
 
 class NewtonExit(StrEnum):
@@ -172,6 +180,28 @@ def _line_search(net: Network, it: _Iterate, direction: FloatNx3, slope: float, 
     return None
 
 
+def _chord(net: Network, it: _Iterate, lin: _Linearization, linear: SymmetricSolver, tol_rel: float) -> _Iterate:
+    """Chord steps from ``it`` with the factorization of ``lin`` (the last Newton step's, undamped), while the
+    active set is that one's and each step cuts the relative residual by :data:`CHORD_CUT`; the last such point."""
+    while it.rel > tol_rel:
+        if not np.array_equal(active_mask(net, it.x, it.r).reshape(-1), lin.act):
+            return it
+        step = linear.resolve(it.r.reshape(-1)[lin.act])
+        if step is None:
+            return it
+        full = np.zeros(lin.act.size)
+        full[lin.act] = step
+        trial = it.x + full.reshape(-1, 3)
+        if net.ground:
+            below = net.free[:, 2] & (trial[:, 2] < 0.0)
+            trial[below, 2] = 0.0
+        res, rel, r, energy = energy_state(net, trial)
+        if not (np.isfinite(energy) and rel <= CHORD_CUT * it.rel):
+            return it
+        it = _Iterate(trial, res, rel, r, energy)
+    return it
+
+
 def newton_polish(
     net: Network,
     x: FloatNx3,
@@ -215,6 +245,8 @@ def newton_polish(
             found = _direction(lin, linear, mu, cap)
             nxt = _line_search(net, cur, *found, tol_rel) if found is not None else None
             if nxt is not None:
+                if mu == 0.0 and lin.border is None and tol_rel < nxt.rel <= CHORD_FROM * cur.rel:
+                    nxt = _chord(net, nxt, lin, linear, tol_rel)
                 cur = nxt
                 mu = 0.0 if mu < MU_OFF else mu * MU_SHRINK
                 break

@@ -40,6 +40,10 @@ def formfind(
         "--compute", help="last stage: pattern, fabrication, form, structure (load cases and the structural "
                           "verdict)")] = "structure",
     resolution: ResolutionOpt = None,
+    gradient_of: Annotated[str | None, typer.Option(
+        "--gradients", help="comma-separated continuous design parameters (as a campaign names them: "
+                            "course_stretch, wale_strut_lengths[0], knit.wale_t100): the derivative of every form "
+                            "metric with respect to each, at the form (found to 1e-10)")] = None,
 ) -> None:
     """Form-find a network of struts and cables, or a shell design, to static equilibrium."""
     data, _ = read_input(file, preset_name)
@@ -50,7 +54,11 @@ def formfind(
 
     if compute not in {c.value for c in Compute}:
         fail(f"--compute: must be one of {', '.join(c.value for c in Compute)}, got {compute!r}")
-    ev = evaluate(design_from(data, resolution), compute=compute)
+    design = design_from(data, resolution)
+    if gradient_of is not None:
+        _gradients(design, gradient_of, as_json)
+        return
+    ev = evaluate(design, compute=compute)
     payload = {"verdict": ev.verdict, "feasible": ev.feasible, "reasons": ev.reasons, "metrics": ev.metrics}
     if out_file is not None:
         out_file.write_text(json.dumps(ev.form_json()))
@@ -60,6 +68,31 @@ def formfind(
     _print_metrics(ev.metrics)
     colour = {"feasible": "green", "infeasible": "red"}.get(str(ev.verdict), "yellow")
     out.print(f"[{colour}]{escape(ev.verdict_text())}[/]")
+
+
+def _gradients(design: Any, names: str, as_json: bool) -> None:
+    """``formfind --gradients``: the form's metrics and their derivatives, as JSON or a table."""
+    from core.explore.gradients import NotDifferentiable, gradients
+
+    parameters = [p.strip() for p in names.split(",") if p.strip()]
+    if not parameters:
+        fail("--gradients: name at least one design parameter, e.g. --gradients course_stretch,row_spacing")
+    try:
+        g = gradients(design, parameters)
+    except KeyError as exc:
+        fail(f"--gradients: {exc.args[0]} (a numeric design field, a tuple entry such as wale_strut_lengths[0], "
+             "or knit.<field>)")
+    except NotDifferentiable as exc:
+        fail(f"--gradients: {exc}")
+    if as_json:
+        sys.stdout.write(json.dumps(g.as_json()) + "\n")
+        return
+    table = Table("metric", "value", *(f"d / d {p}" for p in parameters),
+                  title="the form's metrics and their derivatives (SI units over the parameter's)")
+    for metric, row in g.gradient.items():
+        table.add_row(metric, f"{g.metrics.get(metric, float('nan')):.6g}", *(f"{row[p]:.6g}" for p in parameters))
+    out.print(table)
+    out.print("differentiable" if g.differentiable else f"[yellow]one-sided: {escape('; '.join(g.kinks))}[/]")
 
 
 STRUCTURAL = tuple(n for n in metrics_of_stage("structure") if by_name(n).kind != "dict")

@@ -94,3 +94,32 @@ def test_the_stability_verdict_is_the_same_with_and_without_reuse() -> None:
     np.testing.assert_array_equal(with_reuse.nodes, without.nodes)
     assert with_reuse.stable is without.stable is True
     assert with_reuse.min_stiffness_eigenvalue == pytest.approx(without.min_stiffness_eigenvalue, rel=1e-10)
+
+
+@pytest.mark.parametrize("tolerance", [1e-6, 1e-12])
+def test_chord_steps_reach_the_tolerance_with_fewer_factorizations_and_the_same_form(monkeypatch, tolerance) -> None:  # type: ignore[no-untyped-def]
+    """In Newton's quadratic range the last step's factorization serves the next (``newton.CHORD_FROM``): the
+    polish ends within the tolerance at the form plain Newton finds, with fewer numeric factorizations."""
+    from core.engine import newton
+
+    net, lift, _ = cable_net(16, rise=2.0)
+    factorizations = []
+    original = linsolve.SymmetricSolver._factor
+
+    def counted(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        factorizations.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(linsolve.SymmetricSolver, "_factor", counted)
+    options = SolverOptions(tolerance=tolerance, perturbation=lift, compute_stability=False)
+    chord = solve(net, options=options)
+    with_chord = len(factorizations)
+    monkeypatch.setattr(newton, "CHORD_FROM", 0.0)
+    factorizations.clear()
+    plain = solve(net, options=options)
+    assert chord.status.value == plain.status.value == "converged"
+    assert chord.residual_rel <= tolerance and plain.residual_rel <= tolerance
+    assert with_chord < len(factorizations), (with_chord, len(factorizations))
+    # both within the tolerance of one equilibrium: their distance is of the order of the tolerance's step
+    span = float(np.ptp(plain.nodes, axis=0).max())
+    assert float(np.abs(chord.nodes - plain.nodes).max()) <= max(10 * tolerance, 1e-11) * span

@@ -209,8 +209,9 @@ def test_a_finer_level_is_found_by_newton_from_the_coarser_form() -> None:
 def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: pytest.MonkeyPatch) -> None:
     """A level whose Newton from the coarser form does not converge relaxes from the same start; when that
     ends farther from equilibrium than Newton got, the level is Newton's state, not converged, and its
-    message says so (measured at 17,826 nodes: Newton 4.7e-9, relaxation 0.88). Here Newton gets 30
-    steps and the relaxation one, at 0.2 m (561 nodes)."""
+    message says so (measured at 17,826 nodes: Newton 4.7e-9, relaxation 0.88). Here Newton gets 45
+    steps and the relaxation one, at 0.2 m (561 nodes): Newton ends at 0.69 there, relaxation at 0.96 (0.21.0; the
+    stalled Newton's residual wanders between 0.7 and 1 with the step budget)."""
     from dataclasses import replace
 
     from core.engine.solver import Status
@@ -229,7 +230,7 @@ def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: p
         relaxed.append(solve(net, options=replace(options, max_iterations=1)))
         return relaxed[-1]
 
-    monkeypatch.setattr(forms, "LEVEL_NEWTON_STEPS", 30)
+    monkeypatch.setattr(forms, "LEVEL_NEWTON_STEPS", 45)
     monkeypatch.setattr(forms, "polish", count_newton)
     monkeypatch.setattr(forms, "solve", short_relaxation)
     design = preset("pavilion-2019").model_copy(update={"self_weight": False, "membrane_resolution": 0.2,
@@ -242,5 +243,5 @@ def test_a_level_keeps_newtons_state_when_relaxation_ends_farther(monkeypatch: p
     assert level.status is Status.MAX_ITERATIONS
     assert level.residual_rel == pytest.approx(polished[0].residual_rel, rel=1e-12)
     np.testing.assert_array_equal(level.nodes, polished[0].nodes)
-    assert "Newton from the coarser level's form stalled after 30 steps" in level.message
-    assert level.newton_iterations == 30 + relaxed[0].newton_iterations
+    assert "Newton from the coarser level's form stalled after 45 steps" in level.message
+    assert level.newton_iterations == 45 + relaxed[0].newton_iterations
