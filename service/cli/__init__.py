@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from service.cli import admin, batch, design, processes
+from service.cli import admin, batch, design, fitting, processes
 
 __all__ = ["app", "main"]
 
@@ -52,7 +52,7 @@ def _plain(command: Callable[..., None]) -> Callable[..., None]:
 for _command in (design.formfind, design.params, design.preset, design.presets, design.preview, design.export,
                  design.knitcheck,
                  processes.serve, processes.worker, processes.run, batch.sweep, processes.driver, batch.optimize,
-                 processes.warm):
+                 processes.warm, fitting.fit, fitting.calibrate):
     app.command()(_plain(_command))
 
 db_app = typer.Typer(help="Database migrations.", no_args_is_help=True)
