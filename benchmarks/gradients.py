@@ -9,7 +9,8 @@ relative step of 1e-4 (timed). The table gives the three times, the gradient's c
 asks at most 2x for all metrics), the speed-up over the differences, and the largest disagreement between the two
 (relative to the metric over the parameter). Where the two whole evaluations land on another equilibrium than the
 base's (the apex's second difference larger than its first: the form-finding from the flat start is path dependent),
-that parameter's differences are no reference and are left out of the disagreement, and named. Writes
+that parameter's differences are no reference and are left out of the disagreement, and named; so is a parameter in
+which the gradient itself reports a metric or the residual not smooth (``Gradients.kinks``). Writes
 ``benchmarks/results/gradients.json``, ``docs/gradients.png`` and the ``gradients`` section of docs/benchmarks.md.
 """
 
@@ -61,6 +62,8 @@ def measure(name: str, parameters: list[str]) -> dict[str, Any]:
         if abs(plus["apex_height"] + minus["apex_height"] - 2 * apex) > abs(plus["apex_height"] - minus["apex_height"]):
             elsewhere.append(p)  # a second difference larger than the first: the two sides found another form
             continue
+        if any(k.startswith(f"{p}:") or f" in {p} " in k for k in g.kinks):
+            continue  # the gradient says it is not smooth in p here: no claim to compare
         for m, row in g.gradient.items():
             fd = (plus[m] - minus[m]) / (2 * h)
             scale = max(abs(fd), abs(g.metrics[m]) / (abs(v) or 1.0))
@@ -70,7 +73,8 @@ def measure(name: str, parameters: list[str]) -> dict[str, Any]:
     row = dict(design=name, nodes=int(ev.model.network.n_nodes) if ev.model else 0, parameters=parameters,
                metrics=len(g.gradient), evaluation_s=t_eval, gradient_s=t_grad, differences_s=t_fd,
                cost_over_evaluation=t_grad / t_eval, speedup_over_differences=t_fd / t_grad, worst_disagreement=worst,
-               differentiable=g.differentiable, kinks=g.kinks, other_equilibrium=elsewhere)
+               differentiable=g.differentiable, kinks=g.kinks, other_equilibrium=elsewhere, accuracy=g.accuracy,
+               not_smooth=sorted({p for p in parameters for k in g.kinks if k.startswith(f"{p}:") or f" in {p} " in k}))
     print(f"  {name:22s} evaluation {t_eval:7.2f} s  gradient {t_grad:6.2f} s  differences {t_fd:7.2f} s  "
           f"worst {worst:.1e}  another equilibrium: {', '.join(elsewhere) or 'none'}", flush=True)
     return row
@@ -108,12 +112,12 @@ def main() -> None:
     (OUT / "gradients.json").write_text(json.dumps({"solver_version": SOLVER_VERSION, "rows": rows}, indent=1))
     plot(rows, PAGE.parent / "gradients.png")
     body = table(["design", "nodes", "parameters", "metrics", "evaluation (s)", "gradient (s)", "gradient / evaluation",
-                  "differences (s)", "differences / gradient", "largest disagreement", "differentiable",
-                  "the differences found another equilibrium"],
+                  "differences (s)", "differences / gradient", "largest disagreement", "accuracy it reports",
+                  "not smooth in (left out)", "the differences found another form (left out)"],
                  [[r["design"], r["nodes"], len(r["parameters"]), r["metrics"], f"{r['evaluation_s']:.2f}",
                    f"{r['gradient_s']:.2f}", f"{r['cost_over_evaluation']:.2f}", f"{r['differences_s']:.1f}",
-                   f"{r['speedup_over_differences']:.0f}x", f"{r['worst_disagreement']:.1e}",
-                   "yes" if r["differentiable"] else "; ".join(r["kinks"]), ", ".join(r["other_equilibrium"]) or "-"]
+                   f"{r['speedup_over_differences']:.0f}x", f"{r['worst_disagreement']:.1e}", f"{r['accuracy']:.1e}",
+                   ", ".join(r["not_smooth"]) or "-", ", ".join(r["other_equilibrium"]) or "-"]
                   for r in rows])
     publish("gradients", "python -m benchmarks.gradients", body + "\n\n![gradient cost](gradients.png)")
 

@@ -5,8 +5,9 @@ At the form ``x`` the residual of the network the form was found on vanishes: ``
 sensitivity to one parameter is one more solve with the tangent at the form (forward mode: one solve a parameter,
 where the adjoint ``K lambda = dm/dx`` would be one a metric; a design has fewer varied parameters than metrics).
 The model builder (pattern, cable net, model: lengths, stiffnesses, loads, the feet's places) is differentiated by
-central differences at the fixed form, and so are the metrics' own formulas, at the form moved along ``dx/dp``:
-finite differences for the builder and the scoring, never for the solve.
+central differences at the fixed form, and so are the metrics' own formulas, at the form moved along ``dx/dp``
+(two steps, extrapolated: :data:`RELATIVE_STEP`): finite differences for the builder and the scoring, never for the
+solve.
 
 A metric is not differentiable where the active set changes under an infinitesimal move: a cable at the kink of its
 tension-only law, a node touching the floor with no reaction. Those are reported (``Gradients.kinks``), and the
@@ -45,10 +46,12 @@ from core.types import FloatNx3
 __all__ = ["GRADIENT_SOLVER", "Gradients", "NotDifferentiable", "differentiable_metrics", "gradients"]
 
 RELATIVE_STEP = 1e-4
-"""Central-difference step of the builder and the metrics, relative to the parameter (absolute where it is 0). Their
-truncation error is of its square (1e-8: builder and formulas are smooth); their round-off is a stiff member's: a
-tube's force (EA about 1e7 N at strains of 1e-6) is good to 1e-16 EA, and at a step of 1e-6 its derivative moved by
-5e-3 between steps (measured on the weightless pavilion's strut compression), at 1e-4 by less than 1e-5."""
+"""Central-difference step of the builder and the metrics, relative to the parameter (absolute where it is 0), taken
+at it and at half of it and extrapolated (Richardson): the truncation error is of its fourth power. Their round-off
+is a stiff member's: a tube's force (EA about 1e7 N at strains of 1e-6) is good to 1e-16 EA, and at a step of 1e-6
+its derivative moved by 5e-3 between steps (measured on the weightless pavilion's strut compression), at 1e-4 by
+less than 1e-5. The plain central difference at 1e-4 was 2e-5 off on the overhang's derivative with respect to a
+gradation coefficient (at 0: an absolute step)."""
 SOLVE = frozenset({"residual_rel", "residual_abs", "solve_ms", "min_stiffness_eigenvalue"})
 """Metrics of the solve, not of the form: not differentiated."""
 KINK_STRAIN = 1e-9
@@ -81,6 +84,13 @@ class Gradients:
     """Where the active set is at a switch: the gradient there is one-sided (empty: differentiable)."""
     solves: int = 0
     """Solves with the tangent at the form (one factorization)."""
+    accuracy: float = 0.0
+    """The expected relative accuracy of the form's sensitivities: the builder's differences are good to about
+    :data:`ROUND_OFF_FORCES` of the network's forces over the step (:data:`RELATIVE_STEP`), and the solve multiplies
+    that by the tangent's condition (its largest diagonal entry over its smallest eigenvalue). The linear pavilion:
+    5e-7 (measured against whole evaluations: up to 2.8e-7). A weightless physical shell, whose slack knit floats
+    beside tubes of EA 1e7 N, has a condition of 3e8: 1.5e-3 (measured: 2e-4 to 1.7e-3). NaN when the smallest
+    eigenvalue is not known (no stability verdict)."""
 
     @property
     def differentiable(self) -> bool:
@@ -88,7 +98,8 @@ class Gradients:
 
     def as_json(self) -> dict[str, Any]:
         return {"parameters": self.parameters, "metrics": self.metrics, "gradient": self.gradient,
-                "differentiable": self.differentiable, "kinks": self.kinks, "solves": self.solves}
+                "differentiable": self.differentiable, "kinks": self.kinks, "solves": self.solves,
+                "accuracy": self.accuracy}
 
 
 def differentiable_metrics(metrics: Mapping[str, Any]) -> list[str]:
@@ -135,9 +146,18 @@ def _build(params: Mapping[str, Any]) -> _Built:
 
 
 def _same_topology(a: Network, b: Network) -> bool:
-    return (a.n_nodes == b.n_nodes and a.n_members == b.n_members and np.array_equal(a.edges, b.edges)
-            and np.array_equal(a.free, b.free) and len(a.membranes) == len(b.membranes)
-            and len(a.hinges) == len(b.hinges))
+    """The same elements on the same nodes: members in order (their forces are read by index), triangles as a set
+    (the triangulation may list and turn them otherwise for a nearby outline: the residual does not change with
+    that; a Delaunay flip of two triangles, which keeps their count, does)."""
+    return (a.n_nodes == b.n_nodes and np.array_equal(a.edges, b.edges) and np.array_equal(a.free, b.free)
+            and np.array_equal(_triangle_set(a.membranes), _triangle_set(b.membranes))
+            and np.array_equal(a.hinges, b.hinges) and np.array_equal(a.folds, b.folds)
+            and np.array_equal(a.contacts, b.contacts))
+
+
+def _triangle_set(tri: np.ndarray) -> np.ndarray:
+    corners = np.sort(tri, axis=1)
+    return corners[np.lexsort(corners.T[::-1])]
 
 
 def _metrics_at(built: _Built, base: Evaluation, x: FloatNx3, names: Sequence[str]) -> FloatNx3:
@@ -205,35 +225,111 @@ def gradients(design: Design | Mapping[str, Any], parameters: Sequence[str], *,
     index[act] = np.arange(int(act.sum()))
     asm = Assembler(net, index)
     _, _, data = asm.upper(x)
-    fixed = ~net.free
-    solve = _tangent_solver(asm, data)
+    at = _AtForm(params, ev, base, x, act, _tangent_solver(asm, data), names)
     gradient: dict[str, dict[str, float]] = {m: {} for m in names}
     form: dict[str, FloatNx3] = {}
+    kinks = _kinks(net, x, r)
     for p in parameters:
-        lo, hi, _ = bounds[p]
-        value = float(values[p])
-        h = relative_step * (abs(value) or 1.0)
-        up, down = min(value + h, hi), max(value - h, lo)
-        plus, minus = _build(apply_point(params, {p: up})), _build(apply_point(params, {p: down}))
-        if not (_same_topology(net, plus.network) and _same_topology(net, minus.network)):
-            raise NotDifferentiable(f"{p} changes the network's topology at {value:g}: no derivative")
-        width = up - down
-        xp, xm = x.copy(), x.copy()
-        xp[fixed], xm[fixed] = plus.network.nodes[fixed], minus.network.nodes[fixed]
-        dr = (residual(plus.network, xp)[0] - residual(minus.network, xm)[0]).reshape(-1) / width
-        dx = np.zeros(act.size)
-        dx[fixed.reshape(-1)] = ((plus.network.nodes - minus.network.nodes)[fixed]) / width
-        dx[act] = solve(dr[act])  # the supports' moves are in dr, the residual at the moved supports
-        move = dx.reshape(-1, 3)
-        form[p] = move
-        up_m = _metrics_at(plus, ev, x + (up - value) * move, names)
-        down_m = _metrics_at(minus, ev, x + (down - value) * move, names)
-        for m, d in zip(names, (up_m - down_m) / width, strict=True):
-            gradient[m][p] = float(d)
+        form[p], slopes = at.derivative(p, float(values[p]), bounds[p][:2], relative_step, kinks)
+        for m, d in zip(names, slopes, strict=True):
+            gradient[m][p] = d
     scored: dict[str, Any] = dict(ev.metrics)
     return Gradients(parameters={p: float(values[p]) for p in parameters},
                      metrics={m: float(scored[m]) for m in names if isinstance(scored.get(m), int | float)},
-                     gradient=gradient, form=form, kinks=_kinks(net, x, r), solves=len(parameters))
+                     gradient=gradient, form=form, kinks=kinks, solves=len(parameters),
+                     accuracy=_accuracy(ev, float(np.max(np.abs(data[asm.diag_pos]), initial=0.0)), relative_step))
+
+
+@dataclass
+class _AtForm:
+    """The form and what differentiating at it needs: the design's parameters and evaluation, the built network,
+    the active dofs and the tangent's solves."""
+
+    params: dict[str, Any]
+    ev: Evaluation
+    base: _Built
+    x: FloatNx3
+    act: np.ndarray
+    solve: Any
+    names: list[str]
+    base_values: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.base_values = _metrics_at(self.base, self.ev, self.x, self.names)
+
+    def derivative(self, p: str, value: float, bounds: tuple[float, float], relative_step: float, kinks: list[str]
+                   ) -> tuple[FloatNx3, list[float]]:
+        """(dx/dp at every node, d metric/dp for each metric) by the builder's differences at h and h / 2,
+        extrapolated (Richardson: the error of h^4, not h^2); one-sided at a bound, at h alone. What is not smooth
+        within the step is named in ``kinks``."""
+        lo, hi = bounds
+        net, x, fixed = self.base.network, self.x, ~self.base.network.free
+        h = relative_step * (abs(value) or 1.0)
+        sides = []
+        for step in ((h, 0.5 * h) if value - h >= lo and value + h <= hi else (h,)):
+            up, down = min(value + step, hi), max(value - step, lo)
+            plus, minus = _build(apply_point(self.params, {p: up})), _build(apply_point(self.params, {p: down}))
+            if not (_same_topology(net, plus.network) and _same_topology(net, minus.network)):
+                raise NotDifferentiable(f"{p} changes the network's topology at {value:g}: no derivative")
+            sides.append((up, down, plus, minus))
+        drs, supports = [], []
+        for up, down, plus, minus in sides:
+            xp, xm = x.copy(), x.copy()
+            xp[fixed], xm[fixed] = plus.network.nodes[fixed], minus.network.nodes[fixed]
+            drs.append((residual(plus.network, xp)[0] - residual(minus.network, xm)[0]).reshape(-1) / (up - down))
+            supports.append(((plus.network.nodes - minus.network.nodes)[fixed]) / (up - down))
+        dr, smooth = _extrapolated(np.array(drs))
+        if not smooth:
+            kinks.append(f"{p}: the network's residual is not smooth within the step (a fibre or cable at the kink "
+                         "of its law): the half step's difference, one-sided in effect")
+        dx = np.zeros(self.act.size)
+        dx[fixed.reshape(-1)] = _extrapolated(np.array(supports))[0]
+        dx[self.act] = self.solve(dr[self.act])  # the supports' moves are in dr, the residual at the moved supports
+        move = dx.reshape(-1, 3)
+        slopes = [(_metrics_at(plus, self.ev, x + (up - value) * move, self.names)
+                   - _metrics_at(minus, self.ev, x + (down - value) * move, self.names)) / (up - down)
+                  for up, down, plus, minus in sides]
+        out = []
+        for k, m in enumerate(self.names):
+            floor = ROUNDOFF * abs(float(np.nan_to_num(self.base_values[k]))) / (abs(value) or 1.0)
+            d, smooth = _extrapolated(np.array([s[k:k + 1] for s in slopes]), floor)
+            if not smooth:
+                kinks.append(f"{m} is not smooth in {p} within the step (a maximum or a section changing hands)")
+            out.append(float(d[0]))
+        return move, out
+
+
+ROUNDOFF = 1e-6
+"""A metric's derivative below this fraction of the metric over the parameter is round-off for the smoothness check."""
+SMOOTH = 1e-3
+"""Two central differences, at a step and at half of it, that differ by more than this fraction of the larger are
+not of a smooth function (a smooth one's differ by 3/4 of the truncation error, about 1e-8 here)."""
+
+
+def _extrapolated(d: np.ndarray, floor: float = 0.0) -> tuple[np.ndarray, bool]:
+    """Richardson's extrapolation of central differences at h and h / 2 (rows), ``(4 d_half - d) / 3``, and whether
+    they agreed (:data:`SMOOTH`, of the larger or of ``floor``: a derivative that is zero but for round-off is
+    smooth); where they did not, the half step's. One row: itself."""
+    if len(d) == 1:
+        return d[0], True
+    scale = max(float(np.max(np.abs(d[1]), initial=0.0)), float(np.max(np.abs(d[0]), initial=0.0)), floor)
+    if float(np.max(np.abs(d[0] - d[1]), initial=0.0)) > SMOOTH * scale:
+        return d[1], False
+    return (4.0 * d[1] - d[0]) / 3.0, True
+
+
+ROUND_OFF_FORCES = 1e-15
+"""The relative round-off of a network's residual difference (ten times the unit round-off: the members' forces are
+sums, and the extrapolation weighs two differences)."""
+
+
+def _accuracy(ev: Evaluation, scale: float, step: float) -> float:
+    """See :attr:`Gradients.accuracy`."""
+    assert ev.result is not None
+    smallest = ev.result.min_stiffness_eigenvalue
+    if smallest is None or not math.isfinite(smallest) or smallest <= 0.0:
+        return math.nan
+    return max(scale / smallest, 1.0) * ROUND_OFF_FORCES / step
 
 
 def _tangent_solver(asm: Assembler, data: np.ndarray) -> Any:

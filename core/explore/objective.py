@@ -52,7 +52,8 @@ DOTTED = re.compile(r"^([a-z_]+)\.([a-z_]+)$")
 ``strut_section.outer_diameter`` (the parts in :data:`NESTED`)."""
 NESTED: dict[str, type[BaseModel]] = {"footing": Footing, "knit": KnitMaterial, "strut_section": StrutSection}
 """The nested parts of a design whose numeric fields a campaign may vary."""
-TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0)}
+TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0), "length_grade_rows": (-1.0, 1.0),
+                      "length_grade_columns": (-1.0, 1.0)}
 """Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""
 FABRICATION_METRICS = frozenset(n for n in metrics_of_stage("pattern", "fabrication") if by_name(n).kind != "str")
 """The metrics known without form-finding (from the score card): an objective of these alone needs no job."""

@@ -29,6 +29,30 @@ MAX_MEMBRANE_NODES = 60_000
 """Most membrane nodes a resolution level may ask for (about 3 s of form-finding a level here)."""
 
 
+MAX_GRADE_TERMS = 4
+"""Legendre terms at most in a gradation field (P_1 to P_4: linear to quartic over the petal)."""
+MIN_GRADE, MAX_GRADE = 0.25, 4.0
+"""Bounds of a gradation's factor on the strut lengths, at every unit."""
+
+
+def _legendre(k: int, u: float) -> float:
+    """P_k(u), by Bonnet's recursion (k + 1) P_{k+1} = (2k + 1) u P_k - k P_{k-1}."""
+    prev, cur = 1.0, u
+    if k == 0:
+        return prev
+    for n in range(1, k):
+        prev, cur = cur, ((2 * n + 1) * u * cur - n * prev) / (n + 1)
+    return cur
+
+
+def _grade(terms: tuple[float, ...], index: int, count: int) -> float:
+    """1 + sum c_k P_k(u) at the ``index``-th of ``count`` places, u from -1 to +1 (0 when there is one)."""
+    if not terms:
+        return 1.0
+    u = 2.0 * index / (count - 1) - 1.0 if count > 1 else 0.0
+    return 1.0 + sum(c * _legendre(k + 1, u) for k, c in enumerate(terms))
+
+
 def resolution_level(h: float) -> float:
     """The membrane resolution level nearest ``h`` (m, in the logarithm) among the R10 preferred numbers
     (:data:`PREFERRED_R10`), at least :data:`MIN_RESOLUTION`: resolutions a few per cent apart (finer than the
@@ -181,6 +205,15 @@ class Design(_Strict):
         default=(1.51, 1.71), min_length=1, max_length=12,
         description="physical lengths, m, cycled over the columns",
     )
+    length_grade_rows: tuple[float, ...] = Field(
+        default=(), max_length=MAX_GRADE_TERMS,
+        description="strut lengths graded along the petal: coefficients c_1.. of Legendre polynomials P_1.. of a "
+                    "row's place u (-1 the hub's row, +1 the outer row); each strut of the row is its kind's length "
+                    "times 1 + sum c_k P_k(u) (and the column's factor). Empty: no gradation (the paper's)")
+    length_grade_columns: tuple[float, ...] = Field(
+        default=(), max_length=MAX_GRADE_TERMS,
+        description="strut lengths graded across the petal, as length_grade_rows over a column's place v (-1 to "
+                    "+1 across the petal)")
     course_stretch: float = Field(default=1.9, ge=1.0, le=3.0,
                                   description="strut length over its drawn pocket-to-pocket distance")
     wale_stretch: float = Field(default=2.0, ge=1.0, le=3.0,
@@ -308,6 +341,12 @@ class Design(_Strict):
     # machine ------------------------------------------------------------------------------
     machine: MachineProfile = Field(default_factory=lambda: MachineProfile())
 
+    def length_factor(self, row: int, column: int) -> float:
+        """The gradation's factor on the strut lengths of unit (row, column): the product of the rows' and the
+        columns' fields (1 without gradation)."""
+        return _grade(self.length_grade_rows, row, self.rows) * _grade(self.length_grade_columns, column,
+                                                                       self.columns)
+
     @property
     def weighted(self) -> bool:
         """Self-weight on: as set, else on."""
@@ -357,6 +396,21 @@ class Design(_Strict):
                              f"nothing to seat)")
         return self
 
+    def _checked_grades(self) -> float:
+        """The largest gradation factor on the strut lengths over the petal's units; ValueError naming the field
+        whose coefficients or factors are out of their limits."""
+        for name, terms, count in (("length_grade_rows", self.length_grade_rows, self.rows),
+                                   ("length_grade_columns", self.length_grade_columns, self.columns)):
+            if not all(math.isfinite(c) and abs(c) <= 1.0 for c in terms):
+                raise ValueError(f"{name}: coefficients must be finite and in [-1, 1], got {list(terms)}")
+            low = min(_grade(terms, k, count) for k in range(count))
+            high = max(_grade(terms, k, count) for k in range(count))
+            if low < MIN_GRADE or high > MAX_GRADE:
+                raise ValueError(f"{name}: the factor on the strut lengths ranges {low:.3g} to {high:.3g} over the "
+                                 f"petal's {count} {'rows' if name.endswith('rows') else 'columns'}; it must stay in "
+                                 f"[{MIN_GRADE}, {MAX_GRADE}]")
+        return max(self.length_factor(a, b) for a in range(self.rows) for b in range(self.columns))
+
     @model_validator(mode="after")
     def _consistent(self) -> Design:
         if not isinstance(self.insertion_order, str) and len(self.insertion_order) != self.rows * self.columns:
@@ -365,12 +419,13 @@ class Design(_Strict):
         for k, length in enumerate(self.wale_strut_lengths):
             if not (0.005 < length <= 10.0 and math.isfinite(length)):
                 raise ValueError(f"wale_strut_lengths[{k}] must be in (0.005, 10] m, got {length}")
-        drawn_wale = max(self.wale_strut_lengths) / self.wale_stretch
+        top = self._checked_grades()
+        drawn_wale = top * max(self.wale_strut_lengths) / self.wale_stretch
         if drawn_wale >= self.petal_length:
             raise ValueError(
                 f"wale_strut_lengths: the longest drawn wale strut ({drawn_wale:.3g} m = length / "
                 f"wale_stretch) must be shorter than petal_length ({self.petal_length:.3g} m)")
-        drawn_course = self.course_strut_length / self.course_stretch
+        drawn_course = top * self.course_strut_length / self.course_stretch
         if drawn_course >= max(self.petal_base_width, self.petal_tip_width):
             raise ValueError(
                 f"course_strut_length: the drawn course strut ({drawn_course:.3g} m) must be narrower "

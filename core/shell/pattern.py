@@ -70,6 +70,7 @@ class Layout(Hashable, Protocol):
     def wale_stretch(self) -> float: ...
     @property
     def feet(self) -> Literal["outer_row", "table", "none"]: ...
+    def length_factor(self, row: int, column: int) -> float: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,9 +158,10 @@ def strut_pattern(design: Layout) -> StrutPattern:
             for b in range(d.columns):
                 t = (b - (d.columns - 1) / 2) * d.column_spacing + shift
                 s_b = s + (b - (d.columns - 1) / 2) * d.column_offset * d.row_spacing / max(d.columns, 1)
-                wale_len = d.wale_strut_lengths[b % len(d.wale_strut_lengths)]
+                grade = d.length_factor(a, b)
+                wale_len = grade * d.wale_strut_lengths[b % len(d.wale_strut_lengths)]
                 for k, direction, length, stretch in (
-                    (COURSE, course_dir, d.course_strut_length, d.course_stretch),
+                    (COURSE, course_dir, grade * d.course_strut_length, d.course_stretch),
                     (WALE, wale_dir, wale_len, d.wale_stretch),
                 ):
                     half = 0.5 * length / stretch

@@ -25,6 +25,10 @@ AGREE = 1e-5
 """Relative agreement asked of every derivative (the issue's)..."""
 FLOOR = 1e-6
 """A derivative below this fraction of the metric over the parameter counts as zero..."""
+ESTIMATE = 10.0
+"""The gradient's own accuracy is an estimate of its order (round-off over the step times the tangent's condition):
+an ill-conditioned form's is held to that order (measured on the weightless pavilion: up to 3.2 times it, on the
+lowest opening's height against the row spacing)."""
 ZERO = 1e-7
 """...and any derivative agrees within this fraction of the metric over the parameter: the whole evaluations' own
 noise (a form to 1e-10 over a step of 1e-4 bounds it near 1e-6; measured up to 2e-8 on the apex's curvatures, a
@@ -42,11 +46,14 @@ def _central(params: dict[str, Any], name: str, value: float) -> tuple[dict[str,
     return plus.metrics, minus.metrics, up - down
 
 
-def _check(params: dict[str, Any], names: list[str]) -> int:
-    """Every metric's derivative against the whole evaluations'; how many were compared nonzero."""
+def _check(params: dict[str, Any], names: list[str], ill_conditioned: bool = False) -> int:
+    """Every metric's derivative against the whole evaluations' (to :data:`AGREE`, or for an ill-conditioned form to
+    the accuracy the gradient reports, which must then say it is worse); how many were compared nonzero."""
     g = gradients(params, names)
     assert g.differentiable, g.kinks
     assert g.solves == len(names)
+    assert (g.accuracy > AGREE) == ill_conditioned, g.accuracy
+    agree = max(AGREE, ESTIMATE * g.accuracy)
     compared = 0
     for name in names:
         plus, minus, width = _central(params, name, g.parameters[name])
@@ -54,7 +61,7 @@ def _check(params: dict[str, Any], names: list[str]) -> int:
             fd = (plus[metric] - minus[metric]) / width
             floor = FLOOR * abs(g.metrics[metric]) / (abs(g.parameters[name]) or 1.0)  # of the log-derivative
             assert math.isfinite(row[name]), (metric, name)
-            bound = max(AGREE * abs(fd), ZERO / FLOOR * floor, 1e-12)
+            bound = max(agree * abs(fd), agree / AGREE * ZERO / FLOOR * floor, 1e-12)
             assert abs(row[name] - fd) <= bound, (metric, name, row[name], fd)
             compared += abs(fd) > floor
     return compared
@@ -81,10 +88,13 @@ def test_random_linear_designs_metrics_move_as_whole_evaluations_do(seed: int) -
 def test_the_weightless_physical_pavilions_metrics_move_as_whole_evaluations_do() -> None:
     """The physical model (the knit as triangles of tension-only fibres, real tubes), weightless, pinned feet:
     the knit's plies (two ends: a central difference) and the tube's diameter reach the form through the builder's
-    stiffnesses, the stretch through the struts' rest lengths."""
+    stiffnesses, the stretch through the struts' rest lengths. Its tangent's condition is 3e8 (the slack knit floats
+    beside the tubes): the gradient says it is good to about 1e-3, and it is held to that order. (The row spacing,
+    the wale stretch and the cross angle are left out: their whole evaluations straddle a jump of the model, the hub
+    triangles' sewn shapes, docs/guide/gradients.md.)"""
     base = preset("pavilion-2019").model_dump()
     params = {**base, "self_weight": False, "footing": {"kind": "pin"}, "knit": {**base["knit"], "plies": 2.0}}
-    assert _check(params, ["course_stretch", "knit.plies", "strut_section.outer_diameter"]) >= 30
+    assert _check(params, ["course_stretch", "knit.plies", "strut_section.outer_diameter"], ill_conditioned=True) >= 30
 
 
 def test_a_parameter_that_moves_nothing_has_a_zero_gradient() -> None:
@@ -117,3 +127,11 @@ def test_formfind_gradients_on_the_command_line() -> None:
     assert payload["gradient"]["apex_height"]["course_stretch"] > 0.0  # longer struts push the shell up
     bad = runner.invoke(app, ["formfind", "--preset", "pavilion-2019-linear", "--gradients", "n_petals"])
     assert bad.exit_code != 0 and "n_petals is an integer parameter" in bad.output
+
+
+def test_gradation_fields_gradients_move_as_whole_evaluations_do() -> None:
+    """The strut lengths' gradation (issue 36, item 1) at zero, today's design: its Legendre coefficients are
+    design parameters like any other."""
+    params = {**preset("pavilion-2019-linear").model_dump(), "length_grade_rows": (0.0, 0.0),
+              "length_grade_columns": (0.0,)}
+    assert _check(params, ["length_grade_rows[0]", "length_grade_rows[1]", "length_grade_columns[0]"]) >= 30
