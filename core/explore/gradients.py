@@ -193,8 +193,8 @@ def _kinks(net: Network, x: FloatNx3, r: FloatNx3) -> list[str]:
 def gradients(design: Design | Mapping[str, Any], parameters: Sequence[str], *,
               metrics: Sequence[str] | None = None, solver: SolverOptions = GRADIENT_SOLVER,
               relative_step: float = RELATIVE_STEP, evaluation: Evaluation | None = None) -> Gradients:
-    """d metric / d parameter for ``parameters`` (design fields as a campaign names them: ``stretch``,
-    ``wale_strut_lengths[0]``, ``knit.wale_t100``) and ``metrics`` (default: every continuous metric of the form),
+    """d metric / d parameter for ``parameters`` (design fields as a campaign names them: ``course_stretch``,
+    ``wale_strut_lengths[0]``, ``knit.plies``) and ``metrics`` (default: every continuous metric of the form),
     at the form ``evaluation`` found (default: one evaluated here to ``solver``'s tolerance).
 
     Raises :class:`NotDifferentiable` when the form did not converge, its strategy has no gradient yet, or a

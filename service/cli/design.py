@@ -42,7 +42,7 @@ def formfind(
     resolution: ResolutionOpt = None,
     gradient_of: Annotated[str | None, typer.Option(
         "--gradients", help="comma-separated continuous design parameters (as a campaign names them: "
-                            "course_stretch, wale_strut_lengths[0], knit.wale_t100): the derivative of every form "
+                            "course_stretch, wale_strut_lengths[0], knit.plies): the derivative of every form "
                             "metric with respect to each, at the form (found to 1e-10)")] = None,
 ) -> None:
     """Form-find a network of struts and cables, or a shell design, to static equilibrium."""
