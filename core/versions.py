@@ -11,4 +11,4 @@ from __future__ import annotations
 __all__ = ["DESIGN_VERSION", "SOLVER_VERSION"]
 
 SOLVER_VERSION = "2.5.0"
-DESIGN_VERSION = "4"
+DESIGN_VERSION = "5"

@@ -69,19 +69,21 @@ def claim_size(settings: Settings, mean_seconds: float | None) -> int:
     return max(1, min(settings.max_claim_batch, max(settings.claim_batch, wanted)))
 
 
-def evaluator(settings: Settings) -> Callable[[dict[str, Any]], dict[str, Any]]:
+def evaluator(settings: Settings) -> Callable[..., dict[str, Any]]:
     """The function the worker evaluates designs with (``settings.evaluator``, module:function)."""
     module, _, name = settings.evaluator.partition(":")
     if settings.evaluator == "workers.task:run_design":
         return run_design
-    return cast(Callable[[dict[str, Any]], dict[str, Any]], getattr(importlib.import_module(module), name))
+    return cast(Callable[..., dict[str, Any]], getattr(importlib.import_module(module), name))
 
 
 def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
                  params: dict | None = None, stop: threading.Event | None = None,
-                 evaluate: Callable[[dict[str, Any]], dict[str, Any]] | None = None) -> dict[str, Any] | None:
+                 evaluate: Callable[..., dict[str, Any]] | None = None,
+                 gradients: list[str] | None = None) -> dict[str, Any] | None:
     """Evaluate one claimed job: its results row, or None when it failed (the failure is stored).
-    ``evaluate``: the evaluation function, resolved once per batch (default: ``settings.evaluator``)."""
+    ``evaluate``: the evaluation function, resolved once per batch (default: ``settings.evaluator``), called with
+    ``gradients=`` when the job asked for them."""
     stop = stop or threading.Event()
     if params is None:
         found = retrying(lambda: queue.params_of(engine, [design_id]), stop, f"job {job_id}: read")
@@ -90,7 +92,8 @@ def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settin
         params = found[design_id]
     try:
         with time_limit(settings.job_timeout_seconds):
-            return (evaluate or evaluator(settings))(params)
+            run = evaluate or evaluator(settings)
+            return run(params, gradients=gradients) if gradients else run(params)
     except (JobTimeout, Exception) as exc:  # noqa: BLE001 - stored as the job's error
         error = f"{type(exc).__name__}: {exc}"
         if not isinstance(exc, JobTimeout):  # a timeout's trace says only where the clock ran out
@@ -227,6 +230,7 @@ def _work_batch(engine: Engine, owner: str, settings: Settings, stop: threading.
     are stored together (their jobs stay leased, and heartbeated, until then)."""
     done = 0
     params = retrying(partial(queue.params_of, engine, [d for _, d in batch]), stop, "read batch") or {}
+    wanted = retrying(partial(queue.gradients_wanted, engine, [j for j, _ in batch]), stop, "read batch") or {}
     pending: list[tuple[int, int, dict]] = []
     since = time.monotonic()
     evaluate = evaluator(settings)
@@ -247,7 +251,8 @@ def _work_batch(engine: Engine, owner: str, settings: Settings, stop: threading.
             except Exception as exc:  # noqa: BLE001 - once the heartbeat stops they are reclaimed
                 log.warning("release on stop failed (%s): the jobs return when this worker is seen dead", exc)
             break
-        row = evaluate_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop, evaluate)
+        row = evaluate_job(engine, owner, job_id, design_id, settings, params.get(design_id), stop, evaluate,
+                           wanted.get(job_id))
         if row is not None:
             pending.append((job_id, design_id, row))
         if time.monotonic() - since >= settings.store_every_seconds:

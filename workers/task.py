@@ -25,8 +25,23 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def run_design(params: dict[str, Any]) -> dict[str, Any]:
-    """Evaluate (to the structure stage when the design asks for it); returns a ``results`` row."""
+def _gradients(design: Design, ev: Any, names: list[str]) -> dict[str, Any]:
+    """The gradients of the form's metrics (``core.explore.gradients``) as stored, or why there are none."""
+    from core.explore.gradients import NotDifferentiable, differentiable_metrics, gradients
+    from core.shell.scorecard import metrics_of_stage
+
+    # the form's metrics (the structure stage's load cases are equilibria of their own: not differentiated yet)
+    stages = set(metrics_of_stage("pattern", "fabrication", "form"))
+    metrics = [m for m in differentiable_metrics(ev.metrics) if m in stages]
+    try:
+        return _clean(gradients(design, names, metrics=metrics, evaluation=ev).as_json())
+    except (NotDifferentiable, KeyError) as exc:
+        return {"parameters": {n: None for n in names}, "error": str(exc).strip("'\"")}
+
+
+def run_design(params: dict[str, Any], gradients: list[str] | None = None) -> dict[str, Any]:
+    """Evaluate (to the structure stage when the design asks for it); returns a ``results`` row, with the
+    gradients of its metrics with respect to ``gradients`` under ``"gradients"`` when asked."""
     design = Design.model_validate(params)
     ev = evaluate(design, compute=Compute.wanted_by(design))
     metrics = {k: _clean(v) for k, v in ev.metrics.items()}
@@ -44,4 +59,6 @@ def run_design(params: dict[str, Any]) -> dict[str, Any]:
                          strut_utilization=None if found is None else found.strut_utilization(),
                          cases=None if found is None else {c.name: c.nodes[:body] for c in found.cases})
     row.update(solver_version=SOLVER_VERSION, status=str(metrics.get("status", "")), metrics=metrics, form=form)
+    if gradients:
+        row["gradients"] = _gradients(design, ev, gradients)
     return row

@@ -34,7 +34,7 @@ from core.engine.mechanics import residual
 from core.engine.network import Network
 from core.engine.solver import SolverOptions
 from core.engine.tangent import Assembler, active_mask, residual_norms
-from core.explore.objective import apply_point, bounds_of, point_of
+from core.explore.objective import ZONED, apply_point, bounds_of, point_of
 from core.shell.cable_net import cable_net
 from core.shell.design import Design
 from core.shell.evaluation import DEFAULT_SOLVER, Evaluation, evaluate
@@ -209,6 +209,10 @@ def gradients(design: Design | Mapping[str, Any], parameters: Sequence[str], *,
     for p, (_, _, integer) in bounds.items():
         if integer:
             raise NotDifferentiable(f"{p} is an integer parameter: no derivative")
+        zoned = ZONED.match(p)
+        if zoned and zoned.group(2) in ("start", "end"):
+            raise NotDifferentiable(f"{p} moves whole triangles and courses from one knit to another: the form is "
+                                    f"piecewise constant in it, no derivative")
     base = _build(params)
     ev = evaluation if evaluation is not None else evaluate(base_design, compute="form", solver=solver)
     if ev.result is None or not ev.result.converged:

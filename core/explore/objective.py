@@ -30,7 +30,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, field_validator, model_validator
 
 from core.shell.design import Design
-from core.shell.materials import Footing, KnitMaterial, StrutSection
+from core.shell.materials import Footing, KnitMaterial, KnitZone, StrutSection
 from core.shell.scorecard import by_name, metrics_of_stage
 
 __all__ = [
@@ -52,6 +52,9 @@ DOTTED = re.compile(r"^([a-z_]+)\.([a-z_]+)$")
 ``strut_section.outer_diameter`` (the parts in :data:`NESTED`)."""
 NESTED: dict[str, type[BaseModel]] = {"footing": Footing, "knit": KnitMaterial, "strut_section": StrutSection}
 """The nested parts of a design whose numeric fields a campaign may vary."""
+ZONED = re.compile(r"^knit_zones\[(\d+)\]\.([a-z_]+)(?:\.([a-z_]+))?$")
+"""A variable that is a field of one knit zone, or of its knit: ``knit_zones[0].start``, ``knit_zones[1].denier``,
+``knit_zones[0].knit.plies``."""
 TUPLE_ENTRY_BOUNDS = {"wale_strut_lengths": (0.005, 10.0), "length_grade_rows": (-1.0, 1.0),
                       "length_grade_columns": (-1.0, 1.0)}
 """Bounds of one entry of a tuple parameter (the design's own check, Design._consistent)."""
@@ -59,6 +62,20 @@ FABRICATION_METRICS = frozenset(n for n in metrics_of_stage("pattern", "fabricat
 """The metrics known without form-finding (from the score card): an objective of these alone needs no job."""
 MAX_BUDGET = 2000
 OPS = {">=": lambda a, b: a >= b, "<=": lambda a, b: a <= b, "==": lambda a, b: a == b}
+
+
+def _home(name: str) -> tuple[type[BaseModel], str]:
+    """The model a (not indexed) variable is a field of, and the field's name there; KeyError if none."""
+    dotted, zoned = DOTTED.match(name), ZONED.match(name)
+    if zoned:
+        if zoned.group(3) is not None and zoned.group(2) != "knit":
+            raise KeyError(name)
+        return (KnitMaterial, zoned.group(3)) if zoned.group(3) else (KnitZone, zoned.group(2))
+    if dotted:
+        if dotted.group(1) not in NESTED:
+            raise KeyError(name)
+        return NESTED[dotted.group(1)], dotted.group(2)
+    return Design, name
 
 
 def bounds_of(name: str) -> tuple[float, float, bool]:
@@ -69,12 +86,7 @@ def bounds_of(name: str) -> tuple[float, float, bool]:
         if indexed.group(1) not in TUPLE_ENTRY_BOUNDS:
             raise KeyError(name)
         return (*TUPLE_ENTRY_BOUNDS[indexed.group(1)], False)
-    dotted = DOTTED.match(name)
-    model: type[BaseModel] = Design
-    if dotted:
-        if dotted.group(1) not in NESTED:
-            raise KeyError(name)
-        model, name = NESTED[dotted.group(1)], dotted.group(2)
+    model, name = _home(name)
     field = model.model_fields.get(name)
     if field is None or field.annotation not in (int, float, float | None):
         raise KeyError(name)
@@ -114,6 +126,20 @@ def apply_point(base: Mapping[str, Any], point: Mapping[str, Any]) -> dict[str, 
     ValueError naming the variable when an index is past the end of the base's tuple."""
     out = dict(base)
     for name, value in point.items():
+        zoned = ZONED.match(name)
+        if zoned:
+            k = int(zoned.group(1))
+            zones = [z.model_dump() if isinstance(z, BaseModel) else dict(z) for z in _tuple_value(out, "knit_zones")]
+            if k >= len(zones):
+                raise ValueError(f"{name} is past the end of the base design's knit_zones ({len(zones)} zones)")
+            if zoned.group(3):
+                knit = zones[k].get("knit", {})
+                knit = knit.model_dump() if isinstance(knit, BaseModel) else dict(knit)
+                zones[k] = {**zones[k], "knit": {**knit, zoned.group(3): value}}
+            else:
+                zones[k] = {**zones[k], zoned.group(2): value}
+            out["knit_zones"] = tuple(zones)
+            continue
         dotted = DOTTED.match(name)
         if dotted:
             part = out.get(dotted.group(1))
@@ -138,6 +164,18 @@ def point_of(params: Mapping[str, Any], names: list[str]) -> dict[str, Any] | No
     """The values of the variables ``names`` in a design's parameters (None if one is missing)."""
     out: dict[str, Any] = {}
     for name in names:
+        zoned = ZONED.match(name)
+        if zoned:
+            zones = params.get("knit_zones") or ()
+            k = int(zoned.group(1))
+            if k >= len(zones):
+                return None
+            zone = zones[k].model_dump() if isinstance(zones[k], BaseModel) else zones[k]
+            value = (zone.get("knit") or {}).get(zoned.group(3)) if zoned.group(3) else zone.get(zoned.group(2))
+            if value is None:  # an unset denier (the body's), or a knit field the request left to its default
+                return None
+            out[name] = value
+            continue
         dotted = DOTTED.match(name)
         if dotted:
             part = params.get(dotted.group(1))

@@ -30,7 +30,7 @@ from enum import IntEnum
 import numpy as np
 
 from core.knit.carriers import BODY_CARRIER, WASTE_LEFT, WASTE_RIGHT
-from core.knit.plan import BODY, FABRIC, WASTE, Section
+from core.knit.plan import FABRIC, KNITS, WASTE, Section
 from core.shell.design import MachineProfile
 
 __all__ = ["BED_COMMENT", "YARNS", "KnitoutProgram", "bed_of", "knitout"]
@@ -103,6 +103,8 @@ class _Knitter:
         self.back = [False] * self.width
         self.carriers = _Carriers()
         self.tubes: set[int] = set()
+        self.zones = {z.code: z for z in section.zones}
+        self.zone_last = {z.code: int(np.flatnonzero((section.map == z.code).any(axis=1))[-1]) for z in section.zones}
         region = section.region
         self.patch_rows: dict[int, tuple[int, int]] = {}
         for g in np.unique(region[region >= 0]).tolist():
@@ -238,17 +240,28 @@ class _Knitter:
         self.passes += 1
 
     def body(self, r: int) -> None:
-        """Piquet lacoste: knit-only courses alternate with courses where every other needle tucks."""
-        items: list[Item] = []
-        tuck_parity = {1: 0, 3: 1}.get(r % 4)
-        front, empty, fabric = self.front, Loop.EMPTY, Loop.FABRIC
-        for i in np.flatnonzero(self.section.map[r] == BODY).tolist():
-            tuck = front[i] == empty or (tuck_parity is not None and i % 2 == tuck_parity)
-            items.append(("tuck" if tuck else "knit", i, "f"))
-            front[i] = fabric
-        if items:
-            self.bring_in(BODY_CARRIER)
-            self.run(BODY_CARRIER, items)
+        """The membrane's knit: the body's (or a zone's) carrier knits its stitches of the course. Piquet lacoste:
+        knit-only courses alternate with courses where every other needle tucks; a zone in single jersey knits
+        only. A zone's carrier leaves after the zone's last course in the section."""
+        row = self.section.map[r]
+        for code in (c for c in KNITS if (row == c).any()):
+            zone = self.zones.get(code)
+            carrier = BODY_CARRIER if zone is None else zone.carrier
+            lacoste = zone is None or zone.stitch == "piquet_lacoste"
+            tuck_parity = {1: 0, 3: 1}.get(r % 4) if lacoste else None
+            items: list[Item] = []
+            front, empty, fabric = self.front, Loop.EMPTY, Loop.FABRIC
+            for i in np.flatnonzero(row == code).tolist():
+                tuck = front[i] == empty or (tuck_parity is not None and i % 2 == tuck_parity)
+                items.append(("tuck" if tuck else "knit", i, "f"))
+                front[i] = fabric
+            self.bring_in(carrier)
+            self.run(carrier, items)
+
+    def zones_done(self, r: int) -> None:
+        for code, last in self.zone_last.items():
+            if last == r and self.zones[code].carrier in self.carriers.live:
+                self.take_out(self.zones[code].carrier)
 
     def pockets(self, r: int, patches: list[int]) -> None:
         """Each patch: its front layer knitted into the body, then the pocket's back layer (a tube)."""
@@ -259,9 +272,9 @@ class _Knitter:
             items: list[Item] = [("tuck" if self.front[i] == Loop.EMPTY else "knit", i, "f") for i in cols]
             if r % 2 == 0:  # knit the patch into the body on knit-only courses
                 lo, hi = cols[0] - 1, cols[-1] + 1
-                if lo >= 0 and codes[r, lo] == BODY and self.front[lo] == Loop.FABRIC:
+                if lo >= 0 and codes[r, lo] in KNITS and self.front[lo] == Loop.FABRIC:
                     items.insert(0, ("tuck", lo, "f"))
-                if hi < self.width and codes[r, hi] == BODY and self.front[hi] == Loop.FABRIC:
+                if hi < self.width and codes[r, hi] in KNITS and self.front[hi] == Loop.FABRIC:
                     items.append(("tuck", hi, "f"))
             for i in cols:
                 self.front[i] = Loop.FABRIC
@@ -300,6 +313,7 @@ class _Knitter:
         for g in patches:  # patches ending on this course release their carriers
             if self.patch_rows[g][1] == r:
                 self.take_out(self.section.patch_carriers[g])
+        self.zones_done(r)
 
     def finish(self) -> None:
         """Close the tubes, bind off the fabric, drop the rest, take every carrier out."""
@@ -320,8 +334,13 @@ class _Knitter:
         m, s = self.machine, self.section
         head = [";!knitout-2", ";;Machine: SWG091N2", f";;Gauge: {m.gauge}",
                 ";;Carriers: " + " ".join(str(c) for c in range(1, m.carriers + 1)), ";;Position: Center"]
-        head += [f";;Yarn-{c}: {YARN_HEADER[yarn]}" for c, yarn in sorted(s.carriers.items())]
-        head += [f";carrier {c}: {YARNS[yarn]}" for c, yarn in sorted(s.carriers.items())]
+        zones = {z.key: z for z in s.zones}
+        # the colour is one word of letters and digits (knitout-interpreter refuses "zone-1")
+        header = {**YARN_HEADER, **{k: f"{z.denier:g}-{max(1, round(z.plies))} zone{z.index + 1}"
+                                    for k, z in zones.items()}}
+        named = {**YARNS, **{k: z.label for k, z in zones.items()}}
+        head += [f";;Yarn-{c}: {header[yarn]}" for c, yarn in sorted(s.carriers.items())]
+        head += [f";carrier {c}: {named[yarn]}" for c, yarn in sorted(s.carriers.items())]
         last = self.off + self.width - 1
         # knitout has no header for the bed's width (knitout-interpreter refuses a ";;Width:" line): it is said in
         # a comment line of its own, which `knitshell knitcheck` reads

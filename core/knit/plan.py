@@ -30,14 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from core.knit.carriers import BODY_CARRIER, WASTE_LEFT, WASTE_RIGHT, pocket_carriers
+from core.knit.carriers import BODY_CARRIER, WASTE_LEFT, WASTE_RIGHT, pocket_carriers, zone_carrier
 from core.shell.design import Design, MachineProfile
 from core.shell.pattern import COURSE, StrutPattern, petal_piece, to_local
 from core.types import FloatArray, IntArray
 
 __all__ = [
-    "BODY", "EMPTY", "LEGEND", "PALETTE", "POCKET", "REINFORCEMENT", "WASTE",
-    "KnitPlan", "KnitPlanError", "Pocket", "Seam", "Section", "knit_plan", "section_names",
+    "BODY", "EMPTY", "KNITS", "LEGEND", "PALETTE", "POCKET", "REINFORCEMENT", "WASTE", "ZONE",
+    "KnitPlan", "KnitPlanError", "Pocket", "Seam", "Section", "ZoneYarn", "knit_plan", "section_names",
 ]
 
 EMPTY, BODY, REINFORCEMENT, POCKET, WASTE = 0, 1, 2, 3, 4
@@ -48,9 +48,15 @@ LEGEND = {
     POCKET: "pocket: tubular single jersey (front and back), UHMWPE-spandex",
     WASTE: "waste: single jersey, water-soluble yarn (dissolved)",
 }
+ZONE = 8
+"""The stitch code of knit zone k is ZONE + k (``Design.knit_zones``; 5 is the stitch map's text colour)."""
+ZONE_COLOURS = ((70, 170, 110), (150, 100, 190), (40, 170, 180), (200, 120, 160))
 PALETTE = {EMPTY: (255, 255, 255), BODY: (90, 140, 200), REINFORCEMENT: (250, 190, 60),
-           POCKET: (200, 40, 40), WASTE: (190, 190, 190)}
-FABRIC = (BODY, REINFORCEMENT, POCKET)
+           POCKET: (200, 40, 40), WASTE: (190, 190, 190),
+           **{ZONE + k: rgb for k, rgb in enumerate(ZONE_COLOURS)}}
+KNITS = (BODY, *range(ZONE, ZONE + len(ZONE_COLOURS)))
+"""The codes of the membrane's knits: the body and its zones."""
+FABRIC = (*KNITS, REINFORCEMENT, POCKET)
 
 
 
@@ -73,6 +79,33 @@ class Pocket:
     """Tube needle range (over all its courses) in the petal grid, inclusive."""
     section: str = ""
     carrier: int = 0
+
+
+@dataclass(frozen=True)
+class ZoneYarn:
+    """A knit zone as the machine knits it (``Design.knit_zones[index]``)."""
+
+    index: int
+    code: int
+    """Its stitch code in the maps (:data:`ZONE` + index)."""
+    carrier: int
+    yarn: str
+    denier: float
+    plies: float
+    stitch: str
+    """'piquet_lacoste' or 'single_jersey'."""
+    courses: tuple[float, float]
+    """The band, m along the petal from its hub edge: [start, end)."""
+
+    @property
+    def key(self) -> str:
+        """Its name among the yarns: ``zone-1``, ``zone-2``..."""
+        return f"zone-{self.index + 1}"
+
+    @property
+    def label(self) -> str:
+        stitch = self.stitch.replace("_", " ")
+        return f"zone {self.index + 1}: {stitch}, {self.yarn} ({self.denier:g}D x {self.plies:g})"
 
 
 @dataclass(frozen=True)
@@ -107,6 +140,13 @@ class Section:
     """Carrier number -> its yarn, for this section."""
     patch_carriers: dict[int, int]
     """Pocket patch id (the values of ``region``) -> its carrier."""
+    zones: tuple[ZoneYarn, ...] = ()
+    """The knit zones whose stitches this section holds."""
+
+    @property
+    def legend(self) -> dict[int, str]:
+        """Stitch code -> its meaning: :data:`LEGEND` and this section's zones."""
+        return {**LEGEND, **{z.code: z.label for z in self.zones}}
 
     @property
     def width(self) -> int:
@@ -117,9 +157,10 @@ class Section:
         return int(self.map.shape[0])
 
     def counts(self) -> dict[str, int]:
-        codes = np.bincount(self.map.ravel(), minlength=5)
+        codes = np.bincount(self.map.ravel(), minlength=ZONE + len(ZONE_COLOURS))
         return {"body": int(codes[BODY]), "reinforcement": int(codes[REINFORCEMENT]),
-                "pocket": int(codes[POCKET]), "waste": int(codes[WASTE])}
+                "pocket": int(codes[POCKET]), "waste": int(codes[WASTE]),
+                **{z.key: int(codes[z.code]) for z in self.zones}}
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +176,13 @@ class KnitPlan:
     """Ends of the body yarn knitted as one (``KnitMaterial.plies``): its metres and grams times this."""
     pocket_plies: float = 1.0
     """The same for the pocket yarn (``design.pocket_yarn.plies``)."""
+    zones: tuple[ZoneYarn, ...] = ()
+    """The knit zones (``Design.knit_zones``), each a yarn on its own carrier."""
+
+    @property
+    def yarns(self) -> tuple[str, ...]:
+        """The yarns the estimates count: body, pocket, waste, then each zone's."""
+        return ("body", "pocket", "waste", *(z.key for z in self.zones))
 
     def estimates(self, passes: dict[str, int] | None = None) -> dict[str, Any]:
         """Stitches, courses, carriage passes, machine time and yarn by section and in all.
@@ -161,27 +209,30 @@ class KnitPlan:
             body_m = counts["body"] * m.loop_length * self.body_plies
             pocket_m = (counts["reinforcement"] + 2 * counts["pocket"]) * m.loop_length * self.pocket_plies
             waste_m = counts["waste"] * m.loop_length
+            zone_m = {z.key: counts.get(z.key, 0) * m.loop_length * z.plies for z in self.zones}
             row: dict[str, Any] = {
-                "stitches": counts["body"] + counts["reinforcement"] + 2 * counts["pocket"] + counts["waste"],
+                "stitches": counts["body"] + counts["reinforcement"] + 2 * counts["pocket"] + counts["waste"]
+                + sum(counts.get(z.key, 0) for z in self.zones),
                 "courses": sec.height, "needles": sec.width, "carriage_passes": n_pass,
                 "carriage_passes_source": source,
                 "machine_time_h": seconds / 3600,
-                "yarn_m": {"body": body_m, "pocket": pocket_m, "waste": waste_m},
+                "yarn_m": {"body": body_m, "pocket": pocket_m, "waste": waste_m, **zone_m},
                 "yarn_g": {"body": body_m * m.body_denier / 9000, "pocket": pocket_m * m.pocket_denier / 9000,
-                           "waste": waste_m * m.waste_denier / 9000},
+                           "waste": waste_m * m.waste_denier / 9000,
+                           **{z.key: zone_m[z.key] * z.denier / 9000 for z in self.zones}},
             }
             out["sections"][sec.name] = row
             for key in ("stitches", "courses", "carriage_passes", "machine_time_h"):
                 tot[key] = tot.get(key, 0) + row[key]
-            for yarn in ("body", "pocket", "waste"):
+            for yarn in self.yarns:
                 tot[f"yarn_m_{yarn}"] = tot.get(f"yarn_m_{yarn}", 0) + row["yarn_m"][yarn]
                 tot[f"yarn_g_{yarn}"] = tot.get(f"yarn_g_{yarn}", 0) + row["yarn_g"][yarn]
         out["total"] = {
             "stitches": int(tot.get("stitches", 0)), "courses": int(tot.get("courses", 0)),
             "carriage_passes": int(tot.get("carriage_passes", 0)),
             "machine_time_h": tot.get("machine_time_h", 0.0),
-            "yarn_m": {y: tot.get(f"yarn_m_{y}", 0.0) for y in ("body", "pocket", "waste")},
-            "yarn_g": {y: tot.get(f"yarn_g_{y}", 0.0) for y in ("body", "pocket", "waste")},
+            "yarn_m": {y: tot.get(f"yarn_m_{y}", 0.0) for y in self.yarns},
+            "yarn_g": {y: tot.get(f"yarn_g_{y}", 0.0) for y in self.yarns},
             "carriage_passes_source": _source([r["carriage_passes_source"] for r in out["sections"].values()]),
         }
         out["machine_time_model"] = (
@@ -287,16 +338,31 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
     seams: list[Seam] = []
     grids = []
     piece = petal_piece(design)
+    zones = zone_yarns(design)
     for p in range(len(pattern.axes)):
         drawing = _draw_petal(pattern, design, p, piece, first=len(all_pockets))
         grids.append((drawing.s0, drawing.t0))
-        cut, names, layout = _cut_sections(drawing, m)
+        cut, names, layout = _cut_sections(drawing, m, zones)
         sections += cut
         seams += _cut_seams(drawing.grid, names, layout, m)
         all_pockets += drawing.pockets
     seams += _hub_darts(design, sections, len(pattern.axes))
     return KnitPlan(machine=m, sections=sections, pockets=all_pockets, seams=seams, petal_grids=grids,
-                    notes=list(NOTES), body_plies=design.knit.plies, pocket_plies=design.pocket_yarn.plies)
+                    notes=list(NOTES) + ([ZONE_NOTE] if zones else []), body_plies=design.knit.plies,
+                    pocket_plies=design.pocket_yarn.plies, zones=zones)
+
+
+ZONE_NOTE = ("knit zones are bands of whole courses: the machine changes yarn between courses, each zone's yarn on a "
+             "carrier of its own; its stitches are the body's size (assumed)")
+
+
+def zone_yarns(design: Design) -> tuple[ZoneYarn, ...]:
+    """The design's knit zones as the knit plan's yarns."""
+    m, length = design.machine, design.petal_length
+    return tuple(ZoneYarn(index=k, code=ZONE + k, carrier=zone_carrier(m, k), yarn=z.yarn,
+                          denier=m.body_denier if z.denier is None else z.denier, plies=z.knit.plies,
+                          stitch=z.stitch, courses=(z.start * length, z.end * length))
+                 for k, z in enumerate(design.knit_zones))
 
 
 @dataclass
@@ -324,6 +390,11 @@ def _draw_petal(pattern: StrutPattern, design: Design, p: int, piece: np.ndarray
     ends, local, rects, s0, t0, n_c, n_n = _frame(pattern, design, p, piece)
     grid = np.full((n_c, n_n), WASTE if m.outside == "waste_yarn" else EMPTY, dtype=np.uint8)
     _fill(grid, _spans(grid.shape, piece, s0, t0, m), BODY)
+    if design.knit_zones:  # each course of a zone's band in its knit (the course's centre decides)
+        course_s = s0 + (np.arange(n_c) + 0.5) * m.course_height
+        zone = design.zone_of(course_s)
+        for r in np.flatnonzero(zone).tolist():
+            grid[r][grid[r] == BODY] = ZONE + int(zone[r]) - 1
     region = np.full((n_c, n_n), -1, dtype=np.int32)
     tube = np.full((n_c, n_n), -1, dtype=np.int32)
     pockets = []
@@ -357,7 +428,7 @@ def _draw_petal(pattern: StrutPattern, design: Design, p: int, piece: np.ndarray
     return _PetalDrawing(p, first, s0, t0, grid, region, tube, pockets, group)
 
 
-def _cut_sections(d: _PetalDrawing, m: MachineProfile
+def _cut_sections(d: _PetalDrawing, m: MachineProfile, zones: tuple[ZoneYarn, ...] = ()
                   ) -> tuple[list[Section], dict[tuple[int, int], str], tuple[int, int]]:
     """Bands of equal courses, strips of equal needles, a seam allowance both sides of each cut.
     Returns the sections, their names by (band, strip) and (bands, strips)."""
@@ -373,12 +444,12 @@ def _cut_sections(d: _PetalDrawing, m: MachineProfile
             n_hi = min(n_n, (strip + 1) * n_n // n_strips + (allow_n if strip < n_strips - 1 else 0))
             name = _section_name(d.petal, band, n_bands, strip, n_strips)
             names[band, strip] = name
-            sections.append(_section(d, m, name, band, strip, (c_lo, c_hi), (n_lo, n_hi)))
+            sections.append(_section(d, m, name, band, strip, (c_lo, c_hi), (n_lo, n_hi), zones))
     return sections, names, (n_bands, n_strips)
 
 
 def _section(d: _PetalDrawing, m: MachineProfile, name: str, band: int, strip: int,
-             courses: tuple[int, int], needles: tuple[int, int]) -> Section:
+             courses: tuple[int, int], needles: tuple[int, int], zones: tuple[ZoneYarn, ...] = ()) -> Section:
     """One section of a petal: its part of the maps, its pockets and carriers. A pocket cut by the
     section's boundary belongs to the section holding its centre (``d.pockets`` records it)."""
     (c_lo, c_hi), (n_lo, n_hi) = courses, needles
@@ -401,9 +472,11 @@ def _section(d: _PetalDrawing, m: MachineProfile, name: str, band: int, strip: i
     if m.outside == "waste_yarn":
         yarns.update({WASTE_LEFT: "waste", WASTE_RIGHT: "waste"})
     yarns.update({c: "pocket" for c in sorted(set(carriers.values()))})
+    present = tuple(z for z in zones if (sub == z.code).any())
+    yarns.update({z.carrier: z.key for z in present})
     return Section(name=name, petal=d.petal, band=band, strip=strip, courses=courses, needles=needles,
                    map=sub, tube=sub_tube, region=sub_region, pockets=sec_pockets, carriers=yarns,
-                   patch_carriers=carriers)
+                   patch_carriers=carriers, zones=present)
 
 
 def _cut_seams(grid: np.ndarray, names: dict[tuple[int, int], str], layout: tuple[int, int],

@@ -3,8 +3,8 @@
 The open equivalent of the KnitPaint compressed pattern (paper Sec. 3.2; its format is not
 public): the map occupies pixels x = 0..needles-1, y = 0..courses-1 with course 0 (knitted
 first) at the bottom row, as KnitPaint draws it; the palette indices are the stitch codes of
-``core.knit.plan`` (``LEGEND``); a legend panel sits to the right of the map, separated by a blank
-column band. The PNG also carries the legend and the map size as text chunks.
+``core.knit.plan`` (``LEGEND`` and the section's knit zones); a legend panel sits to the right of the map,
+separated by a blank column band. The PNG also carries the legend and the map size as text chunks.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import io
 
 import numpy as np
 
-from core.knit.plan import LEGEND, PALETTE, Section
+from core.knit.plan import PALETTE, Section
 
 __all__ = ["LEGEND_WIDTH", "stitchmap_png"]
 
@@ -38,7 +38,8 @@ def stitchmap_png(section: Section) -> bytes:
 
     h, w = section.map.shape
     measure = ImageDraw.Draw(Image.new("P", (1, 1)))
-    labels = {code: _wrap(label, LEGEND_WIDTH - 46, measure) for code, label in LEGEND.items()}
+    legend = section.legend
+    labels = {code: _wrap(label, LEGEND_WIDTH - 46, measure) for code, label in legend.items()}
     rows = [max(24, 12 * len(lines) + 10) for lines in labels.values()]
     panel_h = max(h, sum(rows) + 40)
     canvas = np.zeros((panel_h, w + LEGEND_WIDTH), dtype=np.uint8)
@@ -61,7 +62,7 @@ def stitchmap_png(section: Section) -> bytes:
         y += row
     info = PngImagePlugin.PngInfo()
     info.add_text("knitshell:map", f"x 0..{w - 1}, y {panel_h - h}..{panel_h - 1}; course 0 at the bottom")
-    for code, label in LEGEND.items():
+    for code, label in legend.items():
         info.add_text(f"knitshell:index-{code}", label)
     buf = io.BytesIO()
     img.save(buf, format="PNG", optimize=True, pnginfo=info)

@@ -11,9 +11,10 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from core.shell.materials import POCKET_YARN, Footing, KnitMaterial, Loads, SafetyFactors, StrutSection
+from core.shell.materials import POCKET_YARN, Footing, KnitMaterial, KnitZone, Loads, SafetyFactors, StrutSection
 from core.shell.pattern import outline_violations
 from core.versions import DESIGN_VERSION
 
@@ -32,6 +33,8 @@ MAX_MEMBRANE_NODES = 60_000
 MAX_GRADE_TERMS = 4
 """Legendre terms at most in a gradation field (P_1 to P_4: linear to quartic over the petal)."""
 MIN_GRADE, MAX_GRADE = 0.25, 4.0
+MAX_KNIT_ZONES = 4
+"""Zones of another yarn or stitch at most on a petal (each takes a carrier of its own)."""
 """Bounds of a gradation's factor on the strut lengths, at every unit."""
 
 
@@ -299,6 +302,11 @@ class Design(_Strict):
                     "triangles")
     strut_section: StrutSection = Field(default_factory=lambda: StrutSection())
     knit: KnitMaterial = Field(default_factory=lambda: KnitMaterial(), description="the membrane's body knit")
+    knit_zones: tuple[KnitZone, ...] = Field(
+        default=(), max_length=MAX_KNIT_ZONES,
+        description="'physical' model, triangles: bands of each petal knitted in another yarn or stitch (their knit's "
+                    "curves, strengths and mass; a carrier each), between shares of petal_length from the hub edge, "
+                    "not overlapping. Empty: the body knit everywhere (the paper's)")
     pocket_yarn: KnitMaterial = Field(default_factory=lambda: POCKET_YARN, description="the pockets' knit")
     safety: SafetyFactors = Field(default_factory=lambda: SafetyFactors())
     loads: Loads = Field(default_factory=lambda: Loads())
@@ -396,6 +404,36 @@ class Design(_Strict):
                              f"nothing to seat)")
         return self
 
+    def zone_of(self, s: np.ndarray) -> np.ndarray:
+        """The knit of points ``s`` m along their petal from its hub edge: 0 the body knit, k + 1 the zone
+        ``knit_zones[k]`` (a zone holds [start, end) of petal_length; the hub, s < 0, is the body's)."""
+        u = np.asarray(s, float) / self.petal_length
+        out = np.zeros(u.shape, np.int64)
+        for k, zone in enumerate(self.knit_zones):
+            out[(u >= zone.start) & (u < zone.end) & (u >= 0.0)] = k + 1
+        return out
+
+    def knits(self) -> list[KnitMaterial]:
+        """The body knit, then each zone's, plied (:meth:`KnitMaterial.plied`): indexed by :meth:`zone_of`."""
+        return [self.knit.plied(), *(z.knit.plied() for z in self.knit_zones)]
+
+    def _checked_zones(self) -> None:
+        zones = self.knit_zones
+        if not zones:
+            return
+        if self.membrane_model != "physical" or self.membrane_elements != "triangles":
+            raise ValueError("knit_zones: needs membrane_model 'physical' with membrane_element 'triangles' (the "
+                             "linear model has no knit; the bars' strips are not graded)")
+        spans = sorted((z.start, z.end, k) for k, z in enumerate(zones))
+        for (a0, a1, i), (b0, _, j) in zip(spans, spans[1:], strict=False):
+            if b0 < a1:
+                raise ValueError(f"knit_zones: zones {i} [{a0:g}, {a1:g}) and {j} (from {b0:g}) overlap")
+        m = self.machine
+        need = 1 + m.waste_carriers + m.pockets_per_course + len(zones)
+        if need > m.carriers:
+            raise ValueError(f"knit_zones: {len(zones)} zones need a carrier each, {need} carriers in all with the "
+                             f"body's, the waste yarn's and the pockets' (machine.carriers is {m.carriers})")
+
     def _checked_grades(self) -> float:
         """The largest gradation factor on the strut lengths over the petal's units; ValueError naming the field
         whose coefficients or factors are out of their limits."""
@@ -419,6 +457,7 @@ class Design(_Strict):
         for k, length in enumerate(self.wale_strut_lengths):
             if not (0.005 < length <= 10.0 and math.isfinite(length)):
                 raise ValueError(f"wale_strut_lengths[{k}] must be in (0.005, 10] m, got {length}")
+        self._checked_zones()
         top = self._checked_grades()
         drawn_wale = top * max(self.wale_strut_lengths) / self.wale_stretch
         if drawn_wale >= self.petal_length:

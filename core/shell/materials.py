@@ -27,7 +27,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-__all__ = ["Footing", "KnitCurve", "KnitMaterial", "Loads", "SafetyFactors", "StrutSection", "j_curve"]
+__all__ = ["Footing", "KnitCurve", "KnitMaterial", "KnitZone", "Loads", "SafetyFactors", "StrutSection", "j_curve"]
 
 
 class _Strict(BaseModel):
@@ -368,6 +368,36 @@ class KnitMaterial(_Strict):
                     f"shear_rigidity: {self.shear_rigidity:g} N/m needs every slope of the equibiaxial {name} "
                     f"curve to be at least 2 G = {g2:g} N/m (its smallest is {slopes.min():.4g}): the diagonals "
                     f"would carry more than the curve")
+        return self
+
+
+class KnitZone(_Strict):
+    """A band of the petal knitted in another yarn or stitch (the paper's next step, Sec. 5: knit "with more
+    extreme and complex variations of stiffness and elasticity").
+
+    The petal is knitted in courses across it, course 0 at the centre, so a band between two distances from the
+    hub edge is a run of whole courses: the knitting machine changes yarn between courses (stripes), one carrier
+    a zone, and no course mixes two body yarns. The zone's triangles (by their flat centroid) take its knit's
+    curves and strengths, its yarn's mass follows its denier and plies; the stitch dimensions stay the body's
+    (``MachineProfile.course_height``, ``wale_width``: assumed, a yarn of about the same count on the same
+    gauge). The hub's triangles are always the body knit."""
+
+    start: float = Field(ge=0.0, lt=1.0, description="where the zone begins: its share of petal_length from the "
+                                                     "hub edge (0) toward the tip (1)")
+    end: float = Field(gt=0.0, le=1.0, description="where it ends, as start (the band is [start, end))")
+    knit: KnitMaterial = Field(description="the zone's knit: its curves, strengths, shear rigidity and plies")
+    denier: float | None = Field(default=None, gt=0.0, le=10_000.0,
+                                 description="the zone yarn's grams per 9000 m; unset: the body yarn's")
+    stitch: Literal["piquet_lacoste", "single_jersey"] = Field(
+        default="piquet_lacoste", description="the zone's stitch in the knitout program: the body's piquet lacoste "
+                                              "(tucks every other course) or plain single jersey (knit only)")
+    yarn: str = Field(default="zone yarn", min_length=1, max_length=80,
+                      description="the zone yarn's name, for the carriers and the knit plan")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> KnitZone:
+        if self.end <= self.start:
+            raise ValueError(f"end: {self.end:g} must be after start {self.start:g}")
         return self
 
 

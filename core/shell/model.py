@@ -19,7 +19,7 @@ from core.engine.network import Network, build_network
 from core.shell.cable_net import CableNet
 from core.shell.crossings import Laps, ModelArrays, split_at_crossings
 from core.shell.design import Design
-from core.shell.pattern import StrutPattern
+from core.shell.pattern import StrutPattern, petal_piece
 from core.types import GRAVITY, FloatArray, FloatM, FloatNx3, IntArray
 
 __all__ = ["DeadLoad", "ShellModel", "build_model", "dart_angles", "dead_load", "edge_index", "sewn_rest",
@@ -211,19 +211,22 @@ class DeadLoad:
     knitted_area: float
     """m^2: the knitted pieces' relaxed area (the petal outlines and their own hub triangles; the darts are
     not knitted)."""
+    zone_yarns: tuple[float, ...] = ()
+    """kg of each knit zone's yarn (``Design.knit_zones``), in their order."""
 
     @property
     def total(self) -> float:
-        return self.tubes + self.sleeves + self.end_caps + self.body_yarn + self.pocket_yarn
+        return self.tubes + self.sleeves + self.end_caps + self.body_yarn + self.pocket_yarn + sum(self.zone_yarns)
 
     @property
     def knit(self) -> float:
-        return self.body_yarn + self.pocket_yarn
+        return self.body_yarn + self.pocket_yarn + sum(self.zone_yarns)
 
     def summary(self) -> dict[str, float]:
         """The parts in kg and the total in kg and N."""
         return {"tubes_kg": self.tubes, "sleeves_kg": self.sleeves, "end_caps_kg": self.end_caps,
                 "body_yarn_kg": self.body_yarn, "pocket_yarn_kg": self.pocket_yarn,
+                "zone_yarn_kg": sum(self.zone_yarns),
                 "knitted_area_m2": self.knitted_area, "total_kg": self.total, "total_n": GRAVITY * self.total}
 
 
@@ -240,11 +243,12 @@ def knitted_area(pattern: StrutPattern) -> float:
 def dead_load(pattern: StrutPattern, design: Design) -> DeadLoad:
     """The dead load as the knit plan and the struts make it: body yarn over the knitted area (one pixel a
     body stitch of ``course_height`` by ``wale_width``, each a ``loop_length`` of yarn of ``body_denier``),
-    the pocket yarn of every strut end's pocket (tubular: two layers) and its reinforcement, the tubes,
+    each knit zone's yarn over its band (its plies and denier), the pocket yarn of every strut end's pocket
+    (tubular: two layers) and its reinforcement, taken off the knit where its strut end lies, the tubes,
     sleeves and end caps (core.knit.plan counts the same stitches one by one; the tests compare)."""
     m, section = design.machine, design.strut_section
     stitch = m.course_height * m.wale_width
-    body_per_stitch = design.knit.plies * m.loop_length * m.body_denier / 9000.0 / 1000.0  # kg
+    per_stitch = zone_stitch_masses(design)
     pocket_per_stitch = design.pocket_yarn.plies * m.loop_length * m.pocket_denier / 9000.0 / 1000.0
     # a pocket is sized in the pocket yarn's stitches and drawn on the body grid (one pixel a body stitch)
     along = m.pocket_length * m.course_height / m.pocket_course_height
@@ -253,11 +257,44 @@ def dead_load(pattern: StrutPattern, design: Design) -> DeadLoad:
     reinforced = (along + 2 * m.reinforcement_margin) * (across + 2 * m.reinforcement_margin)
     n_ends = 2 * pattern.n_struts
     area = knitted_area(pattern)
-    body = (area - n_ends * reinforced) / stitch * body_per_stitch
+    piece, length, petals = petal_piece(design), design.petal_length, len(pattern.axes)
+    zoned = [petals * band_area(piece, z.start * length, z.end * length) for z in design.knit_zones]
+    s = np.sum(pattern.ends * pattern.axes[pattern.end_petal], axis=1) - design.hub_radius
+    ends_in = np.bincount(design.zone_of(s), minlength=len(per_stitch)) if design.knit_zones else [n_ends]
+    knits = [(a - e * reinforced) / stitch * w for a, e, w in zip([area - sum(zoned), *zoned], ends_in, per_stitch,
+                                                                   strict=True)]
     pockets = n_ends * (reinforced - pocket + 2 * pocket) / stitch * pocket_per_stitch
     return DeadLoad(tubes=float(section.mass_per_length * pattern.physical_length.sum()),
                     sleeves=section.sleeve_mass * pattern.n_struts, end_caps=section.end_cap_mass * n_ends,
-                    body_yarn=float(body), pocket_yarn=float(pockets), knitted_area=area)
+                    body_yarn=float(knits[0]), pocket_yarn=float(pockets), knitted_area=area,
+                    zone_yarns=tuple(float(v) for v in knits[1:]))
+
+
+def zone_stitch_masses(design: Design) -> FloatM:
+    """kg a stitch of the body knit, then of each knit zone (its plies and denier, the body's loop length)."""
+    m = design.machine
+    return np.array([design.knit.plies * m.loop_length * m.body_denier / 9000.0 / 1000.0]
+                    + [z.knit.plies * m.loop_length * (m.body_denier if z.denier is None else z.denier) / 9000.0
+                       / 1000.0 for z in design.knit_zones])
+
+
+def band_area(piece: FloatArray, lo: float, hi: float) -> float:
+    """m^2 of a convex piece (s, t corners) between s = lo and s = hi (clipped by the two lines)."""
+    poly = [tuple(p) for p in piece]
+    for sign, bound in ((1.0, lo), (-1.0, hi)):
+        out: list[tuple[float, float]] = []
+        for a, b in zip(poly, poly[1:] + poly[:1], strict=True):
+            da, db = sign * (a[0] - bound), sign * (b[0] - bound)
+            if da >= 0:
+                out.append(a)
+            if da * db < 0:
+                u = da / (da - db)
+                out.append((a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])))
+        poly = out
+        if not poly:
+            return 0.0
+    x, y = np.array(poly).T
+    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
 def dart_angles(pattern: StrutPattern) -> FloatArray:
@@ -499,11 +536,14 @@ def _triangles(pattern: StrutPattern, net: CableNet, design: Design, choice: _Ch
     course = np.c_[-wale[:, 1], wale[:, 0]]
     r2 = np.sqrt(0.5)
     directions = np.stack([wale, course, r2 * (wale + course), r2 * (wale - course)], axis=1)
-    knit = design.knit.plied()
-    laws = make_fibre_laws(knit.fibre_tables())
-    table = np.tile(np.array([0, 1, 2, 2], np.int64), (len(tri), 1))
+    zone = triangle_zones(net, design)
+    laws = make_fibre_laws([law for knit in design.knits() for law in knit.fibre_tables()])
+    table = 3 * zone[:, None] + np.array([0, 1, 2, 2], np.int64)
     dead = dead_load(pattern, design)
-    area_share = _corner_shares(net.nodes, tri, n_ends)
+    if design.knit_zones:  # each triangle's area at its knit's stitch mass, scaled to the knit plan's yarn
+        area_share = _corner_shares(net.nodes, tri, n_ends, zone_stitch_masses(design)[zone])
+    else:
+        area_share = _corner_shares(net.nodes, tri, n_ends)
     knit_mass = area_share * (dead.knit / float(area_share.sum()))
     strut_mass = (section.mass_per_length * pattern.physical_length + section.sleeve_mass
                   + 2 * section.end_cap_mass)
@@ -624,9 +664,23 @@ def edge_index(edges: np.ndarray, pairs: np.ndarray) -> np.ndarray:
     return np.where(hit, order[at], -1)
 
 
-def _corner_shares(xy: FloatArray, tri: np.ndarray, n: int) -> FloatM:
-    """Each node's share (m^2) of the flat membrane area: a third of each triangle at each corner."""
-    area = triangle_areas(xy, tri)
+def triangle_zones(net: CableNet, design: Design) -> IntArray:
+    """(T,) each membrane triangle's knit (:meth:`Design.zone_of` of its flat centroid along its first corner's
+    petal): 0 the body knit, k + 1 the zone ``knit_zones[k]``."""
+    tri = net.triangles
+    if not design.knit_zones:
+        return np.zeros(len(tri), np.int64)
+    assert net.node_axis is not None
+    axis = net.node_axis[tri[:, 0]]
+    axis = axis / np.linalg.norm(axis, axis=1)[:, None]
+    s = np.einsum("ij,ij->i", net.nodes[tri].mean(axis=1), axis) - design.hub_radius
+    return design.zone_of(s)
+
+
+def _corner_shares(xy: FloatArray, tri: np.ndarray, n: int, weight: FloatM | None = None) -> FloatM:
+    """Each node's share (m^2, times ``weight`` of its triangle) of the flat membrane area: a third of each
+    triangle at each corner."""
+    area = triangle_areas(xy, tri) if weight is None else triangle_areas(xy, tri) * weight
     out = np.zeros(n)
     for k in range(3):
         np.add.at(out, tri[:, k], area / 3)

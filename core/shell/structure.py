@@ -46,7 +46,7 @@ from core.engine.solver import CONTACT_SETS, SolveResult, SolverOptions, solve
 from core.shell.cable_net import CableNet
 from core.shell.design import Design
 from core.shell.forms import checked
-from core.shell.model import WRINKLED, ShellModel, edge_index, triangle_areas
+from core.shell.model import WRINKLED, ShellModel, edge_index, triangle_areas, triangle_zones
 from core.shell.pattern import StrutPattern
 from core.types import GRAVITY, FloatArray, FloatNx3
 
@@ -168,6 +168,9 @@ class _Checks:
         self.physical = model.width is not None or model.triangles
         if model.triangles:
             self.membrane_capacity = np.zeros(0)  # per triangle, by its principal direction (see case)
+            knits, zone = design.knits(), triangle_zones(net, design)
+            self.tri_strength = (np.array([k.strength_wale for k in knits])[zone],
+                                 np.array([k.strength_course for k in knits])[zone])
         elif self.physical:
             assert model.width is not None and model.wale_angle is not None
             phi = model.wale_angle
@@ -218,8 +221,9 @@ class _Checks:
                                             self.design.crossing_friction_coefficient)
         if model.triangles:
             sigma, _, phi = model.membrane_tension(x)
-            knit, safety = self.design.knit.plied(), self.design.safety
-            strength = knit.strength_wale * np.cos(phi) ** 2 + knit.strength_course * np.sin(phi) ** 2
+            safety = self.design.safety
+            wale, course = self.tri_strength
+            strength = wale * np.cos(phi) ** 2 + course * np.sin(phi) ** 2
             tri_slack = sigma[:, 1] <= WRINKLED * np.maximum(sigma[:, 0], 0.0)
             membrane_t = sigma[:, 0] / (strength / safety.membrane)
         else:

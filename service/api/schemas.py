@@ -62,6 +62,12 @@ class JobOut(_Out):
     finished_at: str | None
     result: str | None
     """The shell's URL once the job is done."""
+    gradients_of: list[str] | None = None
+    """The parameters the job asked the gradients for."""
+    gradients: dict[str, Any] | None = None
+    """Once done: ``{"parameters", "metrics", "gradient": {metric: {parameter: d}}, "differentiable", "kinks",
+    "solves", "accuracy"}``, or ``{"parameters", "error"}`` when the form has none (not converged, crossing
+    contact, a table...)."""
 
 
 class JobPage(_Out):
@@ -212,7 +218,8 @@ class MetricInfo(_Out):
     unit: str
     description: str
     stage: str
-    better: str | None
+    better: str | None = None
+    """'max', 'min', or left out when neither is better (the response leaves out what is None)."""
 
 
 class FieldsOut(_Out):
@@ -266,14 +273,23 @@ class HealthOut(_Out):
 
 # ---------------------------------------------------------------- inputs
 
-class JobIn(BaseModel):
+class DesignIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     design: dict[str, Any] | None = None
     preset: str | None = None
     overrides: dict[str, Any] | None = None
 
 
-class SweepIn(JobIn):
+class JobIn(DesignIn):
+    gradients: list[str] | None = Field(
+        default=None, max_length=20,
+        description="also the gradients of every continuous metric of the form with respect to these parameters "
+                    "(named as a campaign names them: course_stretch, wale_strut_lengths[0], knit.plies), by one "
+                    "solve each with the tangent at the form (core.explore.gradients); the job's status carries them "
+                    "once done")
+
+
+class SweepIn(DesignIn):
     vary: dict[str, list[float]] = Field(description="parameter name -> [low, high]")
     method: Literal["grid", "random", "lhs", "sobol"] = "sobol"
     n: int = Field(default=100, ge=1, le=1_000_000, strict=True)

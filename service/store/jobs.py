@@ -12,9 +12,16 @@ from sqlalchemy.orm import Session
 from core.explore.sampling import sample
 from core.shell.design import Design
 from core.versions import SOLVER_VERSION
-from service.store.models import ApiKey, Job, JobStatus, Result, Sweep
-from service.store.queue import enqueue, enqueue_invalid
-from service.store.requests import INTEGER_FIELDS, CatalogError, QuotaExceeded, check_owner, sweep_errors
+from service.store.models import ApiKey, Gradient, Job, JobStatus, Result, Sweep
+from service.store.queue import enqueue, enqueue_invalid, gradient_key
+from service.store.requests import (
+    INTEGER_FIELDS,
+    CatalogError,
+    QuotaExceeded,
+    check_owner,
+    gradient_errors,
+    sweep_errors,
+)
 
 __all__ = ["EXPAND_BACKLOG", "QuotaExceeded", "cancel_sweep", "check_quota", "expand_sweeps", "iso", "job_status",
            "retry_job", "submit_design", "submit_sweep", "sweep_count", "sweep_jobs", "sweep_failures",
@@ -44,8 +51,16 @@ def check_quota(session: Session, key_id: int | None, adding: int, limit: int) -
                                        f"of {limit} (KNITSHELL_MAX_WAITING_PER_KEY): wait for them to finish")])
 
 
-def submit_design(session: Session, design: Design, key_id: int | None = None) -> Job:
-    return enqueue(session, design.model_dump(mode="json"), key_id=key_id)
+def submit_design(session: Session, design: Design, key_id: int | None = None,
+                  gradients: list[str] | None = None) -> Job:
+    """Queue a design (with the gradients of its metrics with respect to ``gradients``: checked here, CatalogError
+    naming the entry that is no continuous parameter of the design)."""
+    params = design.model_dump(mode="json")
+    if gradients:
+        errors = gradient_errors(params, gradients)
+        if errors:
+            raise CatalogError(errors)
+    return enqueue(session, params, key_id=key_id, gradients=gradients)
 
 
 SWEEP_CHUNK = 250
@@ -148,10 +163,16 @@ def job_status(session: Session, job_id: int) -> dict[str, Any] | None:
         return None
     result_id = session.scalar(select(Result.id).where(Result.design_id == job.design_id,
                                                        Result.solver_version == SOLVER_VERSION))
+    gradients = None
+    if job.gradients and job.status == JobStatus.DONE:
+        gradients = session.scalar(select(Gradient.payload).where(
+            Gradient.design_id == job.design_id, Gradient.solver_version == SOLVER_VERSION,
+            Gradient.parameters == gradient_key(list(job.gradients))))
     return {"id": job.id, "status": job.status, "design_id": job.design_id, "sweep_id": job.sweep_id,
             "attempts": job.attempts, "error": job.error, "created_at": iso(job.created_at),
             "started_at": iso(job.started_at), "finished_at": iso(job.finished_at),
-            "result": f"/api/v1/shells/{result_id}" if result_id is not None and job.status == JobStatus.DONE else None}
+            "result": f"/api/v1/shells/{result_id}" if result_id is not None and job.status == JobStatus.DONE else None,
+            "gradients_of": job.gradients, "gradients": gradients}
 
 
 def sweep_jobs(session: Session, sweep_id: int, status: str | None, after: int, limit: int) -> dict[str, Any] | None:

@@ -25,7 +25,8 @@ from core.shell.scorecard import COLUMNS
 
 __all__ = [
     "METRIC_COLUMNS", "ApiKey", "Base", "Campaign", "ClaimTurn", "CampaignEvaluation", "CampaignStatus", "Design",
-    "EvaluationStatus", "Export", "ExportStatus", "Job", "JobStatus", "Result", "Sweep", "Worker", "WorkerRole",
+    "EvaluationStatus", "Export", "ExportStatus", "Gradient", "Job", "JobStatus", "Result", "Sweep", "Worker",
+    "WorkerRole",
 ]
 
 
@@ -165,6 +166,8 @@ class Job(Base):
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     key_id: Mapped[int | None] = mapped_column(Integer, nullable=True)
     """The API key whose request queued it (per-key quotas); None from the command line or a campaign."""
+    gradients: Mapped[list[str] | None] = mapped_column(JSON(none_as_null=True), nullable=True)  # migration 0015
+    """The parameters whose gradients of every metric the job asked for (None: none)."""
     __table_args__ = (
         Index("ix_jobs_claim", "status", "priority", "id"),
         Index("ix_jobs_sweep", "sweep_id", "status"),
@@ -242,6 +245,21 @@ class Result(Base):
         Index("ix_results_petal_width", "petal_width"),
         Index("ix_results_sound_apex", "structurally_sound", "apex_height"),
     )
+
+
+class Gradient(Base):
+    """The gradients of a result's metrics with respect to a set of parameters (migration 0015), once per design,
+    solver version and parameter set: ``core.explore.gradients.Gradients.as_json``, or why there are none."""
+
+    __tablename__ = "gradients"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    design_id: Mapped[int] = mapped_column(ForeignKey("designs.id"))
+    solver_version: Mapped[str] = mapped_column(String(32))
+    parameters: Mapped[str] = mapped_column(String(2000))
+    """The parameters, sorted and joined by commas (the key)."""
+    payload: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    __table_args__ = (UniqueConstraint("design_id", "solver_version", "parameters", name="uq_gradients_key"),)
 
 
 class Worker(Base):

@@ -21,10 +21,15 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from core.versions import SOLVER_VERSION
-from service.store.models import ClaimTurn, Design, Job, JobStatus, Result, Worker, WorkerRole
+from service.store.models import ClaimTurn, Design, Gradient, Job, JobStatus, Result, Worker, WorkerRole
 
 __all__ = ["canonical", "design_hash", "enqueue", "enqueue_invalid", "claim", "heartbeat", "complete", "complete_many",
-           "fail", "params_of", "release"]
+           "fail", "gradient_key", "gradients_wanted", "params_of", "release"]
+
+
+def gradient_key(parameters: list[str]) -> str:
+    """The stored key of a parameter set: the names sorted, joined by commas."""
+    return ",".join(sorted(set(parameters)))
 
 
 def canonical(params: dict[str, Any]) -> str:
@@ -52,16 +57,22 @@ def design_row_id(session: Session, params: dict[str, Any]) -> int:
 
 
 def enqueue(session: Session, params: dict[str, Any], *, sweep_id: int | None = None,
-            campaign_id: int | None = None, priority: int = 0, key_id: int | None = None) -> Job:
-    """Queue one design (validated params). A design already in the catalog at this solver
-    version completes at once from the stored result."""
+            campaign_id: int | None = None, priority: int = 0, key_id: int | None = None,
+            gradients: list[str] | None = None) -> Job:
+    """Queue one design (validated params), with the gradients of its metrics with respect to ``gradients`` when
+    given. A design already in the catalog at this solver version (and those gradients) completes at once from
+    the stored result."""
     design_id = design_row_id(session, params)
     done = session.scalar(select(Result.id).where(Result.design_id == design_id,
                                                  Result.solver_version == SOLVER_VERSION))
+    if done is not None and gradients:
+        done = session.scalar(select(Gradient.id).where(Gradient.design_id == design_id,
+                                                        Gradient.solver_version == SOLVER_VERSION,
+                                                        Gradient.parameters == gradient_key(gradients)))
     now = datetime.now(UTC)
     job = Job(design_id=design_id, sweep_id=sweep_id, campaign_id=campaign_id, priority=priority, key_id=key_id,
               status=JobStatus.DONE if done is not None else JobStatus.QUEUED, attempts=0,
-              finished_at=now if done is not None else None)
+              finished_at=now if done is not None else None, gradients=sorted(set(gradients)) if gradients else None)
     session.add(job)
     session.flush()
     return job
@@ -195,10 +206,26 @@ def complete_many(engine: Engine, owner: str, done: list[tuple[int, int, dict[st
             update(Job).where(Job.id.in_(ids), Job.lease_owner == owner, Job.status == JobStatus.RUNNING)
             .values(status=JobStatus.DONE, finished_at=now, lease_owner=None, lease_expires=None)
             .returning(Job.id)).scalars()}
-        rows = [{"design_id": d, "created_at": now, **row} for j, d, row in done if int(j) in mine]
+        kept = [(d, dict(row)) for j, d, row in done if int(j) in mine]
+        found = [(d, row.pop("gradients")) for d, row in kept if row.get("gradients") is not None]
+        rows = [{"design_id": d, "created_at": now, **row} for d, row in kept]
         if rows:
             conn.execute(_insert_once(engine, Result.__table__), rows)
+        if found:  # the gradients a job asked for, once per design, version and parameter set
+            conn.execute(_insert_once(engine, Gradient.__table__), [
+                {"design_id": d, "solver_version": SOLVER_VERSION, "created_at": now,
+                 "parameters": gradient_key(list(g["parameters"])), "payload": g} for d, g in found])
     return [j for j in ids if j in mine]
+
+
+def gradients_wanted(engine: Engine, job_ids: list[int]) -> dict[int, list[str]]:
+    """The parameters each job of a claimed batch wants the gradients for (jobs that want none are left out)."""
+    if not job_ids:
+        return {}
+    with Session(engine) as session:
+        rows = session.execute(select(Job.id, Job.gradients).where(Job.id.in_(job_ids),
+                                                                   Job.gradients.is_not(None))).tuples().all()
+    return {int(i): list(g) for i, g in rows if g}
 
 
 def params_of(engine: Engine, design_ids: list[int]) -> dict[int, dict[str, Any]]:

@@ -11,6 +11,7 @@ from core.shell.design import Design
 from core.shell.presets import PRESETS
 
 __all__ = ["INTEGER_FIELDS", "NUMERIC_FIELDS", "CatalogError", "QuotaExceeded", "check_owner", "design_from_request",
+           "gradient_errors",
            "field_bound_violation", "sweep_errors"]
 
 
@@ -55,6 +56,33 @@ def design_from_request(design: dict[str, Any] | None, preset: str | None,
         return Design.model_validate(data)
     except ValidationError as exc:
         raise CatalogError([(".".join([where, *map(str, e["loc"])]), e["msg"]) for e in exc.errors()]) from None
+
+
+MAX_GRADIENTS = 20
+"""Parameters a job may ask the gradients for (one solve each at the form)."""
+
+
+def gradient_errors(params: dict[str, Any], names: list[str]) -> list[tuple[str, str]]:
+    """What is wrong with a job's ``gradients``: each entry must be a continuous parameter of the design, named as a
+    campaign names it (``course_stretch``, ``wale_strut_lengths[0]``, ``knit.plies``), at most :data:`MAX_GRADIENTS`."""
+    from core.explore.objective import bounds_of, point_of
+
+    if len(names) > MAX_GRADIENTS:
+        return [("gradients", f"at most {MAX_GRADIENTS} parameters, got {len(names)}")]
+    errors = []
+    for k, name in enumerate(names):
+        try:
+            integer = bounds_of(name)[2]
+        except KeyError:
+            errors.append((f"gradients.{k}", f"{name!r} is no numeric design parameter (a field such as "
+                                             f"course_stretch, an entry such as wale_strut_lengths[0], or a nested "
+                                             f"field such as knit.plies)"))
+            continue
+        if integer:
+            errors.append((f"gradients.{k}", f"{name!r} is an integer parameter: it has no derivative"))
+        elif point_of(params, [name]) is None:
+            errors.append((f"gradients.{k}", f"the design has no value for {name!r}"))
+    return errors
 
 
 NUMERIC_FIELDS = {name for name, f in Design.model_fields.items() if f.annotation in (int, float)}

@@ -148,6 +148,38 @@ def test_random_fabricable_designs_knit() -> None:
     assert found == 2
 
 
+ZONES = [{"start": 0.0, "end": 0.3, "knit": {"plies": 2.0}, "yarn": "body yarn doubled"},
+         {"start": 0.5, "end": 0.8, "knit": {}, "stitch": "single_jersey", "denier": 300.0, "yarn": "fine yarn"}]
+
+
+@pytest.mark.slow
+def test_knit_zones_change_yarn_between_courses_on_the_interpreter() -> None:
+    """Two knit zones (the body yarn doubled in piquet lacoste, a finer yarn in single jersey), each on its own
+    carrier, brought in for its band's first course and out after its last; the interpreter runs the program, and
+    the program's stitches of each zone carrier are the plan's zone stitches."""
+    design = Design(**{**PRESETS["pavilion-2019"], **SMALL, "machine": COARSE, "knit_zones": ZONES})
+    section = knit_plan(strut_pattern(design), design).sections[0]
+    counts = section.counts()
+    assert section.carriers[6] == "zone-1" and section.carriers[7] == "zone-2" and counts["zone-1"] > 0
+    text = knitout(section, design.machine).text
+    assert ";;Yarn-6: 550-2 zone1" in text and ";;Yarn-7: 300-1 zone2" in text
+    for carrier, key in ((6, "zone-1"), (7, "zone-2")):
+        lines = [line.split() for line in text.splitlines() if line and not line.startswith(";")]
+        front = [p for p in lines if p[0] in ("knit", "tuck") and p[-1] == str(carrier) and p[2].startswith("f")]
+        assert len(front) == counts[key]  # every zone stitch, in no other carrier (the pockets tuck on top)
+        assert sum(p == ["inhook", str(carrier)] for p in lines) == 1
+        assert sum(p == ["outhook", str(carrier)] for p in lines) == 1
+    def tucks(carrier: int) -> float:
+        ops = [line.split()[0] for line in text.splitlines()
+               if line.startswith(("knit", "tuck")) and line.endswith(f" f{line.split()[2][1:]} {carrier}")]
+        return ops.count("tuck") / len(ops)
+
+    # piquet lacoste tucks every other needle on every other course (a quarter); single jersey only casts on the
+    # needles the widening petal adds
+    assert tucks(6) > 0.2 and tucks(7) < 0.05, (tucks(6), tucks(7))
+    _check(design, sections=1)
+
+
 @pytest.mark.slow
 def test_four_petal_preset_on_a_three_gauge_profile() -> None:
     """A full-size preset, its first section, on a 3-gauge profile (8 mm wales) so the

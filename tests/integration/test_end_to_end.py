@@ -173,3 +173,54 @@ def test_four_sqlite_workers_never_hit_database_is_locked(sqlite_url: str, tmp_p
     assert progress["failed"] == 0 and codes == [0, 0, 0, 0]
     text = log.read_text()
     assert "database is locked" not in text, text[-3000:]
+
+
+def test_a_job_asks_for_gradients_and_a_worker_stores_them(migrated: str, tmp_path: Path) -> None:
+    """POST /jobs with ``gradients``: a real worker process form-finds the design, differentiates its metrics and
+    stores them; the job's status carries the same numbers as ``core.explore.gradients`` in this process, and they
+    agree with central differences of whole evaluations. The same request again completes at once from the
+    catalog; a parameter that is no continuous design field is a 422 naming its entry, and nothing is queued."""
+    from core.explore.gradients import gradients
+    from core.shell.evaluation import evaluate
+    from core.shell.presets import preset
+
+    key = _key(migrated)
+    env = env_for(migrated)
+    log = tmp_path / "service.log"
+    api, base = start_api(env, log)
+    worker = start(["worker"], env, log)
+    names = ["cable_ea", "upward_bias"]
+    body = {"preset": "pavilion-2019-linear", "gradients": names}
+    try:
+        headers = {"X-API-Key": key}
+        bad = httpx.post(base + "/api/v1/jobs", json={**body, "gradients": ["cable_ea", "rows", "colour"]},
+                         headers=headers)
+        assert bad.status_code == 422, bad.text
+        fields = {".".join(map(str, e["loc"])): e["msg"] for e in bad.json()["errors"]}
+        assert "integer parameter" in fields["body.gradients.1"]
+        assert "no numeric design parameter" in fields["body.gradients.2"] and "body.gradients.0" not in fields
+        r = httpx.post(base + "/api/v1/jobs", json=body, headers=headers)
+        assert r.status_code == 202, r.text
+        deadline = time.monotonic() + 300
+        while (job := httpx.get(base + r.headers["Location"]).json())["status"] not in ("done", "failed"):
+            assert time.monotonic() < deadline, job
+            time.sleep(0.3)
+        assert job["status"] == "done" and job["gradients_of"] == sorted(names), job
+        stored = job["gradients"]
+        assert stored["differentiable"] and set(stored["parameters"]) == set(names)
+        again = httpx.post(base + "/api/v1/jobs", json=body, headers=headers).json()
+        assert again["status"] == "done" and again["gradients"] == stored  # from the catalog, not recomputed
+    finally:
+        code = stop(worker)
+        stop(api)
+    assert code == 0, log.read_text()[-3000:]
+    design = preset("pavilion-2019-linear")
+    mine = gradients(design, names, evaluation=evaluate(design, compute="form")).as_json()
+    for metric in ("apex_height", "max_strut_compression"):
+        for p in names:
+            assert stored["gradient"][metric][p] == pytest.approx(mine["gradient"][metric][p], rel=1e-9, abs=1e-12)
+    # against whole evaluations: central differences in cable_ea, step 1e-3 of it
+    h = 1e-3 * design.cable_ea
+    apex = [evaluate(design.model_copy(update={"cable_ea": design.cable_ea + s * h}),
+                     compute="form").metrics["apex_height"] for s in (1, -1)]
+    assert stored["gradient"]["apex_height"]["cable_ea"] == pytest.approx((apex[0] - apex[1]) / (2 * h), rel=1e-4)

@@ -8,7 +8,7 @@ from service.store.migrate import downgrade, upgrade
 from service.store.models import Base
 
 TABLES = {"designs", "sweeps", "campaigns", "campaign_evaluations", "jobs", "results", "api_keys", "workers", "exports",
-          "claim_turns"}
+          "claim_turns", "gradients"}
 
 
 def _tables(url: str) -> set[str]:

@@ -29,7 +29,7 @@ def create_job(body: JobIn, session: SessionDep, settings: SettingsDep, response
     design = store.design_from_request(body.design, body.preset, body.overrides)
     with writing(session):
         store.check_quota(session, key_id, 1, settings.max_waiting_per_key)
-        job = store.submit_design(session, design, key_id)
+        job = store.submit_design(session, design, key_id, gradients=body.gradients)
     response.headers["Location"] = f"/api/v1/jobs/{job.id}"
     return store.job_status(session, job.id) or {}
 

@@ -97,6 +97,19 @@ def test_the_weightless_physical_pavilions_metrics_move_as_whole_evaluations_do(
     assert _check(params, ["course_stretch", "knit.plies", "strut_section.outer_diameter"], ill_conditioned=True) >= 30
 
 
+@pytest.mark.slow
+def test_a_knit_zones_plies_move_the_metrics_as_whole_evaluations_do() -> None:
+    """The knit graded by region: the weightless physical pavilion with its outer half in the body yarn doubled; the
+    zone's plies reach the form through its triangles' fibre laws alone (its band's bounds have no derivative: they
+    move whole triangles between knits)."""
+    base = preset("pavilion-2019").model_dump()
+    zone = {"start": 0.5, "end": 1.0, "knit": {**base["knit"], "plies": 2.0}}
+    params = {**base, "self_weight": False, "footing": {"kind": "pin"}, "knit_zones": [zone]}
+    assert _check(params, ["knit_zones[0].knit.plies"], ill_conditioned=True) >= 10
+    with pytest.raises(NotDifferentiable, match="piecewise constant"):
+        gradients(params, ["knit_zones[0].start"])
+
+
 def test_a_parameter_that_moves_nothing_has_a_zero_gradient() -> None:
     """upward_bias is the start's lift: the equilibrium it leads to, and so every metric, does not move with it."""
     g = gradients(preset("pavilion-2019-linear").model_dump(), ["upward_bias"])
