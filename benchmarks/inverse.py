@@ -103,11 +103,9 @@ def run_rbfopt(base: dict[str, Any], target: tuple[np.ndarray, np.ndarray], budg
 def run_gradient(base: dict[str, Any], target: tuple[np.ndarray, np.ndarray], budget: int
                  ) -> list[tuple[float, float]]:
     t0 = time.perf_counter()
-    stamps: list[float] = []
-    fit = fit_to_target(base, list(BOX), *target, max_evaluations=budget)
-    elapsed = time.perf_counter() - t0
-    n = len(fit.history)
-    stamps = [elapsed * (k + 1) / n for k in range(n)]  # evaluations cost alike: spread the time over them
+    stamps: list[float] = []  # when each evaluation was recorded (its gradient, if the method asks, comes after)
+    fit = fit_to_target(base, list(BOX), *target, max_evaluations=budget,
+                        progress=lambda _: stamps.append(time.perf_counter() - t0))
     return [(s, h["rms"] if h["rms"] is not None else 1e3) for s, h in zip(stamps, fit.history, strict=True)]
 
 

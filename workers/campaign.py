@@ -89,7 +89,8 @@ class _Driver:
         self.spec = CampaignSpec.model_validate(spec)
         self.base = design_from_request(self.spec.design, self.spec.preset, self.spec.overrides)
         self.base_params = self.base.model_dump(mode="json")
-        self.form = needs_form(self.spec)
+        self.form = needs_form(self.spec) or self.spec.method == "gradient"  # its gradients are the form's
+        self.gradients = list(self.spec.bounds()) if self.spec.method == "gradient" else None
         self.bed = self.base.machine.bed_width
         self.last_seen = -1e9
 
@@ -144,7 +145,8 @@ class _Driver:
                     values[k] = value
                 else:
                     # the owner's key: its evaluations count against that key's waiting quota
-                    job = queue.enqueue(s, params, campaign_id=self.cid, priority=1, key_id=self.key_id)
+                    job = queue.enqueue(s, params, campaign_id=self.cid, priority=1, key_id=self.key_id,
+                                        gradients=self.gradients)
                     self._record(s, design_id, job.id, p, FAILED, None, EvaluationStatus.PENDING)
                     pending[k] = (design_id, p, job.id)
         while pending:
@@ -156,6 +158,18 @@ class _Driver:
                 time.sleep(self.settings.poll_seconds / 5)
             self.beat()
         return [values[k] for k in range(len(points))]
+
+    def differentiate(self, point: Point) -> tuple[float, dict[str, Any] | None, dict[str, Any] | None]:
+        """The 'gradient' method's evaluation: the point's value (a job that also differentiates its form, or the
+        recorded evaluation), with its metrics and their gradients as the worker stored them."""
+        value = self.evaluate([point])[0]
+        params, _ = self.params_of(point)
+        if params is None or self.gradients is None:
+            return value, None, None
+        metrics, payload = driving.outcome_with_gradients(self.engine, queue.design_hash(params),
+                                                          queue.gradient_key(self.gradients))
+        gradient = None if payload is None or "error" in payload else payload.get("gradient")
+        return value, metrics, gradient
 
     def _record(self, s: Session, design_id: int, job_id: int | None, point: Point, value: float,
                 raw: float | None, status: str) -> None:
@@ -206,7 +220,7 @@ class _Driver:
     def run(self) -> None:
         target = 0.0 if self.spec.objective == "paper" else None
         result = search(self.spec, self.evaluate, state=self.state, on_state=self.save_state, known=self.known(),
-                        target=target)
+                        target=target, differentiate=self.differentiate)
         driving.finish_campaign(self.engine, self.cid, self.owner,
                                 f"stopped: {result.stopped}; best value {result.best_value:.6g}")
 

@@ -105,9 +105,11 @@ def evaluate_job(engine: Engine, owner: str, job_id: int, design_id: int, settin
 
 def work_job(engine: Engine, owner: str, job_id: int, design_id: int, settings: Settings,
              params: dict | None = None, stop: threading.Event | None = None) -> bool:
-    """Evaluate one claimed job and store the result (or the failure); True when stored done."""
+    """Evaluate one claimed job (with the gradients it asks for) and store the result (or the failure); True when
+    stored done."""
     stop = stop or threading.Event()
-    row = evaluate_job(engine, owner, job_id, design_id, settings, params, stop)
+    wanted = retrying(lambda: queue.gradients_wanted(engine, [job_id]), stop, f"job {job_id}: read") or {}
+    row = evaluate_job(engine, owner, job_id, design_id, settings, params, stop, gradients=wanted.get(job_id))
     if row is None:
         return False
     return bool(retrying(lambda: queue.complete(engine, owner, job_id, design_id, row), stop,

@@ -24,7 +24,7 @@ command line's).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -146,28 +146,59 @@ REJECTED = 1e3
 
 
 class _Forms:
-    """Evaluations and gradients by parameter vector (the least-squares method asks for the residual and the
-    Jacobian at the same point)."""
+    """Evaluations, and their gradients when asked for, by parameter vector (the least-squares method asks for the
+    residual at every trial point and the Jacobian only at the points it accepts); the history of evaluations."""
 
-    def __init__(self, params: Mapping[str, Any], names: Sequence[str]) -> None:
-        self.params, self.names = dict(params), list(names)
-        self._cache: dict[bytes, tuple[Evaluation, Gradients]] = {}
+    KEEP = 5
+    """Points kept (the method asks for the residual and the Jacobian at the same point)."""
+
+    def __init__(self, params: Mapping[str, Any], names: Sequence[str],
+                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
+        self.params, self.names, self.progress = dict(params), list(names), progress
+        self._forms: dict[bytes, tuple[Design, Evaluation]] = {}
+        self._grads: dict[bytes, Gradients] = {}
         self.history: list[dict[str, Any]] = []
 
-    def at(self, p: FloatArray) -> tuple[Evaluation, Gradients]:
+    def form(self, p: FloatArray) -> Evaluation:
         key = np.asarray(p, dtype=float).tobytes()
-        if key not in self._cache:
+        if key not in self._forms:
             point = dict(zip(self.names, (float(v) for v in p), strict=True))
             try:
                 design = Design(**apply_point(self.params, point))
                 ev = evaluate(design, compute="form", solver=GRADIENT_SOLVER)
-                g = gradients(design, self.names, metrics=["apex_height"], evaluation=ev)
-            except (ValueError, NotDifferentiable) as exc:  # pydantic's ValidationError is a ValueError
+            except ValueError as exc:  # pydantic's ValidationError is a ValueError
                 raise _Invalid(str(exc).splitlines()[0]) from exc
-            if len(self._cache) > 4:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[key] = (ev, g)
-        return self._cache[key]
+            if ev.result is None or not ev.result.converged:
+                raise _Invalid(f"the form did not converge ({ev.metrics.get('status', 'no form')})")
+            _keep(self._forms, self.KEEP)
+            self._forms[key] = (design, ev)
+        return self._forms[key][1]
+
+    def gradient(self, p: FloatArray) -> Gradients:
+        key = np.asarray(p, dtype=float).tobytes()
+        if key not in self._grads:
+            ev = self.form(p)
+            try:
+                g = gradients(self._forms[key][0], self.names, metrics=["apex_height"], evaluation=ev)
+            except NotDifferentiable as exc:
+                raise _Invalid(str(exc).splitlines()[0]) from exc
+            _keep(self._grads, self.KEEP)
+            self._grads[key] = g
+        return self._grads[key]
+
+    def record(self, p: FloatArray, rms: float | None, rejected: str = "") -> None:
+        """One evaluation in the history (and to ``progress``, when given)."""
+        entry: dict[str, Any] = {"parameters": dict(zip(self.names, map(float, p), strict=True)), "rms": rms}
+        if rejected:
+            entry["rejected"] = rejected
+        self.history.append(entry)
+        if self.progress is not None:
+            self.progress(entry)
+
+
+def _keep(cache: dict[bytes, Any], size: int) -> None:
+    while len(cache) >= size:
+        cache.pop(next(iter(cache)))
 
 
 def _start(params: Mapping[str, Any], names: Sequence[str]) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -216,41 +247,45 @@ class Fit:
 
 
 def fit_to_target(design: Design | Mapping[str, Any], parameters: Sequence[str], target_vertices: FloatArray,
-                  target_triangles: np.ndarray, *, max_evaluations: int = 30, tolerance: float = 1e-4) -> Fit:
+                  target_triangles: np.ndarray, *, max_evaluations: int = 30, tolerance: float = 1e-4,
+                  progress: Callable[[dict[str, Any]], None] | None = None) -> Fit:
     """The values of ``parameters`` whose form lies nearest the target mesh (least squares of the membrane nodes'
     distances to it), from the design's own values, within the parameters' bounds. ``tolerance``: the relative
-    change of the sum of squares at which the iteration stops (scipy's ``ftol``)."""
+    change of the sum of squares at which the iteration stops (scipy's ``ftol``); ``progress`` is called with each
+    evaluation's history entry as it is made. The gradients are computed only at the points the method accepts."""
     params = design.model_dump() if isinstance(design, Design) else dict(design)
     names = list(parameters)
     x0, lo, hi = _start(params, names)
-    forms = _Forms(params, names)
+    forms = _Forms(params, names, progress)
     verts = np.asarray(target_vertices, dtype=float)
     tris = np.asarray(target_triangles, dtype=np.int64)
     normals = _normals(verts, tris)
 
-    def state(p: FloatArray) -> tuple[FloatArray, FloatArray]:
-        ev, g = forms.at(p)
-        x, _ = form_surface(ev)
+    def state(p: FloatArray, jacobian: bool = False) -> tuple[FloatArray, FloatArray | None]:
+        x, _ = form_surface(forms.form(p))
         q, t, _ = closest_points(x, verts, tris)
         n = normals[t]
         r = np.einsum("ij,ij->i", x - q, n)
-        jac = np.stack([np.einsum("ij,ij->i", g.form[name][:len(x)], n) for name in names], axis=1)
-        return r, jac
+        if not jacobian:
+            return r, None
+        g = forms.gradient(p)
+        return r, np.stack([np.einsum("ij,ij->i", g.form[name][:len(x)], n) for name in names], axis=1)
 
-    size = len(form_surface(forms.at(x0)[0])[0])
+    try:
+        size = len(form_surface(forms.form(x0))[0])
+    except _Invalid as exc:
+        raise NotDifferentiable(f"the starting design has no form: {exc}") from exc
 
     def residual(p: FloatArray) -> FloatArray:
         try:
             r = state(p)[0]
         except _Invalid as exc:
-            forms.history.append({"parameters": dict(zip(names, map(float, p), strict=True)), "rms": None,
-                                  "rejected": str(exc)})
+            forms.record(p, None, str(exc))
             return np.full(size, REJECTED)
-        forms.history.append({"parameters": dict(zip(names, map(float, p), strict=True)),
-                              "rms": float(np.sqrt(np.mean(r * r)))})
+        forms.record(p, float(np.sqrt(np.mean(r * r))))
         return r
 
-    out = so.least_squares(residual, x0, jac=lambda p: state(p)[1], bounds=(lo, hi), method="trf",
+    out = so.least_squares(residual, x0, jac=lambda p: state(p, jacobian=True)[1], bounds=(lo, hi), method="trf",
                            x_scale="jac", ftol=tolerance, xtol=1e-10, gtol=1e-12, max_nfev=max_evaluations)
     r = state(out.x)[0]
     return Fit(parameters=dict(zip(names, map(float, out.x), strict=True)), rms=float(np.sqrt(np.mean(r * r))),
@@ -347,42 +382,43 @@ def calibrate(design: Design | Mapping[str, Any], parameters: Sequence[str], sca
         raise ValueError(f"scan: needs at least {len(names) + 7} points (x, y, z), got shape {pts.shape}")
     forms = _Forms(params, names)
     try:
-        ev0, _ = forms.at(x0)
+        ev0 = forms.form(x0)
     except _Invalid as exc:
         raise NotDifferentiable(f"the starting design has no form: {exc}") from exc
     verts0, tris = form_surface(ev0)
     rot0, trans0 = register(pts, verts0, tris)
     npar = len(names)
 
-    def state(z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        ev, g = forms.at(z[:npar])
-        verts, _ = form_surface(ev)
-        rot = Rotation.from_rotvec(z[npar:npar + 3]).as_matrix() @ rot0
-        y = pts @ rot.T + (Rotation.from_rotvec(z[npar:npar + 3]).as_matrix() @ trans0 + z[npar + 3:])
+    def state(z: FloatArray, jacobian: bool = False) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+        verts, _ = form_surface(forms.form(z[:npar]))
+        turn = Rotation.from_rotvec(z[npar:npar + 3]).as_matrix()
+        y = pts @ (turn @ rot0).T + (turn @ trans0 + z[npar + 3:])
         q, t, w = closest_points(y, verts, tris)
         n = _normals(verts, tris)[t]
         r = np.einsum("ij,ij->i", y - q, n)
+        if not jacobian:
+            return r, None, y
+        g = forms.gradient(z[:npar])
         moves = [np.einsum("ij,ij->i", np.einsum("ik,ikj->ij", w, g.form[name][tris[t]]), n) for name in names]
-        jac = np.c_[-np.stack(moves, axis=1), np.cross(y - z[npar + 3:], n), n]
-        return r, jac, y
+        return r, np.c_[-np.stack(moves, axis=1), np.cross(y - z[npar + 3:], n), n], y
 
     def residual(z: FloatArray) -> FloatArray:
         try:
             r = state(z)[0]
         except _Invalid as exc:
-            forms.history.append({"parameters": dict(zip(names, map(float, z[:npar]), strict=True)), "rms": None,
-                                  "rejected": str(exc)})
+            forms.record(z[:npar], None, str(exc))
             return np.full(len(pts), REJECTED)
-        forms.history.append({"parameters": dict(zip(names, map(float, z[:npar]), strict=True)),
-                              "rms": float(np.sqrt(np.mean(r * r)))})
+        forms.record(z[:npar], float(np.sqrt(np.mean(r * r))))
         return r
 
     z0 = np.r_[x0, np.zeros(6)]
     big = np.full(6, np.inf)
-    out = so.least_squares(residual, z0, jac=lambda z: state(z)[1], bounds=(np.r_[lo, -big], np.r_[hi, big]),
+    out = so.least_squares(residual, z0, jac=lambda z: state(z, jacobian=True)[1],
+                           bounds=(np.r_[lo, -big], np.r_[hi, big]),
                            method="trf", x_scale="jac", ftol=tolerance, xtol=1e-12, gtol=1e-12,
                            max_nfev=max_evaluations)
-    r, jac, y = state(out.x)
+    r, jac, y = state(out.x, jacobian=True)
+    assert jac is not None
     dof = max(len(r) - len(out.x), 1)
     s2 = float(r @ r) / dof
     try:

@@ -213,7 +213,12 @@ class CampaignSpec(BaseModel):
     budget: int = Field(default=300, ge=1, le=MAX_BUDGET, strict=True, description="evaluations")
     seed: int = Field(default=1, ge=0, le=2**31 - 1, strict=True)
     parallelism: int = Field(default=4, ge=1, le=64, strict=True, description="evaluations in flight at once")
-    method: Literal["rbfopt", "random", "lhs"] = "rbfopt"
+    method: Literal["rbfopt", "random", "lhs", "gradient"] = Field(
+        default="rbfopt",
+        description="'rbfopt' (the paper's), the baselines 'random' and 'lhs', or 'gradient': sequential quadratic "
+                    "programming (scipy's SLSQP) from the base design on the metrics' gradients (each evaluation a "
+                    "job that differentiates its form, core.explore.gradients), its numeric constraints as the "
+                    "program's; a local method for continuous variables and an objective linear in the metrics")
     seed_from_catalog: bool = Field(default=True, description="start RBFOpt from matching catalog shells")
     _bounds: dict[str, tuple[float, float, bool]] | None = PrivateAttr(default=None)
 
@@ -253,6 +258,12 @@ class CampaignSpec(BaseModel):
     @model_validator(mode="after")
     def _objective(self) -> CampaignSpec:
         objective_metrics(self.objective)  # raises ValueError naming the problem
+        if self.method == "gradient":
+            linear_objective(self.objective)  # raises ValueError naming the problem
+            ints = [n for n in (self.variables or {}) if bounds_of(n)[2]]
+            if ints:
+                raise ValueError(f"variables: {', '.join(ints)} take integer values: the 'gradient' method needs "
+                                 f"continuous variables (use rbfopt)")
         if (self.preset is None) == (self.design is None):
             raise ValueError("give a preset or a design (one of them)")
         try:  # every tuple entry a variable names exists in the base design
@@ -379,6 +390,31 @@ def objective_metrics(objective: Any) -> list[str]:
             return list(senses)
     raise ValueError('objective: "paper", {"minimize": METRIC}, {"maximize": METRIC}, {"weights": {...}} or '
                      '{"tchebycheff": {...}, "ideal": {...}}')
+
+
+def linear_objective(objective: Any) -> dict[str, float]:
+    """The weights of an objective that is linear in the metrics (``minimize``, ``maximize`` or ``weights``): what
+    the 'gradient' method differentiates; ValueError for another."""
+    if isinstance(objective, dict) and set(objective) == {"minimize"}:
+        return {str(objective["minimize"]): 1.0}
+    if isinstance(objective, dict) and set(objective) == {"maximize"}:
+        return {str(objective["maximize"]): -1.0}
+    if isinstance(objective, dict) and set(objective) == {"weights"}:
+        return {str(m): float(w) for m, w in objective["weights"].items()}
+    raise ValueError("objective: the 'gradient' method needs {\"minimize\": M}, {\"maximize\": M} or {\"weights\": "
+                     "{...}} (linear in the metrics; the paper's count of intersections and a Tchebycheff "
+                     "scalarization have no gradient: use rbfopt)")
+
+
+def smooth_constraints(constraints: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
+    """The numeric inequality constraints (metric -> (sign, threshold): ``sign * (metric - threshold) >= 0``) that
+    the 'gradient' method gives its program; flags, text and equalities only enter the score."""
+    out = {}
+    for name, rule in constraints.items():
+        if isinstance(rule, list | tuple) and len(rule) == 2 and rule[0] in (">=", "<=") \
+                and isinstance(rule[1], int | float) and not isinstance(rule[1], bool):
+            out[name] = (1.0 if rule[0] == ">=" else -1.0, float(rule[1]))
+    return out
 
 
 def needs_form(spec: CampaignSpec) -> bool:

@@ -1,4 +1,4 @@
-"""The search of a campaign: RBFOpt (the seed's Opossum), or random / Latin-hypercube baselines.
+"""The search of a campaign: RBFOpt (the seed's Opossum), random / Latin-hypercube baselines, or a gradient method.
 
 Pure: points go out through ``evaluate`` (a batch of points in, their values out, in order;
 the caller decides where they are computed) and the RBFOpt state comes back as bytes through
@@ -12,24 +12,33 @@ baselines.
 Resuming: with ``state``, RBFOpt continues from its pickled self (its random state included);
 without it, the initial design is drawn again from the seed, so a caller that remembers its
 evaluations answers the repeated points without computing them again.
+
+The ``gradient`` method (:func:`gradient_search`) is sequential quadratic programming (scipy's SLSQP) from the base
+design, on variables scaled to [0, 1] by their bounds, with the metrics' gradients from ``differentiate`` (one
+evaluation a point) and the spec's numeric constraints as the program's inequalities. It is deterministic: given
+the same answers it asks for the same points, so a resumed campaign replays its recorded evaluations for free.
 """
 
 from __future__ import annotations
 
 import io
 import pickle
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from core.explore.objective import CampaignSpec
+from core.explore.objective import CampaignSpec, linear_objective, point_of, smooth_constraints
 from core.explore.sampling import sample
 
-__all__ = ["Point", "SearchResult", "search"]
+__all__ = ["Differentiate", "Point", "SearchResult", "gradient_search", "local_differentiator", "search"]
 
 Point = dict[str, float]
 Evaluate = Callable[[list[Point]], list[float]]
+Differentiate = Callable[[Point], tuple[float, Mapping[str, Any] | None, Mapping[str, Mapping[str, float]] | None]]
+"""A point in; out its value (the score, penalties included), its metrics and ``gradient[metric][variable]`` (both
+None when the point failed or its form has no gradient)."""
 
 
 @dataclass(frozen=True)
@@ -53,8 +62,13 @@ def _evaluate_all(points: list[Point], evaluate: Evaluate, parallelism: int) -> 
 
 def search(spec: CampaignSpec, evaluate: Evaluate, *, state: bytes | None = None,
            on_state: Callable[[bytes], None] | None = None, known: list[tuple[Point, float]] = (),  # type: ignore[assignment]
-           target: float | None = None) -> SearchResult:
-    """Run the campaign's search to its budget (or the target); ``known`` seeds RBFOpt for free."""
+           target: float | None = None, differentiate: Differentiate | None = None) -> SearchResult:
+    """Run the campaign's search to its budget (or the target); ``known`` seeds RBFOpt for free; the 'gradient'
+    method evaluates through ``differentiate``."""
+    if spec.method == "gradient":
+        if differentiate is None:
+            raise ValueError("method 'gradient': needs differentiate (values with the metrics' gradients)")
+        return gradient_search(spec, differentiate)
     bounds = spec.bounds()
     names = list(bounds)
     integer = frozenset(n for n, (_, _, i) in bounds.items() if i)
@@ -65,6 +79,89 @@ def search(spec: CampaignSpec, evaluate: Evaluate, *, state: bytes | None = None
         k = int(np.argmin(values))
         return SearchResult(float(values[k]), points[k], len(values), "budget")
     return _rbfopt(spec, names, bounds, integer, evaluate, state, on_state, list(known), target)
+
+
+class _Budget(Exception):
+    """The budget is spent (ends the SLSQP run)."""
+
+
+GRADIENT_TOLERANCE = 1e-10
+"""SLSQP's tolerance on the objective between iterations (its ``ftol``): the budget usually ends the run first."""
+
+
+def gradient_search(spec: CampaignSpec, differentiate: Differentiate) -> SearchResult:
+    """SLSQP from the base design (clipped into the bounds) on the spec's linear objective and numeric constraints,
+    to the budget; the best evaluated point by its score (penalties included: flags and text constraints count
+    there)."""
+    from scipy.optimize import minimize
+
+    bounds = spec.bounds()
+    names = list(bounds)
+    lo = np.array([bounds[n][0] for n in names])
+    span = np.array([bounds[n][1] - bounds[n][0] for n in names])
+    weights = linear_objective(spec.objective)
+    limits = smooth_constraints(spec.constraints)
+    base = point_of(spec.base_params(), names) or {}
+    u0 = np.array([np.clip((float(base[n]) - lo[k]) / span[k], 0.0, 1.0) if n in base else 0.5
+                   for k, n in enumerate(names)])
+    seen: dict[bytes, tuple[float, np.ndarray, dict[str, tuple[float, np.ndarray]]]] = {}
+    best: list[tuple[float, Point, bool]] = []  # (score, point, it has metrics)
+    scale: list[float] = []  # the objective over its magnitude at the first point that has one: SLSQP's is O(1)
+
+    def at(u: np.ndarray) -> tuple[float, np.ndarray, dict[str, tuple[float, np.ndarray]]]:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        key = u.tobytes()
+        if key in seen:
+            return seen[key]
+        if len(best) >= spec.budget:
+            raise _Budget
+        point = {n: float(lo[k] + u[k] * span[k]) for k, n in enumerate(names)}
+        value, metrics, gradient = differentiate(point)
+        best.append((value, point, metrics is not None))
+        if metrics is None or gradient is None or any(_number(metrics, m) is None for m in weights):
+            worst = max((f for f, _, _ in seen.values()), default=value)
+            out = (worst + max(1.0, abs(worst)), np.zeros(len(names)), {m: (-1.0, np.zeros(len(names)))
+                                                                         for m in limits})
+        else:
+            f = sum(w * float(metrics[m]) for m, w in weights.items())
+            if not scale:
+                scale.append(max(abs(f), 1e-12))
+            f /= scale[0]
+            df = sum(w * _row(gradient, m, names) for m, w in weights.items()) * span / scale[0]
+            cons = {}
+            for m, (sign, threshold) in limits.items():
+                v = _number(metrics, m)
+                unit = max(1.0, abs(threshold))
+                cons[m] = ((-1.0, np.zeros(len(names))) if v is None else
+                           (sign * (v - threshold) / unit, sign * _row(gradient, m, names) * span / unit))
+            out = (float(f), np.asarray(df, dtype=float), cons)
+        seen[key] = out
+        return out
+
+    constraints = [{"type": "ineq", "fun": (lambda u, m=m: at(u)[2][m][0]), "jac": (lambda u, m=m: at(u)[2][m][1])}
+                   for m in limits]
+    stopped = "budget"
+    try:
+        res = minimize(lambda u: at(u)[0], u0, jac=lambda u: at(u)[1], method="SLSQP", bounds=[(0.0, 1.0)] * len(u0),
+                       constraints=constraints, options={"maxiter": spec.budget, "ftol": GRADIENT_TOLERANCE})
+        stopped = "converged" if res.success else f"stopped: {res.message}"
+    except _Budget:
+        pass
+    # the best by score among the points that have metrics (a failed point's score, FAILED, may lie below an
+    # objective of thousands of newtons)
+    value, point, _ = min(best, key=lambda e: (not e[2], e[0]))
+    return SearchResult(float(value), point, len(best), stopped)
+
+
+def _number(metrics: Mapping[str, Any], name: str) -> float | None:
+    v = metrics.get(name)
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) else None
+
+
+def _row(gradient: Mapping[str, Mapping[str, float]], metric: str, names: list[str]) -> np.ndarray:
+    """d metric / d each variable (0 where the gradient gave none: a metric no variable moves)."""
+    row = gradient.get(metric) or {}
+    return np.array([float(row.get(n) or 0.0) for n in names])
 
 
 def _black_box_base() -> type:
@@ -203,6 +300,41 @@ def local_evaluator(spec: CampaignSpec, base: dict, record: list[tuple[Point, fl
             if record is not None:
                 record.append((p, value, metrics))
             out.append(value)
+        return out
+
+    return run
+
+
+def local_differentiator(spec: CampaignSpec, base: dict, record: list[tuple[Point, float]] | None = None
+                         ) -> Differentiate:
+    """Evaluate and differentiate points in this process (tests, benchmarks): the form's metrics and their
+    gradients with respect to the variables (``core.explore.gradients``); a point that is not a valid design, or
+    whose form has no gradient, answers its score without one."""
+    from pydantic import ValidationError
+
+    from core.explore.gradients import NotDifferentiable, gradients
+    from core.explore.objective import apply_point, invalid_score, score
+    from core.shell.design import Design
+    from core.shell.evaluation import evaluate
+
+    names = list(spec.bounds())
+
+    def run(point: Point) -> tuple[float, Mapping[str, Any] | None, Mapping[str, Mapping[str, float]] | None]:
+        try:
+            design = Design(**apply_point(base, point))
+        except (ValidationError, ValueError):
+            out: tuple[float, Any, Any] = (invalid_score(spec, point), None, None)
+        else:
+            ev = evaluate(design, compute="form")
+            value = score(spec, ev.metrics, design.machine.bed_width)[0]
+            try:
+                g = gradients(design, names, evaluation=ev)
+            except NotDifferentiable:
+                out = (value, ev.metrics, None)
+            else:
+                out = (value, ev.metrics, g.gradient)
+        if record is not None:
+            record.append((point, out[0]))
         return out
 
     return run

@@ -20,6 +20,7 @@ from service.store.models import (
     CampaignStatus,
     Design,
     EvaluationStatus,
+    Gradient,
     Job,
     JobStatus,
     Result,
@@ -28,8 +29,8 @@ from service.store.models import (
 
 __all__ = [
     "campaign_row", "catalog_designs", "claim_campaign", "evaluation_of", "fail_campaign", "finish_campaign",
-    "finish_evaluation", "job_outcome", "record_evaluation", "release_campaign", "renew_lease", "save_state",
-    "status_of", "write",
+    "finish_evaluation", "job_outcome", "outcome_with_gradients", "record_evaluation", "release_campaign",
+    "renew_lease", "save_state", "status_of", "write",
 ]
 
 CATALOG_SEEDS = 20_000
@@ -138,6 +139,22 @@ def job_outcome(s: Session, job_id: int, design_id: int) -> tuple[str | None, di
         return status, None
     return status, s.scalar(select(Result.metrics).where(Result.design_id == design_id,
                                                          Result.solver_version == SOLVER_VERSION))
+
+
+def outcome_with_gradients(engine: Engine, design_hash: str, parameters: str
+                           ) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """(the metrics, the stored gradients with respect to ``parameters``, a gradient key) of the design of this hash
+    at this solver version; None for what is not stored."""
+    with Session(engine) as s:
+        design_id = s.scalar(select(Design.id).where(Design.hash == design_hash))
+        if design_id is None:
+            return None, None
+        metrics = s.scalar(select(Result.metrics).where(Result.design_id == design_id,
+                                                        Result.solver_version == SOLVER_VERSION))
+        payload = s.scalar(select(Gradient.payload).where(Gradient.design_id == design_id,
+                                                          Gradient.solver_version == SOLVER_VERSION,
+                                                          Gradient.parameters == parameters))
+    return metrics, payload
 
 
 def catalog_designs(engine: Engine) -> list[tuple[dict[str, Any], dict[str, Any] | None]]:

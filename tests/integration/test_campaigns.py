@@ -171,3 +171,59 @@ def test_bad_campaigns_are_422_naming_the_field_and_cancel_works(migrated: str) 
         assert c.delete(location).json()["status"] == "cancelled"
         assert c.get("/api/v1/campaigns/999999").status_code == 404
     app.state.engine.dispose()
+
+
+GRADIENT = {"preset": "pavilion-2019-linear", "variables": {"cable_ea": [60000, 150000], "anisotropy": [2.5, 4.0]},
+            "objective": {"minimize": "max_strut_compression"}, "constraints": {"apex_height": [">=", 3.15]},
+            "budget": 15, "method": "gradient"}
+
+
+def test_a_gradient_campaign_runs_through_the_queue_and_resumes(sqlite_url: str, tmp_path: Path) -> None:
+    """The 'gradient' method through the API, a driver and a worker: each point a job that also differentiates its
+    form. Its driver killed after three evaluations, the next replays them from the catalog (the search is
+    deterministic) and goes on: the same points as a run in this process that nobody killed, none computed twice.
+    It ends on the constraint (the apex at 3.15 m: less compression needs a lower apex), at the lower bound of the
+    cables' stiffness, below every point of a random sample that keeps the apex up."""
+    from core.explore.optimizer import local_differentiator
+    from core.explore.sampling import sample
+    from core.shell.evaluation import evaluate
+    from core.shell.presets import preset
+    from service.store.migrate import upgrade
+
+    upgrade(sqlite_url)
+    key = _key(sqlite_url)
+    env = env_for(sqlite_url)
+    log = tmp_path / "service.log"
+    api, base = start_api(env, log)
+    worker = start(["worker"], env, log)
+    first = start(["driver"], env, log)
+    try:
+        r = httpx.post(base + "/api/v1/campaigns", json=GRADIENT, headers={"X-API-Key": key})
+        assert r.status_code == 202, r.text
+        location = r.headers["Location"]
+        _wait(base, location, lambda s: s["evaluations"] >= 3)
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=30)
+        up = _drivers(sqlite_url)
+        second = start(["driver"], env, log)
+        st = _wait(base, location, lambda s: s["status"] in ("done", "failed"))
+        _wait_driver_up(sqlite_url, up)
+        assert stop(second) == 0
+    finally:
+        for p in (worker, api):
+            stop(p)
+    assert st["status"] == "done" and "converged" in st["message"], st
+    points, per_design = _rows(sqlite_url, int(location.rsplit("/", 1)[1]))
+    assert all(c == 1 for c in per_design) and len(points) == st["evaluations"] <= GRADIENT["budget"]
+    spec = CampaignSpec.model_validate(GRADIENT)
+    record: list = []
+    mine = search(spec, lambda _: [], differentiate=local_differentiator(spec, PRESETS["pavilion-2019-linear"], record))
+    assert points == [p for p, _ in record]
+    best = st["best"]["metrics"]
+    assert best["apex_height"] == pytest.approx(3.15, abs=1e-6)
+    assert st["best_value"] == pytest.approx(mine.best_value) == pytest.approx(best["max_strut_compression"])
+    assert mine.best_point["cable_ea"] == pytest.approx(60000.0)
+    for point in sample({"cable_ea": (60000.0, 150000.0), "anisotropy": (2.5, 4.0)}, method="random", n=12, seed=3):
+        m = evaluate(preset("pavilion-2019-linear").model_copy(update=point), compute="form").metrics
+        if m["apex_height"] >= 3.15:
+            assert m["max_strut_compression"] >= best["max_strut_compression"] - 1e-6

@@ -265,3 +265,45 @@ def test_a_maximized_objective_is_shown_as_itself_and_penalties_are_not_shown() 
     assert as_shown("paper", 120.0) == ("paper objective (minimized)", 120.0)  # a raw value, however large
     assert as_shown("paper", None) is None and as_shown({"maximize": "apex_height"}, float("nan")) is None
 
+
+
+GRADIENT = {"variables": {"cable_ea": (60000, 150000), "anisotropy": (2.5, 4.0)},
+            "objective": {"minimize": "max_strut_compression"}, "constraints": {"apex_height": [">=", 3.15]},
+            "method": "gradient"}
+
+
+def test_the_gradient_method_takes_a_linear_objective_and_continuous_variables() -> None:
+    for kw, expected in [
+        ({"objective": "paper"}, "the 'gradient' method needs"),
+        ({"objective": {"tchebycheff": {"apex_height": "max", "petal_width": "min"},
+                        "ideal": {"apex_height": 4, "petal_width": 1}}}, "the 'gradient' method needs"),
+        ({"variables": {"rows": (3, 6)}}, "rows take integer values"),
+    ]:
+        with pytest.raises(ValidationError) as info:
+            spec(**{**GRADIENT, **kw})
+        assert expected in str(info.value), (kw, str(info.value))
+
+
+def test_the_gradient_method_ends_on_the_active_constraint_below_rbfopt_and_random() -> None:
+    """Least strut compression with the apex kept at 3.15 m or more, over the cables' stiffness and anisotropy: the
+    gradient method ends on the constraint (a lower apex needs less compression) in a handful of evaluations, at
+    or below what RBFOpt and random search find that keeps the apex up with twice its budget."""
+    from core.explore.optimizer import local_differentiator
+
+    s = spec(**GRADIENT, budget=15)
+    record: list = []
+    found = search(s, lambda _: [], differentiate=local_differentiator(s, PRESETS["pavilion-2019-linear"], record))
+    assert found.stopped == "converged" and found.evaluations == len(record) <= 10
+    design = Design(**apply_point(PRESETS["pavilion-2019-linear"], found.best_point))
+    from core.shell.evaluation import evaluate
+
+    metrics = evaluate(design, compute="form").metrics
+    assert metrics["apex_height"] == pytest.approx(3.15, abs=1e-6)
+    assert found.best_value == pytest.approx(metrics["max_strut_compression"])
+    for method in ("rbfopt", "random"):
+        other = spec(**{**GRADIENT, "method": method}, budget=2 * found.evaluations, seed=2)
+        theirs: list = []
+        search(other, local_evaluator(other, PRESETS["pavilion-2019-linear"], theirs))
+        # what they found that keeps the apex up (their scores' penalty of 100 does not outweigh 1e5 N)
+        kept = [m["max_strut_compression"] for _, _, m in theirs if m and m["apex_height"] >= 3.15]
+        assert kept and found.best_value <= min(kept) * (1 + 1e-9), method
