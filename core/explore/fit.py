@@ -137,6 +137,15 @@ def form_surface(ev: Evaluation) -> tuple[FloatArray, np.ndarray]:
 
 
 # one parameter point: its form and sensitivities, cached -------------------------------------------------------------
+MERIT_PENALTY = 100.0
+"""The constrained fit's weight on a constraint's violation (in its unit, ``max(1, |threshold|)``) against the mean
+squared distance over its start value: a violation of 1 % outweighs the whole starting distance."""
+
+
+GAIN = 1e-9
+"""The constrained fit stops when its linearized program predicts a relative gain in merit below this."""
+
+
 class _Invalid(Exception):
     """A trial point with no form: an invalid design, or one whose form-finding failed."""
 
@@ -153,8 +162,9 @@ class _Forms:
     """Points kept (the method asks for the residual and the Jacobian at the same point)."""
 
     def __init__(self, params: Mapping[str, Any], names: Sequence[str],
-                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
-        self.params, self.names, self.progress = dict(params), list(names), progress
+                 progress: Callable[[dict[str, Any]], None] | None = None, metrics: Sequence[str] = ("apex_height",)
+                 ) -> None:
+        self.params, self.names, self.progress, self.metrics = dict(params), list(names), progress, list(metrics)
         self._forms: dict[bytes, tuple[Design, Evaluation]] = {}
         self._grads: dict[bytes, Gradients] = {}
         self.history: list[dict[str, Any]] = []
@@ -179,7 +189,7 @@ class _Forms:
         if key not in self._grads:
             ev = self.form(p)
             try:
-                g = gradients(self._forms[key][0], self.names, metrics=["apex_height"], evaluation=ev)
+                g = gradients(self._forms[key][0], self.names, metrics=self.metrics, evaluation=ev)
             except NotDifferentiable as exc:
                 raise _Invalid(str(exc).splitlines()[0]) from exc
             _keep(self._grads, self.KEEP)
@@ -218,13 +228,28 @@ def _start(params: Mapping[str, Any], names: Sequence[str]) -> tuple[FloatArray,
 
 # inverse design -------------------------------------------------------------------------------------------------------
 def distance_to_target(ev: Evaluation, vertices: FloatArray, triangles: np.ndarray) -> float:
-    """RMS distance (m) of the form's membrane nodes to the target surface, along its normal at each node's nearest
-    point: what :func:`fit_to_target` minimises (for a black-box method to minimise the same)."""
+    """RMS distance (m) of the form's membrane nodes to the target surface (:func:`signed_distances`): what
+    :func:`fit_to_target` minimises (for a black-box method to minimise the same)."""
     x, _ = form_surface(ev)
     tris = np.asarray(triangles, dtype=np.int64)
     q, t, _ = closest_points(x, np.asarray(vertices, dtype=float), tris)
-    r = np.einsum("ij,ij->i", x - q, _normals(np.asarray(vertices, dtype=float), tris)[t])
+    r, _ = signed_distances(x, q, _normals(np.asarray(vertices, dtype=float), tris)[t])
     return float(np.sqrt(np.mean(r * r)))
+
+
+def signed_distances(x: FloatArray, q: FloatArray, n: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(each point's distance to its nearest point ``q`` on the surface, signed by the side of the nearest
+    triangle's normal ``n`` it lies on; that distance's gradient with respect to the point, a unit vector). Where
+    ``q`` lies inside a triangle this is the point-to-plane residual ``(x - q) . n`` and its gradient ``n``; where
+    it lies on an edge or a vertex shared by triangles of other normals it stays continuous, where ``(x - q) . n``
+    would depend on which of them the search names (a fitted form whose nodes lie over the target's vertices
+    jumped by 7e-4 of its RMS between designs 1e-16 apart)."""
+    d = x - q
+    length = np.linalg.norm(d, axis=1)
+    sign = np.where(np.einsum("ij,ij->i", d, n) >= 0.0, 1.0, -1.0)
+    tiny = length <= 1e-12
+    direction = np.where(tiny[:, None], n, sign[:, None] * d / np.where(tiny, 1.0, length)[:, None])
+    return sign * length, direction
 
 
 @dataclass(frozen=True)
@@ -248,14 +273,22 @@ class Fit:
 
 def fit_to_target(design: Design | Mapping[str, Any], parameters: Sequence[str], target_vertices: FloatArray,
                   target_triangles: np.ndarray, *, max_evaluations: int = 30, tolerance: float = 1e-4,
-                  progress: Callable[[dict[str, Any]], None] | None = None) -> Fit:
+                  progress: Callable[[dict[str, Any]], None] | None = None,
+                  constraints: Mapping[str, Any] | None = None) -> Fit:
     """The values of ``parameters`` whose form lies nearest the target mesh (least squares of the membrane nodes'
     distances to it), from the design's own values, within the parameters' bounds. ``tolerance``: the relative
     change of the sum of squares at which the iteration stops (scipy's ``ftol``); ``progress`` is called with each
-    evaluation's history entry as it is made. The gradients are computed only at the points the method accepts."""
+    evaluation's history entry as it is made. The gradients are computed only at the points the method accepts.
+
+    ``constraints`` (``{"min_opening_height": [">=", 2.5], "max_strut_compression": ["<=", 5000]}``, on the form's
+    continuous metrics) turn the fit into a constrained one: scipy's trust-region ``trust-constr`` on the mean
+    squared distance, the constraints with their gradients (:func:`_constrained_fit`)."""
     params = design.model_dump() if isinstance(design, Design) else dict(design)
     names = list(parameters)
     x0, lo, hi = _start(params, names)
+    if constraints:
+        return _constrained_fit(params, names, (x0, lo, hi), target_vertices, target_triangles, constraints,
+                                max_evaluations, progress)
     forms = _Forms(params, names, progress)
     verts = np.asarray(target_vertices, dtype=float)
     tris = np.asarray(target_triangles, dtype=np.int64)
@@ -264,8 +297,7 @@ def fit_to_target(design: Design | Mapping[str, Any], parameters: Sequence[str],
     def state(p: FloatArray, jacobian: bool = False) -> tuple[FloatArray, FloatArray | None]:
         x, _ = form_surface(forms.form(p))
         q, t, _ = closest_points(x, verts, tris)
-        n = normals[t]
-        r = np.einsum("ij,ij->i", x - q, n)
+        r, n = signed_distances(x, q, normals[t])
         if not jacobian:
             return r, None
         g = forms.gradient(p)
@@ -290,6 +322,135 @@ def fit_to_target(design: Design | Mapping[str, Any], parameters: Sequence[str],
     r = state(out.x)[0]
     return Fit(parameters=dict(zip(names, map(float, out.x), strict=True)), rms=float(np.sqrt(np.mean(r * r))),
                evaluations=len(forms.history), history=forms.history, message=str(out.message))
+
+
+def _constrained_fit(params: dict[str, Any], names: list[str], start: tuple[FloatArray, FloatArray, FloatArray],
+                     target_vertices: FloatArray, target_triangles: np.ndarray, constraints: Mapping[str, Any],
+                     max_evaluations: int, progress: Callable[[dict[str, Any]], None] | None) -> Fit:
+    """:func:`fit_to_target` under constraints (:class:`_ConstrainedFit`)."""
+    from core.explore.objective import smooth_constraints
+
+    limits = smooth_constraints(constraints)
+    bad = [k for k in constraints if k not in limits]
+    if bad:
+        raise ValueError(f"constraints: {', '.join(bad)}: a constraint of a fit is [\">=\" | \"<=\", number] on a "
+                         f"continuous metric of the form")
+    return _ConstrainedFit(params, names, start, target_vertices, target_triangles, limits, progress
+                           ).run(max_evaluations)
+
+
+class _ConstrainedFit:
+    """A Gauss-Newton trust region with the constraints linearized (a sequential least-squares program).
+
+    At each accepted point the step minimises ``|r + J d|^2`` subject to ``c + C d >= 0`` (each constraint
+    ``sign (m - threshold) / max(1, |threshold|)`` and its gradient), the bounds, and ``|d| <= radius`` in units of
+    the parameters' start magnitudes (a small quadratic program, :func:`_step`, no evaluation). A trial is accepted
+    when it lowers the merit ``ms / ms_0 + MERIT_PENALTY sum max(0, -c)`` by a share of what the linearization
+    predicts, and the radius follows that share (trust-region rules); no point is evaluated twice. The answer is the
+    nearest accepted point that meets every constraint (to 1e-6), else the nearest accepted."""
+
+    def __init__(self, params: dict[str, Any], names: list[str], start: tuple[FloatArray, FloatArray, FloatArray],
+                 target_vertices: FloatArray, target_triangles: np.ndarray, limits: dict[str, tuple[float, float]],
+                 progress: Callable[[dict[str, Any]], None] | None) -> None:
+        self.names, self.limits = names, limits
+        self.x0, self.lo, self.hi = start
+        self.scale = np.where(np.abs(self.x0) > 0, np.abs(self.x0), 1.0)
+        self.forms = _Forms(params, names, progress, metrics=list(limits))
+        self.verts = np.asarray(target_vertices, dtype=float)
+        self.tris = np.asarray(target_triangles, dtype=np.int64)
+        self.normals = _normals(self.verts, self.tris)
+        self.units = {m: max(1.0, abs(t)) for m, (_, t) in limits.items()}
+        self.done: dict[bytes, tuple[FloatArray, FloatArray] | None] = {}
+        self.ms0 = 1.0
+
+    def state(self, p: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """(the signed distances, the constraints' values) at ``p``; None when it has no form (recorded once)."""
+        key = np.asarray(p, dtype=float).tobytes()
+        if key not in self.done:
+            try:
+                ev = self.forms.form(p)
+            except _Invalid as exc:
+                self.forms.record(p, None, str(exc))
+                self.done[key] = None
+                return None
+            x, _ = form_surface(ev)
+            q, t, _ = closest_points(x, self.verts, self.tris)
+            r, _ = signed_distances(x, q, self.normals[t])
+            metrics: Mapping[str, Any] = ev.metrics
+            c = np.array([sign * (float(metrics[m]) - thr) / self.units[m] for m, (sign, thr) in self.limits.items()])
+            self.forms.record(p, float(np.sqrt(np.mean(r * r))))
+            self.done[key] = (r, c)
+        return self.done[key]
+
+    def linearized(self, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(J, C): the distances' and the constraints' Jacobians at ``p``, in the scaled parameters."""
+        g = self.forms.gradient(p)
+        x, _ = form_surface(self.forms.form(p))
+        q, t, _ = closest_points(x, self.verts, self.tris)
+        _, n = signed_distances(x, q, self.normals[t])
+        jac = np.stack([np.einsum("ij,ij->i", g.form[name][:len(x)], n) for name in self.names], axis=1)
+        jac = jac * self.scale
+        cj = np.array([[sign * g.gradient[m][name] * s / self.units[m]
+                        for name, s in zip(self.names, self.scale, strict=True)]
+                       for m, (sign, _) in self.limits.items()])
+        return jac, cj.reshape(len(self.limits), len(self.names))
+
+    def merit(self, r: FloatArray, c: FloatArray) -> float:
+        return float(np.mean(r * r)) / self.ms0 + MERIT_PENALTY * float(np.sum(np.maximum(-c, 0.0)))
+
+    def run(self, max_evaluations: int) -> Fit:
+        first = self.state(self.x0)
+        if first is None:
+            raise NotDifferentiable(f"the starting design has no form: {self.forms.history[-1].get('rejected', '')}")
+        p, (r, c) = self.x0, first
+        jac, cj = self.linearized(p)
+        self.ms0 = max(float(np.mean(r * r)), 1e-300)
+        radius, message = 1.0, "the budget of evaluations was spent"
+        accepted = [(float(np.mean(r * r)), p, bool(np.all(c >= -1e-6)))]
+        while len(self.forms.history) < max_evaluations:
+            d = _step(r, jac, c, cj, (self.lo - p) / self.scale, (self.hi - p) / self.scale, radius)
+            now = self.merit(r, c)
+            predicted = now - self.merit(r + jac @ d, c + cj @ d)
+            if predicted <= GAIN * max(now, 1e-12) or float(np.max(np.abs(d), initial=0.0)) < 1e-12:
+                message = "converged: the linearized program predicts no gain"
+                break
+            trial = np.clip(p + d * self.scale, self.lo, self.hi)
+            out = self.state(trial)
+            share = -math.inf if out is None else (now - self.merit(*out)) / predicted
+            if out is not None and share > 1e-4:
+                p, (r, c) = trial, out
+                jac, cj = self.linearized(p)
+                accepted.append((float(np.mean(r * r)), p, bool(np.all(c >= -1e-6))))
+            radius = min(2.0 * radius, 1e3) if share > 0.75 else radius * 0.25 if share < 0.25 else radius
+            if radius < 1e-10:
+                message = "converged: the trust region shrank to nothing"
+                break
+        ms, p, _ = min(accepted, key=lambda e: (not e[2], e[0]))
+        return Fit(parameters=dict(zip(self.names, map(float, p), strict=True)), rms=math.sqrt(ms),
+                   evaluations=len(self.forms.history), history=self.forms.history, message=message)
+
+
+def _step(r: FloatArray, jac: FloatArray, c: FloatArray, cj: FloatArray, low: FloatArray, high: FloatArray,
+          radius: float) -> FloatArray:
+    """The step d minimising ``|r + J d|^2`` subject to ``c + C d >= 0``, ``low <= d <= high`` and
+    ``|d|_inf <= radius`` (SLSQP on the quadratic; its infeasible linearization relaxed to the least violation)."""
+    from scipy.optimize import minimize
+
+    k = jac.shape[1]
+    hess, grad = jac.T @ jac, jac.T @ r
+    norm = max(float(np.trace(hess)) / k, 1e-300)
+    box = [(max(a, -radius), min(b, radius)) for a, b in zip(low, high, strict=True)]
+    cons = [{"type": "ineq", "fun": lambda d, i=i: c[i] + cj[i] @ d, "jac": lambda d, i=i: cj[i]}
+            for i in range(len(c))]
+    res = minimize(lambda d: 0.5 * (d @ hess @ d) / norm + (grad @ d) / norm, np.zeros(k),
+                   jac=lambda d: (hess @ d + grad) / norm, method="SLSQP", bounds=box, constraints=cons,
+                   options={"maxiter": 200, "ftol": 1e-14})
+    if res.success:
+        return np.asarray(res.x, dtype=float)
+    # the linearized constraints cannot be met within the radius: the step of least violation
+    res = minimize(lambda d: float(np.sum(np.minimum(c + cj @ d, 0.0) ** 2)), np.zeros(k), method="SLSQP", bounds=box,
+                   options={"maxiter": 200, "ftol": 1e-14})
+    return np.asarray(res.x, dtype=float)
 
 
 # calibration ----------------------------------------------------------------------------------------------------------
@@ -394,8 +555,7 @@ def calibrate(design: Design | Mapping[str, Any], parameters: Sequence[str], sca
         turn = Rotation.from_rotvec(z[npar:npar + 3]).as_matrix()
         y = pts @ (turn @ rot0).T + (turn @ trans0 + z[npar + 3:])
         q, t, w = closest_points(y, verts, tris)
-        n = _normals(verts, tris)[t]
-        r = np.einsum("ij,ij->i", y - q, n)
+        r, n = signed_distances(y, q, _normals(verts, tris)[t])
         if not jacobian:
             return r, None, y
         g = forms.gradient(z[:npar])

@@ -95,19 +95,25 @@ def fit(
     max_evaluations: Evaluations = 30,
     as_json: AsJson = False,
     out_file: Annotated[Path | None, typer.Option("--out", help="write the fitted design JSON here")] = None,
+    constraint: Annotated[list[str] | None, typer.Option(
+        "--constraint", help="METRIC>=VALUE or METRIC<=VALUE on a continuous metric of the form (repeatable), e.g. "
+                             "min_opening_height>=2.5")] = None,
 ) -> None:
     """Inverse design: the parameters whose form lies nearest a target surface (least squares on the form's
-    distances to it, with the form's gradients: a bounded Gauss-Newton)."""
+    distances to it, with the form's gradients: a bounded Gauss-Newton; under constraints, a trust region with them
+    linearized)."""
     from core.explore.fit import fit_to_target
     from core.explore.gradients import NotDifferentiable
     from core.explore.objective import apply_point
 
     names = _names("--vary", vary)
+    limits = _constraints(constraint or [])
     design = design_from(read_input(design_file, preset_name)[0])
     vertices, triangles = read_mesh(target, faces=True)
     assert triangles is not None
     try:
-        result = fit_to_target(design, names, vertices, triangles, max_evaluations=max_evaluations)
+        result = fit_to_target(design, names, vertices, triangles, max_evaluations=max_evaluations,
+                               constraints=limits or None)
     except KeyError as exc:
         fail(f"--vary: {exc.args[0]}")
     except NotDifferentiable as exc:
@@ -127,6 +133,28 @@ def fit(
         table.add_row(name, f"{before.get(name, float('nan')):.6g}", f"{result.parameters[name]:.6g}")
     out.print(table)
     out.print(f"RMS distance of the form to the target: {result.rms * 1e3:.2f} mm ({escape(result.message)})")
+
+
+def _constraints(given: list[str]) -> dict[str, list[Any]]:
+    """``--constraint`` options as a fit's constraints; exits 2 naming the one that is malformed."""
+    import re
+
+    from core.shell.scorecard import METRICS
+
+    known = {m.name for m in METRICS if m.kind == "float"}
+    out: dict[str, list[Any]] = {}
+    for text in given:
+        found = re.fullmatch(r"\s*([a-z_]+)\s*(>=|<=)\s*([-+0-9.eE]+)\s*", text)
+        if found is None:
+            fail(f"--constraint: {text!r} is not METRIC>=VALUE or METRIC<=VALUE")
+        name, op, value = found.groups()
+        if name not in known:
+            fail(f"--constraint: {name!r} is no continuous metric (e.g. min_opening_height, apex_height)")
+        try:
+            out[name] = [op, float(value)]
+        except ValueError:
+            fail(f"--constraint: {value!r} is not a number")
+    return out
 
 
 def calibrate(

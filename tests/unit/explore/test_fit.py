@@ -136,3 +136,48 @@ def test_fit_and_calibrate_on_the_command_line(tmp_path: Path) -> None:
     bad = runner.invoke(app, ["fit", str(tmp_path / "scan.ply"), "--preset", "pavilion-2019-linear",
                               "--vary", "cable_ea"])
     assert bad.exit_code == 2 and "a surface is needed" in bad.output
+    held = runner.invoke(app, ["fit", str(tmp_path / "target.obj"), "--design", str(tmp_path / "d.json"),
+                               "--vary", "cable_ea,anisotropy", "--json", "--constraint", "apex_height<=3.2"])
+    assert held.exit_code == 0, held.output
+    fitted = Design(**apply_point(base, json.loads(held.stdout)["parameters"]))
+    assert evaluate(fitted, compute="form").metrics["apex_height"] <= 3.2 + 1e-6
+    for wrong, says in (("apex_height>3", "is not METRIC>=VALUE"), ("colour<=1", "is no continuous metric")):
+        bad = runner.invoke(app, ["fit", str(tmp_path / "target.obj"), "--design", str(tmp_path / "d.json"),
+                                  "--vary", "cable_ea", "--constraint", wrong])
+        assert bad.exit_code == 2 and says in bad.output, bad.output
+
+
+@pytest.mark.slow
+def test_inverse_design_under_a_constraint_ends_on_it_at_the_nearest_form_along_it() -> None:
+    """The reachable target with the apex held 5 cm below the target's: the fit ends on the constraint, and no form
+    on the constraint is nearer the target. Checked by a scan along the constraint made of whole evaluations: for
+    each anisotropy, the cable stiffness that puts the apex at its limit by scipy's brentq, and that form's
+    distance. A constraint the target already meets changes nothing: the hidden parameters come back."""
+    from scipy.optimize import brentq
+
+    from core.explore.fit import distance_to_target
+
+    base, vertices, triangles = _hidden_surface()
+    apex = evaluate(Design(**apply_point(base, HIDDEN)), compute="form").metrics["apex_height"]
+    loose = fit_to_target(base, list(HIDDEN), vertices, triangles, constraints={"apex_height": ["<=", apex + 0.05]})
+    assert loose.rms < 1e-6 and loose.parameters["cable_ea"] == pytest.approx(HIDDEN["cable_ea"], rel=1e-4)
+    limit = apex - 0.05
+    fit = fit_to_target(base, list(HIDDEN), vertices, triangles, constraints={"apex_height": ["<=", limit]})
+    assert fit.evaluations <= 20, fit.history
+    ends = evaluate(Design(**apply_point(base, fit.parameters)), compute="form", solver=GRADIENT_SOLVER)
+    assert ends.metrics["apex_height"] == pytest.approx(limit, abs=1e-6)
+
+    def on_limit(anisotropy: float) -> float:
+        def above(ea: float) -> float:
+            m = evaluate(Design(**apply_point(base, {"cable_ea": ea, "anisotropy": anisotropy})), compute="form",
+                         solver=GRADIENT_SOLVER)
+            return float(m.metrics["apex_height"]) - limit
+
+        ea = brentq(above, 20000.0, 150000.0, xtol=1e-3)
+        ev = evaluate(Design(**apply_point(base, {"cable_ea": ea, "anisotropy": anisotropy})), compute="form",
+                      solver=GRADIENT_SOLVER)
+        return distance_to_target(ev, vertices, triangles)
+
+    a = fit.parameters["anisotropy"]
+    scan = [on_limit(a + da) for da in (-0.1, -0.03, 0.03, 0.1)]
+    assert fit.rms <= min(scan) * (1 + 1e-6), (fit.rms, scan)
