@@ -26,17 +26,11 @@ def _clean(value: Any) -> Any:
 
 
 def _gradients(design: Design, ev: Any, names: list[str]) -> dict[str, Any]:
-    """The gradients of the form's metrics (``core.explore.gradients``) as stored, or why there are none."""
-    from core.explore.gradients import NotDifferentiable, differentiable_metrics, gradients
-    from core.shell.scorecard import metrics_of_stage
+    """The gradients of the evaluation's metrics (``core.explore.structure_gradients.metric_gradients``) as stored,
+    or why there are none."""
+    from core.explore.structure_gradients import metric_gradients
 
-    # the form's metrics (the structure stage's load cases are equilibria of their own: not differentiated yet)
-    stages = set(metrics_of_stage("pattern", "fabrication", "form"))
-    metrics = [m for m in differentiable_metrics(ev.metrics) if m in stages]
-    try:
-        return _clean(gradients(design, names, metrics=metrics, evaluation=ev).as_json())
-    except (NotDifferentiable, KeyError) as exc:
-        return {"parameters": {n: None for n in names}, "error": str(exc).strip("'\"")}
+    return _clean(metric_gradients(design, names, ev))
 
 
 def run_design(params: dict[str, Any], gradients: list[str] | None = None) -> dict[str, Any]:

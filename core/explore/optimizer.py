@@ -307,15 +307,16 @@ def local_evaluator(spec: CampaignSpec, base: dict, record: list[tuple[Point, fl
 
 def local_differentiator(spec: CampaignSpec, base: dict, record: list[tuple[Point, float]] | None = None
                          ) -> Differentiate:
-    """Evaluate and differentiate points in this process (tests, benchmarks): the form's metrics and their
-    gradients with respect to the variables (``core.explore.gradients``); a point that is not a valid design, or
-    whose form has no gradient, answers its score without one."""
+    """Evaluate and differentiate points in this process (tests, benchmarks), as a worker does: the metrics (to the
+    structure stage when the design asks for it) and their gradients with respect to the variables
+    (``core.explore.structure_gradients.metric_gradients``); a point that is not a valid design, or whose form has no
+    gradient, answers its score without one."""
     from pydantic import ValidationError
 
-    from core.explore.gradients import NotDifferentiable, gradients
     from core.explore.objective import apply_point, invalid_score, score
+    from core.explore.structure_gradients import metric_gradients
     from core.shell.design import Design
-    from core.shell.evaluation import evaluate
+    from core.shell.evaluation import Compute, evaluate
 
     names = list(spec.bounds())
 
@@ -325,14 +326,10 @@ def local_differentiator(spec: CampaignSpec, base: dict, record: list[tuple[Poin
         except (ValidationError, ValueError):
             out: tuple[float, Any, Any] = (invalid_score(spec, point), None, None)
         else:
-            ev = evaluate(design, compute="form")
+            ev = evaluate(design, compute=Compute.wanted_by(design))
             value = score(spec, ev.metrics, design.machine.bed_width)[0]
-            try:
-                g = gradients(design, names, evaluation=ev)
-            except NotDifferentiable:
-                out = (value, ev.metrics, None)
-            else:
-                out = (value, ev.metrics, g.gradient)
+            found = metric_gradients(design, names, ev)
+            out = (value, ev.metrics, None if "error" in found else found["gradient"])
         if record is not None:
             record.append((point, out[0]))
         return out

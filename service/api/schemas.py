@@ -66,8 +66,9 @@ class JobOut(_Out):
     """The parameters the job asked the gradients for."""
     gradients: dict[str, Any] | None = None
     """Once done: ``{"parameters", "metrics", "gradient": {metric: {parameter: d}}, "differentiable", "kinks",
-    "solves", "accuracy"}``, or ``{"parameters", "error"}`` when the form has none (not converged, crossing
-    contact, a table...)."""
+    "solves", "accuracy"}`` of the form's metrics and, where the design runs the structure stage, its demands
+    (utilizations, displacement: ``holder`` names the load case that holds each; ``structure_error`` why there are
+    none); or ``{"parameters", "error"}`` when the form has none (not converged, crossing contact, a table...)."""
 
 
 class JobPage(_Out):
