@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -164,7 +164,11 @@ class _Forms:
     def __init__(self, params: Mapping[str, Any], names: Sequence[str],
                  progress: Callable[[dict[str, Any]], None] | None = None, metrics: Sequence[str] = ("apex_height",)
                  ) -> None:
+        from core.explore.structure_gradients import DEMANDS
+
         self.params, self.names, self.progress, self.metrics = dict(params), list(names), progress, list(metrics)
+        self.demands = [m for m in self.metrics if m in DEMANDS]  # the structure stage's: evaluated to it
+        self.metrics = [m for m in self.metrics if m not in DEMANDS]
         self._forms: dict[bytes, tuple[Design, Evaluation]] = {}
         self._grads: dict[bytes, Gradients] = {}
         self.history: list[dict[str, Any]] = []
@@ -175,7 +179,7 @@ class _Forms:
             point = dict(zip(self.names, (float(v) for v in p), strict=True))
             try:
                 design = Design(**apply_point(self.params, point))
-                ev = evaluate(design, compute="form", solver=GRADIENT_SOLVER)
+                ev = evaluate(design, compute="structure" if self.demands else "form", solver=GRADIENT_SOLVER)
             except ValueError as exc:  # pydantic's ValidationError is a ValueError
                 raise _Invalid(str(exc).splitlines()[0]) from exc
             if ev.result is None or not ev.result.converged:
@@ -190,6 +194,12 @@ class _Forms:
             ev = self.form(p)
             try:
                 g = gradients(self._forms[key][0], self.names, metrics=self.metrics, evaluation=ev)
+                if self.demands:
+                    from core.explore.structure_gradients import structure_gradients
+
+                    found = structure_gradients(self._forms[key][0], self.names, demands=self.demands,
+                                                evaluation=ev, form=g)
+                    g = replace(g, gradient={**g.gradient, **found.gradient}, metrics={**g.metrics, **found.metrics})
             except NotDifferentiable as exc:
                 raise _Invalid(str(exc).splitlines()[0]) from exc
             _keep(self._grads, self.KEEP)
@@ -377,7 +387,9 @@ class _ConstrainedFit:
             q, t, _ = closest_points(x, self.verts, self.tris)
             r, _ = signed_distances(x, q, self.normals[t])
             metrics: Mapping[str, Any] = ev.metrics
-            c = np.array([sign * (float(metrics[m]) - thr) / self.units[m] for m, (sign, thr) in self.limits.items()])
+            # a demand no standing case gives (None) breaks its constraint
+            c = np.array([sign * (float(metrics[m]) - thr) / self.units[m] if isinstance(metrics.get(m), int | float)
+                          else -1.0 for m, (sign, thr) in self.limits.items()])
             self.forms.record(p, float(np.sqrt(np.mean(r * r))))
             self.done[key] = (r, c)
         return self.done[key]

@@ -65,3 +65,22 @@ def test_a_job_that_asks_for_gradients_gets_the_demands_too() -> None:
         assert stored["gradient"][m]["course_stretch"] == pytest.approx(mine.gradient[m]["course_stretch"], rel=1e-9)
         assert stored["holder"][m] == mine.holder[m] == "visitor_push"
     assert "apex_height" in stored["gradient"]  # the form's metrics beside them
+
+
+@pytest.mark.slow
+def test_a_fit_under_a_demand_constraint_keeps_it() -> None:
+    """Inverse design with a constraint on a structure-stage demand: the course stretch drawn towards the target's
+    (a form of stretch 2.0) while the largest strut utilization stays at 9.4 or more (a stand-in for a bound that
+    binds: it is 9.47 at the start's 1.9 and 9.05 at the target's). Each trial runs the structure stage; the answer
+    keeps the constraint by whole evaluation and is nearer the target than the start."""
+    from core.explore.fit import fit_to_target, form_surface
+
+    base = Design(**SMALL).model_dump()
+    target = evaluate(Design(**apply_point(base, {"course_stretch": 2.0})), compute="form", solver=GRADIENT_SOLVER)
+    vertices, triangles = form_surface(target)
+    fit = fit_to_target(base, ["course_stretch"], vertices, triangles, max_evaluations=8,
+                        constraints={"max_strut_utilization": [">=", 9.4]})
+    assert fit.history[0]["rms"] > fit.rms
+    assert 1.9 < fit.parameters["course_stretch"] < 2.0
+    ends = evaluate(Design(**apply_point(base, fit.parameters)), compute="structure", solver=GRADIENT_SOLVER)
+    assert ends.metrics["max_strut_utilization"] >= 9.4 - 1e-6
