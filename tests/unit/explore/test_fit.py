@@ -68,7 +68,7 @@ def test_inverse_design_finds_the_hidden_parameters_of_a_reachable_target() -> N
     fit = fit_to_target(base, list(HIDDEN), vertices, triangles)
     assert fit.rms < 1e-6, fit  # the issue asks 1 cm
     reached = next(k for k, h in enumerate(fit.history, 1) if h["rms"] is not None and h["rms"] <= 0.01)
-    assert reached <= 6, fit.history  # 1 cm in 4 evaluations measured; RBFOpt took 53 (benchmarks.inverse)
+    assert reached <= 6, fit.history  # 1 cm in 4 evaluations measured; RBFOpt took 59 (benchmarks.inverse)
     for name, value in HIDDEN.items():
         assert fit.parameters[name] == pytest.approx(value, rel=1e-6)
     first = fit.history[0]["rms"]
