@@ -249,6 +249,11 @@ class SymmetricSolver:
             pass
         return solve_bordered(asm.full(upper.data), rhs, None)
 
+    @property
+    def factored(self) -> bool:
+        """The last :meth:`solve` was by LDL^T (its factorization serves :meth:`resolve`), not by the LU fallback."""
+        return self._fresh
+
     def resolve(self, rhs: FloatArray) -> FloatArray | None:
         """A solve with the factorization of the last :meth:`solve`'s matrix; None when that was not solved by
         LDL^T or the result is not finite."""

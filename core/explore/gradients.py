@@ -346,13 +346,12 @@ def _tangent_solver(asm: Assembler, data: np.ndarray) -> Any:
     def solve(rhs: np.ndarray) -> np.ndarray:
         if not lu:
             out = linear.resolve(rhs)
-            if out is None:
-                out = linear.solve(asm.matrix(data), rhs, asm.key, asm)
-                if linear.resolve(rhs) is not None:
-                    return np.asarray(out)
-                lu.append(spla.splu(asm.full(data).tocsc()))
-            else:
+            if out is not None:
                 return out
+            out = linear.solve(asm.matrix(data), rhs, asm.key, asm)
+            if linear.factored and out is not None:
+                return np.asarray(out)
+            lu.append(spla.splu(asm.full(data).tocsc()))
         return np.asarray(lu[0].solve(rhs))
 
     return solve

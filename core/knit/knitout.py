@@ -53,8 +53,6 @@ def bed_of(text: str) -> int | None:
     return None
 
 
-# the header's yarn field is "size-plies colour" (knitout spec); the colour names the role
-YARN_HEADER = {"body": "550-1 body", "pocket": "540-1 pocket", "waste": "300-1 waste"}
 
 Item = tuple[str, int, str]
 """One stitch of a pass: (operation, section needle, bed "f" or "b")."""
@@ -335,9 +333,12 @@ class _Knitter:
         head = [";!knitout-2", ";;Machine: SWG091N2", f";;Gauge: {m.gauge}",
                 ";;Carriers: " + " ".join(str(c) for c in range(1, m.carriers + 1)), ";;Position: Center"]
         zones = {z.key: z for z in s.zones}
-        # the colour is one word of letters and digits (knitout-interpreter refuses "zone-1")
-        header = {**YARN_HEADER, **{k: f"{z.denier:g}-{max(1, round(z.plies))} zone{z.index + 1}"
-                                    for k, z in zones.items()}}
+        # the yarn field is "size-plies colour" (knitout spec): the profile's deniers, the knits' plies (whole ends),
+        # the colour naming the role in one word of letters and digits (knitout-interpreter refuses "zone-1")
+        ends = {k: max(1, round(s.plies.get(k, 1.0))) for k in ("body", "pocket")}
+        header = {"body": f"{m.body_denier:g}-{ends['body']} body",
+                  "pocket": f"{m.pocket_denier:g}-{ends['pocket']} pocket", "waste": f"{m.waste_denier:g}-1 waste",
+                  **{k: f"{z.denier:g}-{max(1, round(z.plies))} zone{z.index + 1}" for k, z in zones.items()}}
         named = {**YARNS, **{k: z.label for k, z in zones.items()}}
         head += [f";;Yarn-{c}: {header[yarn]}" for c, yarn in sorted(s.carriers.items())]
         head += [f";carrier {c}: {named[yarn]}" for c, yarn in sorted(s.carriers.items())]

@@ -142,6 +142,8 @@ class Section:
     """Pocket patch id (the values of ``region``) -> its carrier."""
     zones: tuple[ZoneYarn, ...] = ()
     """The knit zones whose stitches this section holds."""
+    plies: dict[str, float] = field(default_factory=dict)
+    """Ends of the body's and the pocket's yarn knitted as one (``KnitMaterial.plies``; 1 when not given)."""
 
     @property
     def legend(self) -> dict[int, str]:
@@ -347,6 +349,8 @@ def knit_plan(pattern: StrutPattern, design: Design) -> KnitPlan:
         seams += _cut_seams(drawing.grid, names, layout, m)
         all_pockets += drawing.pockets
     seams += _hub_darts(design, sections, len(pattern.axes))
+    plies = {"body": design.knit.plies, "pocket": design.pocket_yarn.plies}
+    sections = [replace(s, plies=plies) for s in sections]
     return KnitPlan(machine=m, sections=sections, pockets=all_pockets, seams=seams, petal_grids=grids,
                     notes=list(NOTES) + ([ZONE_NOTE] if zones else []), body_plies=design.knit.plies,
                     pocket_plies=design.pocket_yarn.plies, zones=zones)

@@ -148,3 +148,16 @@ def test_a_zones_fields_are_campaign_variables() -> None:
             bounds_of(name)
     with pytest.raises(ValueError, match="past the end of the base design's knit_zones"):
         apply_point(params, {"knit_zones[2].start": 0.1})
+
+
+def test_a_programs_yarn_headers_name_the_profiles_deniers_and_the_knits_plies() -> None:
+    """The knitout header's yarn field is size-plies colour: the body doubled says 550-2, a 300-denier zone 300-1,
+    a profile's other pocket yarn its denier (they were written as the defaults whatever the design)."""
+    from core.knit.knitout import knitout
+
+    design = _zoned(FINE, knit={**preset("pavilion-2019").knit.model_dump(), "plies": 2.0},
+                    machine={**preset("pavilion-2019").machine.model_dump(), "pocket_denier": 400.0})
+    plan = knit_plan(strut_pattern(design), design)
+    text = knitout(plan.sections[-1], design.machine).text
+    head = [line for line in text.splitlines()[:20] if line.startswith(";;Yarn-")]
+    assert ";;Yarn-1: 550-2 body" in head and ";;Yarn-4: 400-1 pocket" in head and ";;Yarn-6: 300-1 zone1" in head
