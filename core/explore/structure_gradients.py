@@ -137,8 +137,10 @@ def structure_gradients(design: Design | Mapping[str, Any], parameters: Sequence
                     and _same_topology(base.model.network, minus.model.network)):
                 raise NotDifferentiable(f"{p} changes the network's topology at {value:g}: no derivative")
             sides.append((up, down, plus, minus))
+        checks = {id(b): _Checks(b.design, b.pattern, b.net, b.model) for _, _, *built in sides for b in built}
         for case in cases:
-            slopes[p][case.case.name] = case.derivative(p, value, sides, x0, form.form[p], ev, base, demands, kinks)
+            slopes[p][case.case.name] = case.derivative(p, value, sides, x0, form.form[p], ev, base, demands, kinks,
+                                                        checks)
     gradient: dict[str, dict[str, float]] = {m: {} for m in demands}
     holder: dict[str, str] = {}
     metrics: dict[str, float] = {}
@@ -181,10 +183,11 @@ class _AtCase:
         self.solve = _tangent_solver(asm, data)
 
     def derivative(self, p: str, value: float, sides: list[tuple[float, float, _Built, _Built]], x0: FloatNx3,
-                   dform: FloatNx3, ev: Evaluation, base: _Built, demands: Sequence[str], kinks: list[str]
-                   ) -> list[float]:
+                   dform: FloatNx3, ev: Evaluation, base: _Built, demands: Sequence[str], kinks: list[str],
+                   checks: dict[int, _Checks]) -> list[float]:
         """d demand / dp of this case for each of ``demands``: its state moved by the solve with its tangent, the
-        builder and the checks differenced on each side."""
+        builder and the checks differenced on each side (``checks``: each side's, by the id of its build, shared
+        by the cases)."""
         x, fixed = self.case.nodes, ~self.network.free
         drs, supports, nets = [], [], []
         for up, down, plus, minus in sides:
@@ -214,8 +217,7 @@ class _AtCase:
                 _, lengths, forces = residual(net, state)
                 assert ev.result is not None
                 result = replace(ev.result, nodes=state, forces=forces, lengths=lengths, stable=True)
-                checks = _Checks(built.design, built.pattern, built.net, built.model)
-                case = checks.case(self.case.name, net, start, result)
+                case = checks[id(built)].case(self.case.name, net, start, result)
                 got.append(np.array([float(case.demands()[m]) for m in demands]))
             rows.append((got[0] - got[1]) / (pair[0][0] - pair[1][0]))
         d, smooth = _extrapolated(np.array(rows))
